@@ -1,0 +1,5 @@
+import sys
+
+from convnav.cli import main
+
+sys.exit(main())

@@ -1,0 +1,1 @@
+"""Planners that write convnav-plan/1 plans."""

@@ -1,0 +1,249 @@
+"""Kinematic particle simulation of a plan (paper sec. 2.6), with a linearized prediction.
+
+n particles (default 40) start evenly spaced on the circle of radius r around the start,
+and the nominal robot starts exactly at the start. All of them follow the plan's segments
+under the power controller (6), each feeling the gradient where it actually is. The system
+is integrated segment by segment with the adaptive Dormand-Prince 5(4) method, the method
+of MATLAB's ode45 (``scipy.integrate.solve_ivp(method="RK45")``), with all particles in
+one state vector so that each step is one vectorized field evaluation.
+
+Figures (PLAN_FORMAT.md):
+
+* E_a = area(convex hull of the particles at the end) / (pi r^2);
+* E_m = max distance of a particle at the end from the nominal end / r;
+* goal_reached: the nominal end lies in the goal square;
+* path_length: the nominal's arc length, integrated as one more state, int |f| dt.
+
+Linearized prediction: the state transition matrix Phi of the variational equation
+dPhi/dt = (df/dq)(q_nominal(t)) Phi, Phi(0) = I, is integrated alongside. To first order
+the circle maps to the ellipse Phi (circle), so det(Phi) predicts E_a and the largest
+singular value of Phi predicts E_m; the particle figures depart from these where the
+uncertainty is too large for first order to hold.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.integrate import solve_ivp
+
+from convnav.errors import ConvnavError, InvalidParameterError
+from convnav.geometry import convex_hull_area
+from convnav.hill import Hill
+from convnav.plan import Plan
+
+FloatArray = NDArray[np.float64]
+
+
+class SimulationError(ConvnavError):
+    """The integration could not continue (e.g. a robot reached a point where grad h = 0)."""
+
+
+@dataclass(frozen=True)
+class LinearizedPrediction:
+    """First-order prediction from the state transition matrix Phi (2, 2) of the nominal."""
+
+    phi: FloatArray
+
+    @property
+    def E_a(self) -> float:
+        """det(Phi): the predicted area ratio."""
+        return float(np.linalg.det(self.phi))
+
+    @property
+    def E_m(self) -> float:
+        """Largest singular value of Phi: the predicted max-distance ratio."""
+        return float(np.linalg.svd(self.phi, compute_uv=False)[0])
+
+
+@dataclass(frozen=True)
+class Trajectories:
+    """All paths at the integrator's accepted steps. T samples in total.
+
+    ``time`` (T,) [s]; ``segment`` (T,) the segment each sample ends; ``nominal`` (T, 2);
+    ``particles`` (T, n, 2); ``phi`` (T, 2, 2), the transition matrix along the nominal.
+    """
+
+    time: FloatArray
+    segment: NDArray[np.int_]
+    nominal: FloatArray
+    particles: FloatArray
+    phi: FloatArray
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Outcome of :func:`simulate`. Positions in plan units."""
+
+    E_a: float
+    E_m: float
+    goal_reached: bool
+    end: FloatArray
+    boundaries: FloatArray
+    particle_starts: FloatArray
+    particle_ends: FloatArray
+    radius: float
+    path_length: float
+    linearized: LinearizedPrediction
+    n_evaluations: int
+    trajectories: Trajectories | None = None
+
+    @property
+    def log_E_a(self) -> float:
+        return math.log(self.E_a) if self.E_a > 0.0 else -math.inf
+
+    @property
+    def log_E_m(self) -> float:
+        return math.log(self.E_m) if self.E_m > 0.0 else -math.inf
+
+
+def circle_particles(center: NDArray[np.float64], radius: float, n: int) -> FloatArray:
+    """n points evenly spaced on the circle of radius r around center, shape (n, 2)."""
+    ang = 2.0 * np.pi * np.arange(n) / n
+    return np.asarray(center, dtype=float) + radius * np.stack([np.cos(ang), np.sin(ang)], -1)
+
+
+SegmentObserver = Callable[[int, FloatArray, FloatArray, FloatArray, FloatArray], None]
+
+
+def _segment_rhs(
+    hill: Hill, npos: int, theta: float, p: float, alpha: float
+) -> Callable[[float, FloatArray], FloatArray]:
+    """The right-hand side for one segment: particle velocities, dPhi/dt, d(arc length)/dt.
+
+    Written for speed (it is called ~1000 times per plan): one vectorized gradient call for
+    all robots, and scalar arithmetic for the nominal's 2 x 2 Jacobian (the same formula as
+    ``controller.normalized_gradient_jacobian``, which the tests compare it with).
+    """
+    c, s = math.cos(theta), math.sin(theta)
+    half_p = -0.5 * p
+
+    def rhs(_t: float, z: FloatArray) -> FloatArray:
+        pos = z[:npos].reshape(-1, 2)
+        g = hill.gradient(pos)
+        gx, gy = g[:, 0], g[:, 1]
+        sc = alpha * (gx * gx + gy * gy) ** half_p
+        out = np.empty(npos + 5)
+        out[0:npos:2] = sc * (c * gx - s * gy)
+        out[1:npos:2] = sc * (s * gx + c * gy)
+        hs = hill.hessian(z[:2])
+        g0x, g0y = float(gx[0]), float(gy[0])
+        nn = g0x * g0x + g0y * g0y
+        h00, h01, h11 = float(hs[0, 0]), float(hs[0, 1]), float(hs[1, 1])
+        # P = I - p g g^T / |g|^2; J = alpha |g|^-p R(theta) P H.
+        k = p / nn
+        p00, p01, p11 = 1.0 - k * g0x * g0x, -k * g0x * g0y, 1.0 - k * g0y * g0y
+        a00, a01 = p00 * h00 + p01 * h01, p00 * h01 + p01 * h11
+        a10, a11 = p01 * h00 + p11 * h01, p01 * h01 + p11 * h11
+        sc0 = float(sc[0])
+        j00, j01 = sc0 * (c * a00 - s * a10), sc0 * (c * a01 - s * a11)
+        j10, j11 = sc0 * (s * a00 + c * a10), sc0 * (s * a01 + c * a11)
+        f00, f01, f10, f11 = z[npos], z[npos + 1], z[npos + 2], z[npos + 3]
+        out[npos] = j00 * f00 + j01 * f10
+        out[npos + 1] = j00 * f01 + j01 * f11
+        out[npos + 2] = j10 * f00 + j11 * f10
+        out[npos + 3] = j10 * f01 + j11 * f11
+        out[npos + 4] = math.hypot(out[0], out[1])
+        return out
+
+    return rhs
+
+
+def simulate(
+    plan: Plan,
+    hill: Hill | None = None,
+    *,
+    particles: int = 40,
+    radius: float | None = None,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    keep_trajectories: bool = False,
+    observer: SegmentObserver | None = None,
+) -> SimulationResult:
+    """Run the nominal robot and ``particles`` perturbed copies through the plan.
+
+    ``hill`` defaults to the plan's own (``plan.build_hill()``); ``radius`` to the plan's
+    uncertainty radius. ``rtol``/``atol`` are the Dormand-Prince tolerances. ``observer``,
+    if given, is called after each segment k with (k, t (T,), nominal (T, 2),
+    particles (T, n, 2), phi (T, 2, 2)) at that segment's accepted steps.
+    """
+    if isinstance(particles, bool) or not isinstance(particles, int) or particles < 3:
+        raise InvalidParameterError(f"`particles` must be an integer >= 3, got {particles!r}")
+    for name, tol in (("rtol", rtol), ("atol", atol)):
+        if not (math.isfinite(tol) and 0.0 < tol < 1.0):
+            raise InvalidParameterError(f"`{name}` must be in (0, 1), got {tol!r}")
+    r = plan.radius if radius is None else float(radius)
+    if not (math.isfinite(r) and r > 0.0):
+        raise InvalidParameterError(f"`radius` must be a finite number > 0, got {radius!r}")
+    if hill is None:
+        hill = plan.build_hill()
+    n = particles
+    start = np.asarray(plan.start, dtype=float)
+    starts = circle_particles(start, r, n)
+    npos = 2 * (n + 1)
+    y = np.concatenate([start, starts.reshape(-1), np.eye(2).reshape(-1), [0.0]])
+    seg = plan.segments
+    boundaries = [start.copy()]
+    record = keep_trajectories or observer is not None
+    chunks: list[tuple[FloatArray, NDArray[np.int_], FloatArray]] = []
+    if record:
+        chunks.append((np.zeros(1), np.zeros(1, dtype=int), y[:, None].copy()))
+    nfev = 0
+    t0 = 0.0
+    for k in range(len(seg)):
+        rhs = _segment_rhs(hill, npos, float(seg.theta[k]), float(seg.p[k]), float(seg.alpha[k]))
+        t1 = t0 + float(seg.duration[k])
+        sol = solve_ivp(rhs, (t0, t1), y, method="RK45", rtol=rtol, atol=atol)
+        nfev += int(sol.nfev)
+        if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):
+            raise SimulationError(
+                f"integration failed in segment {k} at t = {sol.t[-1]:.6g} s: {sol.message}"
+            )
+        y = sol.y[:, -1]
+        boundaries.append(y[:2].copy())
+        if record:
+            ts = np.asarray(sol.t[1:], dtype=float)
+            ys = np.asarray(sol.y[:, 1:], dtype=float)
+            chunks.append((ts, np.full(ts.size, k, dtype=int), ys))
+            if observer is not None:
+                observer(
+                    k,
+                    ts,
+                    ys[:2].T.copy(),
+                    ys[2:npos].T.reshape(-1, n, 2),
+                    ys[npos:npos + 4].T.reshape(-1, 2, 2),
+                )
+        t0 = t1
+    end = y[:2].copy()
+    ends = y[2:npos].reshape(n, 2).copy()
+    phi = y[npos:npos + 4].reshape(2, 2).copy()
+    e_a = convex_hull_area(ends) / (math.pi * r * r)
+    e_m = float(np.max(np.linalg.norm(ends - end, axis=-1))) / r
+    traj = None
+    if keep_trajectories:
+        ys = np.concatenate([c[2] for c in chunks], axis=1)
+        traj = Trajectories(
+            time=np.concatenate([c[0] for c in chunks]),
+            segment=np.concatenate([c[1] for c in chunks]),
+            nominal=ys[:2].T.copy(),
+            particles=ys[2:npos].T.reshape(-1, n, 2),
+            phi=ys[npos:npos + 4].T.reshape(-1, 2, 2),
+        )
+    return SimulationResult(
+        E_a=e_a,
+        E_m=e_m,
+        goal_reached=bool(plan.goal_reached(end)),
+        end=end,
+        boundaries=np.array(boundaries),
+        particle_starts=starts,
+        particle_ends=ends,
+        radius=r,
+        path_length=float(y[-1]),
+        linearized=LinearizedPrediction(phi),
+        n_evaluations=nfev,
+        trajectories=traj,
+    )

@@ -1,0 +1,1 @@
+"""validation: the MuJoCo physics testbed for convnav plans (built on convnav)."""
