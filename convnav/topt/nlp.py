@@ -1,0 +1,212 @@
+"""The T-OPT nonlinear program, assembled once per problem shape and reused.
+
+Variable vector w = [z_0, ..., z_{N-1}, s_0, ..., s_{N-2}] with z_i = (x, y, T vx, T vy, p)
+and s_i = T times the epigraph slack of max(D_m, -epsilon), where T = (N - 1) dt is the
+horizon (see ``convnav.topt.problem`` for the cost, bounds and constraints). The slacks
+exist for the convergent objective only.
+
+Scaling. Velocities are ~L / T and divergences ~|v| |H| / |g|, both tiny when dt is large
+(at the default dt they are ~1e-3), which leaves IPOPT's tolerances and barrier badly
+scaled. The solver therefore works with the velocities times T (~ path length, O(1)) and
+with the divergence constraints multiplied by T (trace forms) and T^2 (determinant forms),
+so every quantity it sees is O(1). This is a change of units only: the feasible set and the
+minimizer are the same, and the objective is the paper's, unscaled.
+
+Parameters (changeable per solve without rebuilding): prm = [sigma, nu, gamma, rho,
+margin]. Start, goal, map, power bounds and epsilon enter through variable and constraint
+bounds, also per solve. The D constraints are written per unit of path length (F / |v|), so
+``margin`` is in 1 / plan unit: D <= -margin |v|.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from convnav.divergence import divergence_velocity
+from convnav.hill import Hill
+from convnav.topt.problem import Guess, Mode, Objective, ToptOptions, Transcription
+from convnav.topt.symbolic import HillFunctions, segment_flow, sym_entries, velocity_jacobian
+
+NZ = 5
+SPEED_FLOOR = 1e-9  # plan units / s; keeps |v| smooth at v = 0
+TERM_NAMES = ("J_Da", "J_Dm", "J_accel", "J_path")
+
+
+@dataclass(frozen=True)
+class ConstraintBlock:
+    """A named slice of the constraint vector g, for reporting."""
+
+    name: str
+    start: int
+    stop: int
+
+
+class ToptNlp:
+    """Symbolic NLP of one problem shape, with CasADi functions for every backend."""
+
+    def __init__(self, hill_funs: HillFunctions, options: ToptOptions) -> None:
+        n = options.grid.n
+        dt = options.grid.dt
+        k = n - 1
+        self.n = n
+        self.options = options
+        self.has_slack = options.objective is Objective.CONVERGENT
+        nw = NZ * n + (k if self.has_slack else 0)
+        self.nw = nw
+        w = ca.SX.sym("w", nw)
+        prm = ca.SX.sym("prm", 5)
+        sigma, nu, gamma, rho, margin = (prm[i] for i in range(5))
+        horizon = options.grid.horizon
+        self.horizon = horizon
+        z = ca.reshape(w[: NZ * n], NZ, n)  # column i is z_i
+        q, v, p = z[0:2, :], z[2:4, :] / horizon, z[4, :]
+        s = w[NZ * n:] / horizon if self.has_slack else None
+        t1, t2 = horizon, horizon**2
+
+        g_parts: list[ca.SX] = []
+        lbg: list[NDArray[np.float64]] = []
+        ubg: list[NDArray[np.float64]] = []
+        blocks: list[ConstraintBlock] = []
+        offset = 0
+
+        def add(name: str, expr: ca.SX, lo: float, hi: float) -> None:
+            nonlocal offset
+            size = expr.numel()
+            g_parts.append(ca.vec(expr))
+            lbg.append(np.full(size, lo))
+            ubg.append(np.full(size, hi))
+            blocks.append(ConstraintBlock(name, offset, offset + size))
+            offset += size
+
+        # Dynamics: the executed flow (exact) or the paper's Euler step (20).
+        nxt = []
+        for i in range(k):
+            if options.transcription is Transcription.EXACT:
+                nxt.append(q[:, i + 1] - segment_flow(hill_funs, q[:, i], v[:, i], p[i], dt,
+                                                      options.rk4_substeps))
+            else:
+                nxt.append(q[:, i + 1] - q[:, i] - v[:, i] * dt)
+        add("dynamics", ca.horzcat(*nxt), 0.0, 0.0)
+
+        da_terms, e1, e2, m1, m2 = [], [], [], [], []
+        for i in range(k):
+            a, b, c = sym_entries(velocity_jacobian(hill_funs, q[:, i], v[:, i], p[i]))
+            da_terms.append(0.5 * (a + b))
+            if s is not None:
+                e1.append(t1 * (2.0 * s[i] - a - b))
+                e2.append(t2 * ((s[i] - a) * (s[i] - b) - c * c))
+            if options.mode is not Mode.NONE:
+                # Per unit of path length: F / |v| has O(1) entries whatever the speed,
+                # and D <= -margin |v| keeps a fixed contraction rate per unit length.
+                speed = ca.sqrt(ca.sumsqr(v[:, i]) + SPEED_FLOOR**2)
+                an, bn, cn = a / speed, b / speed, c / speed
+                if options.mode is Mode.DM:
+                    m1.append(an + bn + 2.0 * margin)
+                    m2.append((an + margin) * (bn + margin) - cn * cn)
+                else:
+                    m1.append(0.5 * (an + bn) + margin)
+        inf = np.inf
+        if s is not None:
+            add("epigraph_trace", ca.vertcat(*e1), 0.0, inf)
+            add("epigraph_det", ca.vertcat(*e2), 0.0, inf)
+        if options.mode is Mode.DM:
+            add("dm_trace", ca.vertcat(*m1), -inf, 0.0)
+            add("dm_det", ca.vertcat(*m2), 0.0, inf)
+        elif options.mode is Mode.DA:
+            add("da", ca.vertcat(*m1), -inf, 0.0)
+
+        dv = v[:, 1:] - v[:, :-1]
+        j_accel = gamma * ca.sumsqr(dv) / k
+        j_path = rho * ca.sumsqr(v[:, :-1]) / k
+        if options.objective is Objective.CONVERGENT:
+            j_da = sigma * ca.sum1(ca.vertcat(*da_terms)) / k
+            assert s is not None
+            j_dm = nu * ca.sum1(s) / k
+            f = j_da + j_dm + j_accel + j_path
+        else:
+            j_da = ca.SX(0.0)
+            j_dm = ca.SX(0.0)
+            j_accel = ca.SX(0.0)
+            f = j_path
+        terms = ca.vertcat(j_da, j_dm, j_accel, j_path)
+        gvec = ca.vertcat(*g_parts)
+        self.lbg = np.concatenate(lbg)
+        self.ubg = np.concatenate(ubg)
+        self.blocks = tuple(blocks)
+        self.nlp = {"x": w, "p": prm, "f": f, "g": gvec}
+        self.f_terms = ca.Function("terms", [w, prm], [terms])
+        self.f_obj = ca.Function("obj", [w, prm], [f, ca.gradient(f, w)])
+        self.f_g = ca.Function("g", [w, prm], [gvec])
+        self.f_jac_g = ca.Function("jac_g", [w, prm], [gvec, ca.jacobian(gvec, w)])
+        self._hess_lagrangian: ca.Function | None = None
+        jac_sp = ca.jacobian(gvec, w).sparsity()
+        rows, cols = jac_sp.get_triplet()
+        self.jac_pattern = (np.asarray(rows, dtype=int), np.asarray(cols, dtype=int))
+
+    def waypoint_blocks(self) -> list[NDArray[np.int_]]:
+        """Indices of w that belong to each waypoint: z_i, and s_i where it exists."""
+        out = []
+        for i in range(self.n):
+            idx = list(range(NZ * i, NZ * i + NZ))
+            if self.has_slack and i < self.n - 1:
+                idx.append(NZ * self.n + i)
+            out.append(np.asarray(idx, dtype=int))
+        return out
+
+    @property
+    def hess_lagrangian(self) -> ca.Function:
+        """(w, prm, lambda) -> Hessian of f + lambda^T g with respect to w (built on use)."""
+        if self._hess_lagrangian is None:
+            w, prm, f, g = (self.nlp[k] for k in ("x", "p", "f", "g"))
+            lam = ca.SX.sym("lam", g.numel())
+            hess = ca.hessian(f + ca.dot(lam, g), w)[0]
+            self._hess_lagrangian = ca.Function("hess_l", [w, prm, lam], [hess])
+        return self._hess_lagrangian
+
+    # -- per-solve inputs ------------------------------------------------------------
+    def parameters(self) -> NDArray[np.float64]:
+        wt = self.options.weights
+        return np.array([wt.sigma, wt.nu, wt.gamma, wt.rho, self.options.margin])
+
+    def bounds(
+        self, hill: Hill, start: ArrayLike, goal: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Variable bounds (21) for this start and goal."""
+        o = self.options
+        n = self.n
+        d = hill.domain
+        lo = np.tile([d.x_min, d.y_min, -np.inf, -np.inf, o.p_bounds[0]], n)
+        # (velocities are stored times the horizon; they are unbounded either way)
+        hi = np.tile([d.x_max, d.y_max, np.inf, np.inf, o.p_bounds[1]], n)
+        st, gl = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+        lo[0:2] = hi[0:2] = st
+        half = o.goal_half_width - o.goal_tolerance
+        last = NZ * (n - 1)
+        lo[last:last + 2] = np.maximum(gl - half, [d.x_min, d.y_min])
+        hi[last:last + 2] = np.minimum(gl + half, [d.x_max, d.y_max])
+        if self.has_slack:
+            lo = np.concatenate([lo, np.full(n - 1, -o.weights.epsilon * self.horizon)])
+            hi = np.concatenate([hi, np.full(n - 1, np.inf)])
+        return lo, hi
+
+    def pack(self, hill: Hill, guess: Guess) -> NDArray[np.float64]:
+        """w from a guess; the slacks start at max(D_m, -epsilon), feasible for them."""
+        z = np.column_stack([guess.positions, guess.velocities * self.horizon, guess.powers])
+        w = np.asarray(z.reshape(-1), dtype=float)
+        if not self.has_slack:
+            return w
+        dm = divergence_velocity(
+            hill, guess.positions[:-1], guess.velocities[:-1], guess.powers[:-1]
+        ).maximum
+        s = np.maximum(dm, -self.options.weights.epsilon)
+        return np.concatenate([w, s * self.horizon])
+
+    def unpack(self, w: ArrayLike) -> tuple[NDArray[np.float64], ...]:
+        """(positions (N, 2), velocities (N, 2), powers (N,)) from w."""
+        z = np.asarray(w, dtype=float)[: NZ * self.n].reshape(self.n, NZ)
+        return z[:, 0:2].copy(), z[:, 2:4] / self.horizon, z[:, 4].copy()
+

@@ -1,0 +1,264 @@
+"""T-OPT's problem definition (paper sec. 2.4): options, presets and the initial guess.
+
+Decision variables per waypoint i = 0 .. N-1: position q_i = (x_i, y_i), velocity
+v_i = (vx_i, vy_i) [plan units / s] and power p_i. Segment i (i < N - 1) runs the power
+controller from q_i with the (theta_i, alpha_i) that make its velocity v_i at q_i.
+
+Cost (18)-(19), averaged over the N - 1 segments:
+
+    J = 1/(N-1) sum_i [ sigma D_a(z_i) + nu max(D_m(z_i), -epsilon)
+                        + gamma |v_{i+1} - v_i|^2 + rho |v_i|^2 ].
+
+max(D_m, -epsilon) is an epigraph slack s_i >= D_m(z_i), s_i >= -epsilon, written without
+square roots as s_i I - F_i positive semidefinite (2 s_i >= a_i + b_i and
+(s_i - a_i)(s_i - b_i) >= c_i^2), so the solver sees smooth polynomial constraints.
+
+Bounds (21): q_0 = start; q_{N-1} inside the goal square shrunk by ``goal_tolerance`` (so
+the executed robot, which ends within ~1e-6 of q_{N-1}, is inside the true square); every
+q_i inside the map; p in [p_min, p_max] or fixed.
+
+Constraint modes at every segment start i < N - 1: none; D_m <= -margin (22), written as
+F_i + margin I negative semidefinite; D_a <= -margin (23). ``margin`` turns the strict
+inequalities into closed ones.
+
+Transcription: ``exact`` (default) makes q_{i+1} the controller's flow from q_i over dt,
+integrated by ``rk4_substeps`` classical RK4 steps, so the optimized path is the path the
+robot executes; ``euler`` is the paper's (20), q_{i+1} = q_i + v_i dt.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from convnav.controller import power_field
+from convnav.discretization import Discretization
+from convnav.errors import InvalidParameterError
+from convnav.hill import Hill
+from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan
+
+
+class Mode(StrEnum):
+    """Nonlinear constraint mode (sec. 2.4)."""
+
+    NONE = "none"
+    DM = "dm"
+    DA = "da"
+
+
+class Transcription(StrEnum):
+    """How consecutive waypoints are tied together."""
+
+    EXACT = "exact"
+    EULER = "euler"
+
+
+class Objective(StrEnum):
+    """``convergent``: cost (18)-(19). ``shortest``: the path term alone (method 1)."""
+
+    CONVERGENT = "convergent"
+    SHORTEST = "shortest"
+
+
+def _check_weight(name: str, value: float, *, positive: bool = False) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise InvalidParameterError(f"`{name}` must be a finite number, got {value!r}")
+    if value < 0 or (positive and value == 0):
+        raise InvalidParameterError(f"`{name}` must be {'> 0' if positive else '>= 0'}, "
+                                    f"got {value!r}")
+
+
+@dataclass(frozen=True)
+class Weights:
+    """Cost weights of (19), the paper's values by default. A zero switches a term off."""
+
+    sigma: float = 30.0
+    nu: float = 2.0
+    gamma: float = 1e5
+    rho: float = 1e4
+    epsilon: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("sigma", "nu", "gamma", "rho"):
+            _check_weight(name, getattr(self, name))
+        _check_weight("epsilon", self.epsilon, positive=True)
+
+
+DEFAULT_MARGIN = 1e-3
+DEFAULT_GOAL_TOLERANCE = 1e-3
+DEFAULT_MAX_STEP = 0.25
+
+
+@dataclass(frozen=True)
+class ToptOptions:
+    """Everything that defines a T-OPT problem except its start and goal.
+
+    ``p_fixed`` (when not None) fixes every p_i and overrides [p_min, p_max].
+    ``margin`` [1/s]: the strict constraints (22)/(23) are enforced as <= -margin.
+    ``goal_tolerance`` [plan units]: the last waypoint is kept this far inside the square.
+    ``max_step`` [plan units]: bound on each component of a segment's displacement v dt,
+    which keeps the RK4 shooting accurate (segments are ~0.05 long at the optimum).
+    ``max_iter`` and ``time_limit`` [s] bound the solver.
+    """
+
+    mode: Mode = Mode.NONE
+    objective: Objective = Objective.CONVERGENT
+    p_min: float = 0.0
+    p_max: float = 2.0
+    p_fixed: float | None = None
+    weights: Weights = field(default_factory=Weights)
+    grid: Discretization = field(default_factory=Discretization)
+    transcription: Transcription = Transcription.EXACT
+    rk4_substeps: int = 2
+    margin: float = DEFAULT_MARGIN
+    max_step: float = DEFAULT_MAX_STEP
+    goal_half_width: float = DEFAULT_GOAL_HALF_WIDTH
+    goal_tolerance: float = DEFAULT_GOAL_TOLERANCE
+    max_iter: int = 1000
+    time_limit: float = 60.0
+
+    def __post_init__(self) -> None:
+        for name, enum in (("mode", Mode), ("objective", Objective),
+                           ("transcription", Transcription)):
+            value = getattr(self, name)
+            try:
+                object.__setattr__(self, name, enum(value))
+            except ValueError:
+                allowed = [m.value for m in enum]
+                raise InvalidParameterError(
+                    f"`{name}` must be one of {allowed}, got {value!r}"
+                ) from None
+        for name in ("p_min", "p_max"):
+            _finite(name, getattr(self, name))
+        if self.p_fixed is None and self.p_min > self.p_max:
+            raise InvalidParameterError(
+                f"`p_min` must be <= `p_max`, got p_min = {self.p_min}, p_max = {self.p_max}"
+            )
+        if self.p_fixed is not None:
+            _finite("p_fixed", self.p_fixed)
+        if not isinstance(self.weights, Weights):
+            raise InvalidParameterError("`weights` must be a Weights object")
+        if not isinstance(self.grid, Discretization):
+            raise InvalidParameterError("`grid` must be a Discretization object")
+        if isinstance(self.rk4_substeps, bool) or not isinstance(self.rk4_substeps, int) \
+                or self.rk4_substeps < 1:
+            raise InvalidParameterError(
+                f"`rk4_substeps` must be an integer >= 1, got {self.rk4_substeps!r}"
+            )
+        _finite("margin", self.margin)
+        if self.margin < 0:
+            raise InvalidParameterError(f"`margin` must be >= 0, got {self.margin!r}")
+        _finite("max_step", self.max_step)
+        if self.max_step <= 0:
+            raise InvalidParameterError(f"`max_step` must be > 0, got {self.max_step!r}")
+        _finite("goal_half_width", self.goal_half_width)
+        if self.goal_half_width <= 0:
+            raise InvalidParameterError(
+                f"`goal_half_width` must be > 0, got {self.goal_half_width!r}")
+        _finite("goal_tolerance", self.goal_tolerance)
+        if not 0 <= self.goal_tolerance < self.goal_half_width:
+            raise InvalidParameterError(
+                f"`goal_tolerance` must be in [0, goal_half_width), got {self.goal_tolerance!r}"
+            )
+        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) \
+                or self.max_iter < 1:
+            raise InvalidParameterError(f"`max_iter` must be an integer >= 1, got "
+                                        f"{self.max_iter!r}")
+        _finite("time_limit", self.time_limit)
+        if self.time_limit <= 0:
+            raise InvalidParameterError(f"`time_limit` must be > 0, got {self.time_limit!r}")
+
+    @property
+    def p_bounds(self) -> tuple[float, float]:
+        """(lower, upper) bounds on every p_i."""
+        if self.p_fixed is not None:
+            return (float(self.p_fixed), float(self.p_fixed))
+        return (float(self.p_min), float(self.p_max))
+
+    @property
+    def shape_key(self) -> tuple[object, ...]:
+        """What the compiled NLP depends on; start, goal, bounds and weights are inputs."""
+        return (self.grid.n, self.grid.dt, self.mode, self.objective, self.transcription,
+                self.rk4_substeps)
+
+
+def _finite(name: str, value: object) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float) or \
+            not math.isfinite(value):
+        raise InvalidParameterError(f"`{name}` must be a finite number, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Guess:
+    """An initial guess on the waypoint grid: positions, velocities (N, 2), powers (N,)."""
+
+    positions: NDArray[np.float64]
+    velocities: NDArray[np.float64]
+    powers: NDArray[np.float64]
+    source: str
+
+
+def straight_line_guess(
+    start: ArrayLike, goal: ArrayLike, options: ToptOptions
+) -> Guess:
+    """The paper's initial guess: the straight line to the goal centre at constant velocity,
+    with p = 1 clipped into the power bounds."""
+    grid = options.grid
+    q0, q1 = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    s = np.linspace(0.0, 1.0, grid.n)[:, None]
+    pos = q0 + s * (q1 - q0)
+    vel = np.tile((q1 - q0) / grid.horizon, (grid.n, 1))
+    lo, hi = options.p_bounds
+    return Guess(pos, vel, np.full(grid.n, min(max(1.0, lo), hi)), "straight_line")
+
+
+def contraction_seeking_powers(hill: Hill, positions: ArrayLike, options: ToptOptions) -> NDArray:
+    """p at each point on the side of 1 that (17) needs for D_m < 0: p_min where the
+    curvature is positive, p_max where it is negative, 1 (clipped) where it is zero."""
+    from convnav.hill import curvature_sign
+
+    lo, hi = options.p_bounds
+    sign = curvature_sign(hill, positions)
+    return np.where(sign > 0, lo, np.where(sign < 0, hi, min(max(1.0, lo), hi)))
+
+
+def guess_from_plan(plan: Plan, hill: Hill, options: ToptOptions) -> Guess:
+    """An initial guess built from any plan, e.g. an RRT result to post-process.
+
+    If the plan already lives on this grid (N - 1 segments of duration dt), the guess is
+    the plan itself: executed segment starts, the controller's velocity there and each
+    segment's p. The exact transcription then holds at the guess. Otherwise the executed
+    nominal path is resampled at N points equally spaced in time over the grid's horizon
+    (by arc length), with Euler velocities (q_{i+1} - q_i) / dt and the p of the segment
+    each point falls in.
+    """
+    from convnav.simulate import simulate
+
+    grid = options.grid
+    lo, hi = options.p_bounds
+    res = simulate(plan, hill, particles=3, keep_trajectories=True)
+    seg = plan.segments
+    if len(seg) == grid.segments and np.allclose(seg.duration, grid.dt, rtol=1e-12, atol=0):
+        pos = res.boundaries
+        vel = np.empty_like(pos)
+        vel[:-1] = power_field(hill, pos[:-1], seg.theta, seg.p, seg.alpha)
+        vel[-1] = vel[-2]
+        powers = np.append(seg.p, seg.p[-1])
+        return Guess(pos, vel, np.clip(powers, lo, hi), "plan_exact")
+    traj = res.trajectories
+    assert traj is not None
+    pts = traj.nominal
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    target = np.linspace(0.0, arc[-1], grid.n)
+    pos = np.stack([np.interp(target, arc, pts[:, 0]), np.interp(target, arc, pts[:, 1])], -1)
+    vel = np.empty_like(pos)
+    vel[:-1] = np.diff(pos, axis=0) / grid.dt
+    vel[-1] = vel[-2]
+    seg_of = np.clip(np.searchsorted(arc, target, side="right") - 1, 0, arc.size - 1)
+    powers = seg.p[np.minimum(traj.segment[seg_of], len(seg) - 1)]
+    pos[0] = plan.start
+    return Guess(pos, vel, np.clip(powers, lo, hi), "plan_resampled")

@@ -1,0 +1,99 @@
+"""T-OPT's typed result: status, cost terms, violation, iterations, time and the plan."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from convnav.plan import Plan
+
+
+class Status(StrEnum):
+    """How a solve ended."""
+
+    CONVERGED = "converged"
+    ACCEPTABLE = "acceptable"  # the solver's relaxed ("acceptable") tolerances were met
+    INFEASIBLE = "infeasible"
+    ITERATION_LIMIT = "iteration_limit"
+    TIME_LIMIT = "time_limit"
+    FAILED = "failed"
+
+    @property
+    def converged(self) -> bool:
+        return self in (Status.CONVERGED, Status.ACCEPTABLE)
+
+
+# Largest constraint violation (bounds, dynamics, divergence constraints) still counted as
+# satisfied when a result is called feasible.
+FEASIBILITY_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class ToptResult:
+    """Outcome of one T-OPT solve. ``plan`` always holds the final iterate; it is a usable
+    plan only when ``feasible`` is True (its ``meta`` records the status either way)."""
+
+    status: Status
+    solver_status: str
+    backend: str
+    objective: float
+    terms: dict[str, float]
+    max_violation: float
+    violations: dict[str, float]
+    iterations: int
+    solve_time_s: float
+    build_time_s: float
+    plan: Plan
+    positions: NDArray[np.float64]
+    velocities: NDArray[np.float64]
+    powers: NDArray[np.float64]
+    initial_objective: float
+    initial_violation: float
+    stats: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def converged(self) -> bool:
+        return self.status.converged
+
+    @property
+    def feasible(self) -> bool:
+        """Converged, with every constraint and bound met to FEASIBILITY_TOL."""
+        return self.converged and self.max_violation <= FEASIBILITY_TOL
+
+    def summary(self) -> dict[str, Any]:
+        """A JSON-ready digest (what goes into the plan's ``meta``)."""
+        return solve_summary(
+            self.status, self.solver_status, self.backend, self.objective, self.terms,
+            self.violations, self.iterations, self.solve_time_s, self.build_time_s,
+            self.initial_objective, self.initial_violation, self.stats,
+        )
+
+
+def solve_summary(
+    status: Status, solver_status: str, backend: str, objective: float,
+    terms: dict[str, float], violations: dict[str, float], iterations: int,
+    solve_time_s: float, build_time_s: float, initial_objective: float,
+    initial_violation: float, stats: dict[str, Any],
+) -> dict[str, Any]:
+    """The digest of a solve, JSON-ready."""
+    max_violation = max(violations.values())
+    return {
+        "status": status.value,
+        "solver_status": solver_status,
+        "backend": backend,
+        "feasible": status.converged and max_violation <= FEASIBILITY_TOL,
+        "objective": objective,
+        "terms": dict(terms),
+        "max_violation": max_violation,
+        "violations": dict(violations),
+        "iterations": iterations,
+        "solve_time_s": solve_time_s,
+        "build_time_s": build_time_s,
+        "initial_objective": initial_objective,
+        "initial_violation": initial_violation,
+        **({"stats": stats} if stats else {}),
+    }

@@ -1,0 +1,240 @@
+"""Solving T-OPT: one entry point for the three backends, with NLPs built once and reused.
+
+    solver = Topt(hill)                       # holds compiled NLPs, one per problem shape
+    result = solver.solve(start, goal, options, backend="ipopt", init=None)
+
+``init`` is None (the paper's straight line to the goal centre), a Plan (post-processing,
+e.g. of an RRT result) or a Guess on the grid.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from convnav.errors import InvalidParameterError
+from convnav.hill import Hill
+from convnav.plan import Plan, segments_from_waypoints
+from convnav.planners.shortest import check_endpoints
+from convnav.topt.nlp import TERM_NAMES, ToptNlp
+from convnav.topt.problem import (
+    Guess,
+    Mode,
+    Objective,
+    ToptOptions,
+    contraction_seeking_powers,
+    guess_from_plan,
+    straight_line_guess,
+)
+from convnav.topt.result import Status, ToptResult, solve_summary
+from convnav.topt.symbolic import HillFunctions
+
+BACKENDS = ("ipopt", "scp", "slsqp")
+
+
+@dataclass(frozen=True)
+class BackendOutput:
+    """What a backend hands back: the final iterate and its own account of the solve."""
+
+    w: NDArray[np.float64]
+    status: Status
+    solver_status: str
+    iterations: int
+    stats: dict[str, Any]
+    build_time_s: float = 0.0
+
+
+Backend = Callable[["Topt", ToptNlp, NDArray[np.float64], NDArray[np.float64],
+                    NDArray[np.float64], NDArray[np.float64]], BackendOutput]
+
+
+class Topt:
+    """T-OPT on one hill. Compiled problems are cached by shape and reused across solves."""
+
+    def __init__(self, hill: Hill) -> None:
+        self.hill = hill
+        self._funs: HillFunctions | None = None
+        self._nlps: dict[tuple[object, ...], ToptNlp] = {}
+        self._solvers: dict[tuple[object, ...], Any] = {}
+
+    def nlp(self, options: ToptOptions) -> tuple[ToptNlp, float]:
+        """The NLP for this shape, and the seconds spent building it now (0 if cached)."""
+        key = options.shape_key
+        if key in self._nlps:
+            return self._nlps[key], 0.0
+        t = time.perf_counter()
+        if self._funs is None:
+            self._funs = HillFunctions(self.hill)
+        nlp = ToptNlp(self._funs, options)
+        self._nlps[key] = nlp
+        return nlp, time.perf_counter() - t
+
+    def cached_solver(
+        self, key: tuple[object, ...], build: Callable[[], Any]
+    ) -> tuple[Any, float]:
+        """A backend's compiled solver object, built on first use, and the seconds spent
+        building it in this call (0 when it was cached)."""
+        if key in self._solvers:
+            return self._solvers[key], 0.0
+        t = time.perf_counter()
+        self._solvers[key] = build()
+        return self._solvers[key], time.perf_counter() - t
+
+    def solve(
+        self,
+        start: ArrayLike,
+        goal: ArrayLike,
+        options: ToptOptions | None = None,
+        *,
+        backend: str = "ipopt",
+        init: Plan | Guess | None = None,
+        method: str | None = None,
+    ) -> ToptResult:
+        """Solve one T-OPT problem. Never raises for an infeasible problem: the result's
+        status says what happened. Raises InvalidParameterError for bad input."""
+        options = options or ToptOptions()
+        if backend not in BACKENDS:
+            raise InvalidParameterError(f"`backend` must be one of {list(BACKENDS)}, "
+                                        f"got {backend!r}")
+        q0, q1 = check_endpoints(self.hill, start, goal)
+        if init is None:
+            guess = straight_line_guess(q0, q1, options)
+        elif isinstance(init, Plan):
+            guess = guess_from_plan(init, self.hill, options)
+        elif isinstance(init, Guess):
+            guess = init
+        else:
+            raise InvalidParameterError(f"`init` must be a Plan or a Guess, got {init!r}")
+        if guess.positions.shape != (options.grid.n, 2):
+            raise InvalidParameterError(
+                f"`init` has {guess.positions.shape[0]} waypoints, the grid has {options.grid.n}"
+            )
+        guess = Guess(np.vstack([q0, guess.positions[1:]]), guess.velocities, guess.powers,
+                      guess.source)
+        if (init is None and options.mode is Mode.DM
+                and options.objective is Objective.CONVERGENT):
+            return self._solve_dm_two_phase(q0, q1, options, backend, guess, method)
+        return self._solve_once(q0, q1, options, backend, guess, method)
+
+    def _solve_dm_two_phase(
+        self, q0: NDArray[np.float64], q1: NDArray[np.float64], options: ToptOptions,
+        backend: str, guess: Guess, method: str | None,
+    ) -> ToptResult:
+        """D_m < 0 from the straight line: first find a feasible path (the path term alone
+        under the same constraints, p at the contraction-seeking side of 1), then minimize
+        the full cost from it. From the straight line directly IPOPT rarely converges on
+        this problem (measured: 0 of 12 pairs at 1000 iterations; two phases: 3 of 20)."""
+        guess = Guess(guess.positions, guess.velocities,
+                      contraction_seeking_powers(self.hill, guess.positions, options),
+                      "straight_line_dm_powers")
+        first = self._solve_once(q0, q1, replace(options, objective=Objective.SHORTEST),
+                                 backend, guess, method)
+        phase1 = {"status": first.status.value, "iterations": first.iterations,
+                  "solve_time_s": first.solve_time_s, "max_violation": first.max_violation}
+        found = Guess(first.positions, first.velocities, first.powers, "dm_feasibility_phase")
+        if not first.feasible:
+            # No feasible path: report phase 1's ending, evaluated on the full problem.
+            status = Status.FAILED if first.status.converged else first.status
+            return self._solve_once(q0, q1, options, backend, found, method,
+                                    carry=(first, phase1, status))
+        return self._solve_once(q0, q1, options, backend, found, method,
+                                carry=(first, phase1, None))
+
+    def _solve_once(
+        self, q0: NDArray[np.float64], q1: NDArray[np.float64], options: ToptOptions,
+        backend: str, guess: Guess, method: str | None,
+        carry: tuple[ToptResult, dict[str, Any], Status | None] | None = None,
+    ) -> ToptResult:
+        """One backend run from ``guess``. With ``carry`` = (phase-1 result, its digest,
+        status), the phase-1 effort is added in; a non-None status means "do not run, report
+        the guess with this status"."""
+        nlp, build_time = self.nlp(options)
+        lbx, ubx = nlp.bounds(self.hill, q0, q1)
+        w0 = np.clip(nlp.pack(self.hill, guess), lbx, ubx)
+        prm = nlp.parameters()
+        from convnav.topt import backends
+
+        solve_time = 0.0
+        if carry is not None and carry[2] is not None:
+            out = BackendOutput(w=w0, status=carry[2], solver_status="feasibility phase failed",
+                                iterations=0, stats={}, build_time_s=0.0)
+        else:
+            run: Backend = backends.REGISTRY[backend]
+            t = time.perf_counter()
+            out = run(self, nlp, w0, lbx, ubx, prm)
+            solve_time = time.perf_counter() - t - out.build_time_s
+        build_time += out.build_time_s
+        if carry is not None:
+            first, digest, _ = carry
+            out = replace(out, iterations=out.iterations + first.iterations,
+                          stats={**out.stats, "phase1": digest})
+            solve_time += first.solve_time_s
+            build_time += first.build_time_s
+        return self._result(nlp, out, q0, q1, lbx, ubx, prm, w0, guess, options, backend,
+                            solve_time, build_time, method)
+
+    def _result(
+        self, nlp: ToptNlp, out: BackendOutput, q0: NDArray[np.float64],
+        q1: NDArray[np.float64], lbx: NDArray[np.float64], ubx: NDArray[np.float64],
+        prm: NDArray[np.float64], w0: NDArray[np.float64], guess: Guess,
+        options: ToptOptions, backend: str, solve_time: float, build_time: float,
+        method: str | None,
+    ) -> ToptResult:
+        w = out.w
+        violations = violation_report(nlp, w, lbx, ubx, prm)
+        init_viol = max(violation_report(nlp, w0, lbx, ubx, prm).values())
+        terms = [float(t) for t in np.asarray(nlp.f_terms(w, prm)).ravel()]
+        objective = float(np.asarray(nlp.f_obj(w, prm)[0]).item())
+        init_obj = float(np.asarray(nlp.f_obj(w0, prm)[0]).item())
+        pos, vel, powers = nlp.unpack(w)
+        seg = segments_from_waypoints(self.hill, pos, vel, powers, options.grid.dt)
+        term_map = dict(zip(TERM_NAMES, terms, strict=True))
+        summary = solve_summary(out.status, out.solver_status, backend, objective, term_map,
+                                violations, out.iterations, solve_time, build_time, init_obj,
+                                init_viol, out.stats)
+        meta = {"planner": "topt", "options": options_summary(options), "init": guess.source,
+                "solve": summary}
+        plan = Plan(
+            hill=self.hill.spec(), start=(float(q0[0]), float(q0[1])),
+            goal=(float(q1[0]), float(q1[1])), segments=seg,
+            goal_half_width=options.goal_half_width, waypoints=pos,
+            method=method or f"topt-{options.mode.value}", meta=meta,
+        )
+        return ToptResult(
+            status=out.status, solver_status=out.solver_status, backend=backend,
+            objective=objective, terms=term_map, max_violation=max(violations.values()),
+            violations=violations, iterations=out.iterations, solve_time_s=solve_time,
+            build_time_s=build_time, plan=plan, positions=pos, velocities=vel, powers=powers,
+            initial_objective=init_obj, initial_violation=init_viol, stats=out.stats,
+        )
+
+
+def violation_report(
+    nlp: ToptNlp, w: NDArray[np.float64], lbx: NDArray[np.float64],
+    ubx: NDArray[np.float64], prm: NDArray[np.float64],
+) -> dict[str, float]:
+    """Largest violation of each constraint block and of the bounds, at w."""
+    g = np.asarray(nlp.f_g(w, prm)).ravel()
+    over = np.maximum(g - nlp.ubg, 0.0) + np.maximum(nlp.lbg - g, 0.0)
+    out = {b.name: float(np.max(over[b.start:b.stop], initial=0.0)) for b in nlp.blocks}
+    bound = np.maximum(w - ubx, 0.0) + np.maximum(lbx - w, 0.0)
+    out["bounds"] = float(np.max(bound, initial=0.0))
+    return out
+
+
+def options_summary(options: ToptOptions) -> dict[str, Any]:
+    """The options as a JSON-ready object."""
+    wt = options.weights
+    return {
+        "mode": options.mode.value, "objective": options.objective.value,
+        "p_bounds": list(options.p_bounds), "n": options.grid.n, "dt": options.grid.dt,
+        "transcription": options.transcription.value, "rk4_substeps": options.rk4_substeps,
+        "margin": options.margin, "goal_tolerance": options.goal_tolerance,
+        "weights": {"sigma": wt.sigma, "nu": wt.nu, "gamma": wt.gamma, "rho": wt.rho,
+                    "epsilon": wt.epsilon},
+    }
