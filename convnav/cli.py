@@ -1,9 +1,13 @@
 """The ``convnav`` command line: thin argument parsing over the library.
 
     convnav simulate PLAN.json [--particles N] [--rtol R] [--json]
-    convnav plan --method shortest --start X Y --goal X Y --out PLAN.json [--n N] [--dt DT]
+    convnav plan --method shortest|topt|m1|m2|m5|m8|m9 --start X Y --goal X Y --out PLAN.json
+                 [--mode none|dm|da] [--p-min P --p-max P | --p-fixed P]
+                 [--backend ipopt|scp|slsqp] [--transcription exact|euler] [--init PLAN.json]
+                 [--n N] [--dt DT] [--json]
 
-Exit status: 0 on success, 2 on bad input (one line on stderr, no traceback).
+Exit status: 0 on success, 1 when a planner ends without a feasible plan (its status is
+printed and nothing is written), 2 on bad input (one line on stderr, no traceback).
 """
 
 from __future__ import annotations
@@ -57,14 +61,30 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--rtol", type=_finite, default=1e-8, help="integrator rtol (1e-8)")
     sim.add_argument("--json", action="store_true", help="print one JSON object")
 
-    plan = sub.add_parser("plan", help="plan a trajectory and write it as convnav-plan/1")
-    plan.add_argument("--method", required=True, choices=["shortest"],
-                      help="shortest: straight line to the goal centre, p = 1")
+    from convnav.topt.presets import TOPT_DESCRIPTIONS
+
+    presets = "; ".join(f"{k}: {v}" for k, v in TOPT_DESCRIPTIONS.items())
+    plan = sub.add_parser(
+        "plan", help="plan a trajectory and write it as convnav-plan/1",
+        description="Plan on the paper hill. Methods: shortest (straight line to the goal "
+                    "centre, p = 1), topt (trajectory optimization, options below), and the "
+                    f"paper's presets {presets}.")
+    plan.add_argument("--method", required=True,
+                      choices=["shortest", "topt", *TOPT_DESCRIPTIONS],
+                      help="planner or paper preset")
     plan.add_argument("--start", nargs=2, type=_finite, required=True, metavar=("X", "Y"))
     plan.add_argument("--goal", nargs=2, type=_finite, required=True, metavar=("X", "Y"))
     plan.add_argument("--out", required=True, help="where to write the plan")
-    plan.add_argument("--n", type=int, default=None, help="waypoints N")
-    plan.add_argument("--dt", type=_finite, default=None, help="time step dt [s]")
+    plan.add_argument("--n", type=int, default=None, help="waypoints N (50)")
+    plan.add_argument("--dt", type=_finite, default=None, help="time step dt [s] (40)")
+    plan.add_argument("--mode", choices=["none", "dm", "da"], default=None,
+                      help="T-OPT constraint: none, D_m < 0 (22) or D_a < 0 (23)")
+    plan.add_argument("--p-min", type=_finite, default=None, help="lower bound on p (0)")
+    plan.add_argument("--p-max", type=_finite, default=None, help="upper bound on p (2)")
+    plan.add_argument("--p-fixed", type=_finite, default=None, help="fix p (e.g. 1)")
+    plan.add_argument("--backend", default="ipopt", help="ipopt (default), scp or slsqp")
+    plan.add_argument("--transcription", default=None, help="exact (default) or euler")
+    plan.add_argument("--init", default=None, help="initial guess: a plan file")
     plan.add_argument("--json", action="store_true", help="print one JSON object")
     return parser
 
@@ -105,25 +125,98 @@ def _simulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _plan(args: argparse.Namespace) -> int:
+def _grid(args: argparse.Namespace) -> Any:
     from convnav.discretization import Discretization
-    from convnav.hill import PaperHill
-    from convnav.plan import write_plan
-    from convnav.planners.shortest import straight_line_plan
 
     kwargs: dict[str, Any] = {}
     if args.n is not None:
         kwargs["n"] = args.n
     if args.dt is not None:
         kwargs["dt"] = args.dt
+    return Discretization(**kwargs)
+
+
+def _topt_options(args: argparse.Namespace) -> Any:
+    from dataclasses import replace
+
+    from convnav.topt.presets import topt_preset
+    from convnav.topt.problem import ToptOptions
+
+    base = ToptOptions() if args.method == "topt" else topt_preset(args.method)
+    changes: dict[str, Any] = {"grid": _grid(args)}
+    if args.mode is not None:
+        changes["mode"] = args.mode
+    if args.transcription is not None:
+        changes["transcription"] = args.transcription
+    if args.p_fixed is not None:
+        if args.p_min is not None or args.p_max is not None:
+            raise UsageError("convnav plan: --p-fixed cannot be combined with --p-min/--p-max")
+        changes["p_fixed"] = args.p_fixed
+    elif args.p_min is not None or args.p_max is not None:
+        changes["p_fixed"] = None
+        if args.p_min is not None:
+            changes["p_min"] = args.p_min
+        if args.p_max is not None:
+            changes["p_max"] = args.p_max
+    return replace(base, **changes)
+
+
+def _figures(plan: Any, hill: Any) -> dict[str, Any]:
+    from convnav.simulate import simulate
+
+    res = simulate(plan, hill)
+    return {"E_a": _json_number(res.E_a), "E_m": _json_number(res.E_m),
+            "goal_reached": res.goal_reached, "path_length": res.path_length,
+            "end": res.end.tolist()}
+
+
+def _plan(args: argparse.Namespace) -> int:
+    from convnav.hill import PaperHill
+    from convnav.plan import read_plan, write_plan
+    from convnav.planners.shortest import straight_line_plan
+
     hill = PaperHill()
-    plan = straight_line_plan(hill, args.start, args.goal, Discretization(**kwargs))
-    write_plan(plan, args.out)
+    if args.method == "shortest":
+        plan = straight_line_plan(hill, args.start, args.goal, _grid(args))
+        write_plan(plan, args.out)
+        figs = _figures(plan, hill)
+        if args.json:
+            print(json.dumps({"status": "written", "objective": None, "solve_time_s": 0.0,
+                              **{k: figs[k] for k in ("path_length", "E_a", "E_m",
+                                                      "goal_reached")}}))
+        else:
+            print(f"wrote {args.out}: {plan.method}, {len(plan.segments)} segments; "
+                  f"E_a {figs['E_a']:.4g}, E_m {figs['E_m']:.4g}, "
+                  f"goal reached {figs['goal_reached']}")
+        return EXIT_OK
+
+    from convnav.topt import Topt
+
+    options = _topt_options(args)
+    init = read_plan(args.init) if args.init is not None else None
+    result = Topt(hill).solve(args.start, args.goal, options, backend=args.backend, init=init,
+                              method=args.method)
+    figs = _figures(result.plan, hill)
+    out = {"status": result.status.value, "objective": result.objective,
+           "solve_time_s": result.solve_time_s,
+           **{k: figs[k] for k in ("path_length", "E_a", "E_m", "goal_reached")},
+           "feasible": result.feasible, "iterations": result.iterations,
+           "max_violation": result.max_violation, "terms": result.terms}
+    if result.feasible:
+        write_plan(result.plan, args.out)
     if args.json:
-        print(json.dumps({"status": "written", "out": args.out, "segments": len(plan.segments)}))
+        print(json.dumps(out))
+    elif result.feasible:
+        print(f"wrote {args.out}: {args.method} ({options.mode.value}, {args.backend}), "
+              f"status {result.status.value}, objective {result.objective:.6g}, "
+              f"{result.iterations} iterations, {result.solve_time_s:.3f} s")
+        print(f"E_a {figs['E_a']:.4g}, E_m {figs['E_m']:.4g}, path length "
+              f"{figs['path_length']:.4g}, goal reached {figs['goal_reached']}")
     else:
-        print(f"wrote {args.out}: {plan.method}, {len(plan.segments)} segments")
-    return EXIT_OK
+        print(f"no feasible plan: status {result.status.value} ({result.solver_status}), "
+              f"max violation {result.max_violation:.3g}, {result.iterations} iterations, "
+              f"{result.solve_time_s:.3f} s; nothing written to {args.out}")
+    return EXIT_OK if result.feasible else EXIT_NOT_FOUND
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -16,6 +16,7 @@ from convnav.topt.result import Status
 
 if TYPE_CHECKING:
     from convnav.topt.nlp import ToptNlp
+    from convnav.topt.problem import ToptOptions
     from convnav.topt.solve import BackendOutput, Topt
 
 _STATUS = {
@@ -30,8 +31,10 @@ _STATUS = {
 }
 
 
-def ipopt_options(nlp: ToptNlp) -> dict[str, Any]:
-    o = nlp.options
+OBJECTIVE_SCALE = 100.0
+
+
+def ipopt_options(o: ToptOptions) -> dict[str, Any]:
     return {
         "print_time": False,
         "error_on_fail": False,
@@ -42,19 +45,22 @@ def ipopt_options(nlp: ToptNlp) -> dict[str, Any]:
         "ipopt.tol": 1e-8,
         "ipopt.constr_viol_tol": 1e-9,
         "ipopt.mu_strategy": "adaptive",
+        # T-OPT objectives are ~1e-2 at the default grid; unscaled, the bound multipliers are
+        # so small that IPOPT stops ~1e-4 inside active bounds (complementarity mu / z).
+        "ipopt.obj_scaling_factor": OBJECTIVE_SCALE,
     }
 
 
 def solve_ipopt(
-    topt: Topt, nlp: ToptNlp, w0: NDArray[np.float64], lbx: NDArray[np.float64],
+    topt: Topt, nlp: ToptNlp, o: ToptOptions, w0: NDArray[np.float64],
+    lbx: NDArray[np.float64],
     ubx: NDArray[np.float64], prm: NDArray[np.float64],
 ) -> BackendOutput:
     from convnav.topt.solve import BackendOutput
 
-    o = nlp.options
     key = ("ipopt", *o.shape_key, o.max_iter, o.time_limit)
     solver, build_time = topt.cached_solver(
-        key, lambda: ca.nlpsol("topt", "ipopt", nlp.nlp, ipopt_options(nlp))
+        key, lambda: ca.nlpsol("topt", "ipopt", nlp.nlp, ipopt_options(o))
     )
     sol = solver(x0=w0, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg, p=prm)
     stats = solver.stats()

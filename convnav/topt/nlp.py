@@ -53,7 +53,7 @@ class ToptNlp:
         dt = options.grid.dt
         k = n - 1
         self.n = n
-        self.options = options
+        self.shape_key = options.shape_key
         self.has_slack = options.objective is Objective.CONVERGENT
         nw = NZ * n + (k if self.has_slack else 0)
         self.nw = nw
@@ -142,6 +142,7 @@ class ToptNlp:
         self.f_obj = ca.Function("obj", [w, prm], [f, ca.gradient(f, w)])
         self.f_g = ca.Function("g", [w, prm], [gvec])
         self.f_jac_g = ca.Function("jac_g", [w, prm], [gvec, ca.jacobian(gvec, w)])
+        self.f_da = ca.Function("da", [w], [ca.vertcat(*da_terms)])
         self._hess_lagrangian: ca.Function | None = None
         jac_sp = ca.jacobian(gvec, w).sparsity()
         rows, cols = jac_sp.get_triplet()
@@ -168,20 +169,23 @@ class ToptNlp:
         return self._hess_lagrangian
 
     # -- per-solve inputs ------------------------------------------------------------
-    def parameters(self) -> NDArray[np.float64]:
-        wt = self.options.weights
-        return np.array([wt.sigma, wt.nu, wt.gamma, wt.rho, self.options.margin])
+    def parameters(self, options: ToptOptions) -> NDArray[np.float64]:
+        """prm for these options (weights and margin)."""
+        wt = options.weights
+        return np.array([wt.sigma, wt.nu, wt.gamma, wt.rho, options.margin])
 
     def bounds(
-        self, hill: Hill, start: ArrayLike, goal: ArrayLike
+        self, hill: Hill, start: ArrayLike, goal: ArrayLike, options: ToptOptions
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Variable bounds (21) for this start and goal."""
-        o = self.options
+        """Variable bounds (21) for this start, goal and options (p bounds, eta, epsilon)."""
+        o = options
         n = self.n
         d = hill.domain
-        lo = np.tile([d.x_min, d.y_min, -np.inf, -np.inf, o.p_bounds[0]], n)
-        # (velocities are stored times the horizon; they are unbounded either way)
-        hi = np.tile([d.x_max, d.y_max, np.inf, np.inf, o.p_bounds[1]], n)
+        # Velocities are stored times the horizon T; each component of the displacement
+        # per segment, v dt, is bounded by max_step so that the RK4 shooting stays exact.
+        u_max = o.max_step * (n - 1)
+        lo = np.tile([d.x_min, d.y_min, -u_max, -u_max, o.p_bounds[0]], n)
+        hi = np.tile([d.x_max, d.y_max, u_max, u_max, o.p_bounds[1]], n)
         st, gl = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
         lo[0:2] = hi[0:2] = st
         half = o.goal_half_width - o.goal_tolerance
@@ -193,7 +197,7 @@ class ToptNlp:
             hi = np.concatenate([hi, np.full(n - 1, np.inf)])
         return lo, hi
 
-    def pack(self, hill: Hill, guess: Guess) -> NDArray[np.float64]:
+    def pack(self, hill: Hill, guess: Guess, options: ToptOptions) -> NDArray[np.float64]:
         """w from a guess; the slacks start at max(D_m, -epsilon), feasible for them."""
         z = np.column_stack([guess.positions, guess.velocities * self.horizon, guess.powers])
         w = np.asarray(z.reshape(-1), dtype=float)
@@ -202,7 +206,7 @@ class ToptNlp:
         dm = divergence_velocity(
             hill, guess.positions[:-1], guess.velocities[:-1], guess.powers[:-1]
         ).maximum
-        s = np.maximum(dm, -self.options.weights.epsilon)
+        s = np.maximum(dm, -options.weights.epsilon)
         return np.concatenate([w, s * self.horizon])
 
     def unpack(self, w: ArrayLike) -> tuple[NDArray[np.float64], ...]:

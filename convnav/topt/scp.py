@@ -19,6 +19,7 @@ the QP is canonicalized once per problem shape and reused.
 from __future__ import annotations
 
 import time
+import warnings
 from typing import TYPE_CHECKING, Any
 
 import cvxpy as cp
@@ -30,6 +31,7 @@ from convnav.topt.result import Status
 
 if TYPE_CHECKING:
     from convnav.topt.nlp import ToptNlp
+    from convnav.topt.problem import ToptOptions
     from convnav.topt.solve import BackendOutput, Topt
 
 BIG = 1e6  # stands in for an infinite bound inside the QP
@@ -101,12 +103,12 @@ def _correct(
 
 
 def solve_scp(
-    topt: Topt, nlp: ToptNlp, w0: NDArray[np.float64], lbx: NDArray[np.float64],
+    topt: Topt, nlp: ToptNlp, o: ToptOptions, w0: NDArray[np.float64],
+    lbx: NDArray[np.float64],
     ubx: NDArray[np.float64], prm: NDArray[np.float64],
 ) -> BackendOutput:
     from convnav.topt.solve import BackendOutput
 
-    o = nlp.options
     sub, build_time = topt.cached_solver(("scp", *o.shape_key), lambda: _Subproblem(nlp))
     lbg, ubg = nlp.lbg, nlp.ubg
     scale = np.maximum(1.0, np.abs(np.where(np.isfinite(ubx - lbx), ubx - lbx, 1.0)))
@@ -128,6 +130,7 @@ def solve_scp(
     iterations = 0
     qp_time = 0.0
     accepted = 0
+    inaccurate = 0
     for it in range(1, o.max_iter + 1):
         iterations = it
         if time.perf_counter() > deadline:
@@ -149,11 +152,21 @@ def solve_scp(
         sub.mu.value = mu
         t = time.perf_counter()
         try:
-            sub.problem.solve(solver=cp.CLARABEL)
+            with warnings.catch_warnings():
+                # cvxpy 1.9 reads its own sparse parameters through `.value` inside solve()
+                # and warns about it; the values are correct, and the warning is not ours.
+                warnings.filterwarnings("ignore", message="Reading from a sparse CVXPY",
+                                        category=RuntimeWarning)
+                # An inaccurate QP solution is handled below (status optimal_inaccurate is
+                # counted in the stats, and the step still has to pass the merit test).
+                warnings.filterwarnings("ignore", message="Solution may be inaccurate",
+                                        category=UserWarning)
+                sub.problem.solve(solver=cp.CLARABEL)
         except cp.error.SolverError as exc:
             status, message = Status.FAILED, f"QP solver error: {exc}"
             break
         qp_time += time.perf_counter() - t
+        inaccurate += sub.problem.status == "optimal_inaccurate"
         if sub.problem.status not in ("optimal", "optimal_inaccurate") or sub.d.value is None:
             status, message = Status.FAILED, f"QP status {sub.problem.status}"
             break
@@ -192,12 +205,13 @@ def solve_scp(
             delta *= 0.5
         mu = max(mu, 2.0 * float(np.max(np.abs(lam_new), initial=0.0)))
         if delta < 1e-12:
-            if viol < TOL_VIOLATION:
-                status, message = Status.CONVERGED, "trust region collapsed at a feasible point"
-            else:
-                status, message = Status.INFEASIBLE, "trust region collapsed while infeasible"
+            # A collapsed trust region is a stall, not a proof of optimality.
+            status = Status.FAILED
+            message = ("stalled: trust region collapsed at a feasible point" if viol < TOL_VIOLATION
+                       else "stalled: trust region collapsed while infeasible")
             break
-    stats: dict[str, Any] = {"accepted_steps": accepted, "qp_time_s": qp_time,
+    stats: dict[str, Any] = {"accepted_steps": accepted, "inaccurate_qps": inaccurate,
+                             "qp_time_s": qp_time,
                              "trust_radius": delta, "penalty": mu}
     return BackendOutput(w=w, status=status, solver_status=message, iterations=iterations,
                          stats=stats, build_time_s=build_time)

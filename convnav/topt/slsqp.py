@@ -18,6 +18,7 @@ from convnav.topt.result import Status
 
 if TYPE_CHECKING:
     from convnav.topt.nlp import ToptNlp
+    from convnav.topt.problem import ToptOptions
     from convnav.topt.solve import BackendOutput, Topt
 
 # scipy's SLSQP exit modes -> Status.
@@ -34,12 +35,12 @@ class _TimeUp(Exception):
 
 
 def solve_slsqp(
-    topt: Topt, nlp: ToptNlp, w0: NDArray[np.float64], lbx: NDArray[np.float64],
+    topt: Topt, nlp: ToptNlp, o: ToptOptions, w0: NDArray[np.float64],
+    lbx: NDArray[np.float64],
     ubx: NDArray[np.float64], prm: NDArray[np.float64],
 ) -> BackendOutput:
     from convnav.topt.solve import BackendOutput
 
-    o = nlp.options
     eq = nlp.lbg == nlp.ubg
     lo = ~eq & np.isfinite(nlp.lbg)
     hi = ~eq & np.isfinite(nlp.ubg)

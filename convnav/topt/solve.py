@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from convnav.divergence import strict_contraction_possible
 from convnav.errors import InvalidParameterError
 from convnav.hill import Hill
 from convnav.plan import Plan, segments_from_waypoints
@@ -49,7 +50,7 @@ class BackendOutput:
     build_time_s: float = 0.0
 
 
-Backend = Callable[["Topt", ToptNlp, NDArray[np.float64], NDArray[np.float64],
+Backend = Callable[["Topt", ToptNlp, ToptOptions, NDArray[np.float64], NDArray[np.float64],
                     NDArray[np.float64], NDArray[np.float64]], BackendOutput]
 
 
@@ -116,10 +117,31 @@ class Topt:
             )
         guess = Guess(np.vstack([q0, guess.positions[1:]]), guess.velocities, guess.powers,
                       guess.source)
+        reason = self._impossible(q0, options)
+        if reason is not None:
+            return self._solve_once(q0, q1, options, backend, guess, method,
+                                    skip=(Status.INFEASIBLE, reason))
         if (init is None and options.mode is Mode.DM
                 and options.objective is Objective.CONVERGENT):
             return self._solve_dm_two_phase(q0, q1, options, backend, guess, method)
         return self._solve_once(q0, q1, options, backend, guess, method)
+
+    def _impossible(self, q0: NDArray[np.float64], options: ToptOptions) -> str | None:
+        """A proof of infeasibility that needs no solve, or None.
+
+        D_m < 0 at the fixed start q_0 needs a p in the power bounds with
+        det(H(q_0)) (p - 1) < 0 (Lemma 2, eq. 15); with p = 1 only, Lemma 1 rules it out
+        everywhere."""
+        if options.mode is not Mode.DM:
+            return None
+        lo, hi = options.p_bounds
+        if lo == hi == 1.0:
+            return "D_m < 0 is impossible with p = 1 (Lemma 1)"
+        if not (strict_contraction_possible(self.hill, q0, lo)
+                or strict_contraction_possible(self.hill, q0, hi)):
+            return (f"D_m < 0 is impossible at the start for p in [{lo}, {hi}]: "
+                    "det(H) (p - 1) < 0 fails there (Lemma 2, eq. 15)")
+        return None
 
     def _solve_dm_two_phase(
         self, q0: NDArray[np.float64], q1: NDArray[np.float64], options: ToptOptions,
@@ -134,47 +156,47 @@ class Topt:
                       "straight_line_dm_powers")
         first = self._solve_once(q0, q1, replace(options, objective=Objective.SHORTEST),
                                  backend, guess, method)
-        phase1 = {"status": first.status.value, "iterations": first.iterations,
-                  "solve_time_s": first.solve_time_s, "max_violation": first.max_violation}
         found = Guess(first.positions, first.velocities, first.powers, "dm_feasibility_phase")
+        skip = None
         if not first.feasible:
             # No feasible path: report phase 1's ending, evaluated on the full problem.
             status = Status.FAILED if first.status.converged else first.status
-            return self._solve_once(q0, q1, options, backend, found, method,
-                                    carry=(first, phase1, status))
-        return self._solve_once(q0, q1, options, backend, found, method,
-                                carry=(first, phase1, None))
+            skip = (status, f"feasibility phase ended {first.status.value}: "
+                            f"{first.solver_status}")
+        return self._solve_once(q0, q1, options, backend, found, method, skip=skip,
+                                phase1=first)
 
     def _solve_once(
         self, q0: NDArray[np.float64], q1: NDArray[np.float64], options: ToptOptions,
-        backend: str, guess: Guess, method: str | None,
-        carry: tuple[ToptResult, dict[str, Any], Status | None] | None = None,
+        backend: str, guess: Guess, method: str | None, *,
+        skip: tuple[Status, str] | None = None, phase1: ToptResult | None = None,
     ) -> ToptResult:
-        """One backend run from ``guess``. With ``carry`` = (phase-1 result, its digest,
-        status), the phase-1 effort is added in; a non-None status means "do not run, report
-        the guess with this status"."""
+        """One backend run from ``guess``. ``skip`` = (status, reason) reports the guess
+        with that status instead of running; ``phase1`` adds a feasibility phase's effort."""
         nlp, build_time = self.nlp(options)
-        lbx, ubx = nlp.bounds(self.hill, q0, q1)
-        w0 = np.clip(nlp.pack(self.hill, guess), lbx, ubx)
-        prm = nlp.parameters()
+        lbx, ubx = nlp.bounds(self.hill, q0, q1, options)
+        w0 = np.clip(nlp.pack(self.hill, guess, options), lbx, ubx)
+        prm = nlp.parameters(options)
         from convnav.topt import backends
 
         solve_time = 0.0
-        if carry is not None and carry[2] is not None:
-            out = BackendOutput(w=w0, status=carry[2], solver_status="feasibility phase failed",
-                                iterations=0, stats={}, build_time_s=0.0)
+        if skip is not None:
+            out = BackendOutput(w=w0, status=skip[0], solver_status=skip[1], iterations=0,
+                                stats={})
         else:
             run: Backend = backends.REGISTRY[backend]
             t = time.perf_counter()
-            out = run(self, nlp, w0, lbx, ubx, prm)
+            out = run(self, nlp, options, w0, lbx, ubx, prm)
             solve_time = time.perf_counter() - t - out.build_time_s
         build_time += out.build_time_s
-        if carry is not None:
-            first, digest, _ = carry
-            out = replace(out, iterations=out.iterations + first.iterations,
+        if phase1 is not None:
+            digest = {"status": phase1.status.value, "iterations": phase1.iterations,
+                      "solve_time_s": phase1.solve_time_s,
+                      "max_violation": phase1.max_violation}
+            out = replace(out, iterations=out.iterations + phase1.iterations,
                           stats={**out.stats, "phase1": digest})
-            solve_time += first.solve_time_s
-            build_time += first.build_time_s
+            solve_time += phase1.solve_time_s
+            build_time += phase1.build_time_s
         return self._result(nlp, out, q0, q1, lbx, ubx, prm, w0, guess, options, backend,
                             solve_time, build_time, method)
 

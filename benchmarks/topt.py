@@ -1,0 +1,108 @@
+"""Benchmark: T-OPT methods 1, 2, 5, 8, 9 over seeded random start/goal pairs.
+
+Prints, beside the paper's Table 1 rows: success (converged + constraints hold at every
+waypoint + executed robot in the goal square), mean log E_a and log E_m over successes,
+mean J_accel and path length, median IPOPT solve time and its ratio to the paper's mean
+time; the drift of both transcriptions (executed end vs optimized end); and the SCP and
+SLSQP backends' times and objectives beside IPOPT's on a subset.
+
+    .venv/bin/python benchmarks/topt.py [--pairs 200] [--seed 0] [--methods m1,m2,m5,m8,m9]
+                                        [--backend-pairs 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from convnav.hill import PaperHill
+from convnav.metrics import acceleration_cost
+from convnav.paper import TABLE1
+from convnav.topt import Topt, Transcription
+from convnav.topt.assess import assess
+from convnav.topt.presets import topt_preset
+from convnav.trials import random_pairs
+
+
+def _ms(x: list[float]) -> str:
+    return f"{np.mean(x):+.3f} ± {np.std(x):.3f}" if x else "n/a"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--pairs", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--methods", default="m1,m2,m5,m8,m9")
+    ap.add_argument("--backend-pairs", type=int, default=10)
+    args = ap.parse_args()
+    hill = PaperHill()
+    topt = Topt(hill)
+    pairs = random_pairs(hill, args.pairs, args.seed)
+    grid = topt_preset("m2").grid
+    print(f"T-OPT benchmark: {args.pairs} pairs (seed {args.seed}), N = {grid.n}, "
+          f"dt = {grid.dt} s, IPOPT, exact transcription")
+    header = (f"{'method':<6} {'S %':>6} {'paper':>6} {'log E_a':>16} {'paper':>7} "
+              f"{'log E_m':>16} {'paper':>7} {'J_accel':>9} {'length':>7} {'med t s':>8} "
+              f"{'paper s':>8} {'speed-up':>9} {'E_m<1':>6}")
+    print(header)
+    for name in args.methods.split(","):
+        opts = topt_preset(name)
+        topt.nlp(opts)  # build outside the timing
+        ok, lea, lem, jac, lengths, times = 0, [], [], [], [], []
+        em_below = 0
+        for start, goal in pairs:
+            res = topt.solve(start, goal, opts, method=name)
+            times.append(res.solve_time_s)
+            a = assess(res, hill, opts.mode)
+            if a.success:
+                ok += 1
+                lea.append(a.simulation.log_E_a)
+                lem.append(a.simulation.log_E_m)
+                jac.append(acceleration_cost(res.plan, a.simulation.boundaries, hill))
+                lengths.append(a.simulation.path_length)
+                em_below += a.simulation.E_m < 1.0
+        row = TABLE1[name]
+        med = statistics.median(times)
+        print(f"{name:<6} {100 * ok / len(pairs):>6.1f} {row.success:>6.1f} {_ms(lea):>16} "
+              f"{row.log_ea[0]:>+7.2f} {_ms(lem):>16} {row.log_em[0]:>+7.3f} "
+              f"{(np.mean(jac) if jac else float('nan')):>9.3g} "
+              f"{(np.mean(lengths) if lengths else float('nan')):>7.3f} {med:>8.3f} "
+              f"{row.time_s[0]:>8.3g} {row.time_s[0] / med:>8.0f}x {em_below:>3}/{ok:<3}")
+
+    print("\nTranscription drift, m2 (|executed end - optimized final waypoint|):")
+    base = topt_preset("m2")
+    for tr in (Transcription.EXACT, Transcription.EULER):
+        opts = replace(base, transcription=tr)
+        drifts, goals = [], 0
+        for start, goal in pairs:
+            res = topt.solve(start, goal, opts)
+            if not res.feasible:
+                continue
+            a = assess(res, hill, opts.mode)
+            drifts.append(a.drift)
+            goals += a.goal_reached
+        print(f"  {tr.value:<6} median {np.median(drifts):.2e}, max {np.max(drifts):.2e}, "
+              f"executed robot in goal {100 * goals / max(1, len(drifts)):.1f}% "
+              f"of {len(drifts)} converged")
+
+    n_b = min(args.backend_pairs, len(pairs))
+    print(f"\nBackends on the first {n_b} pairs, m2 (objective; solve time):")
+    print(f"  {'pair':>4} " + " ".join(f"{b:>24}" for b in ("ipopt", "scp", "slsqp")))
+    for i in range(n_b):
+        start, goal = pairs[i]
+        cells = []
+        for b in ("ipopt", "scp", "slsqp"):
+            t = time.perf_counter()
+            res = topt.solve(start, goal, base, backend=b)
+            el = time.perf_counter() - t
+            mark = "" if res.converged else f" [{res.status.value}]"
+            cells.append(f"{res.objective:.6f} {el:6.2f}s{mark}")
+        print(f"  {i:>4} " + " ".join(f"{c:>24}" for c in cells))
+
+
+if __name__ == "__main__":
+    main()

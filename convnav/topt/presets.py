@@ -1,0 +1,44 @@
+"""The paper's T-OPT methods (sec. 3.1) as named option presets.
+
+| preset | paper method | p | constraint | objective |
+|---|---|---|---|---|
+| m1 | 1 T-OPT shortest | 1 | none | path term only |
+| m2 | 2 T-OPT uncon | [0, 2] | none | cost (19) |
+| m5 | 5 T-OPT Dm<0 | [0, 2] | D_m < 0 (22) | cost (19) |
+| m8 | 8 T-OPT Da<0 | [0, 2] | D_a < 0 (23) | cost (19) |
+| m9 | 9 T-OPT Da<0 | 1 | D_a < 0 (23) | cost (19) |
+
+All use the paper's weights (sigma 30, nu 2, gamma 1e5, rho 1e4, epsilon 1), eta = 0.05 and
+convnav's default grid (N = 50, dt = 40 s).
+"""
+
+from __future__ import annotations
+
+from convnav.errors import InvalidParameterError
+from convnav.topt.problem import Mode, Objective, ToptOptions
+
+TOPT_PRESETS: dict[str, ToptOptions] = {
+    "m1": ToptOptions(objective=Objective.SHORTEST, p_fixed=1.0),
+    "m2": ToptOptions(mode=Mode.NONE),
+    "m5": ToptOptions(mode=Mode.DM),
+    "m8": ToptOptions(mode=Mode.DA),
+    "m9": ToptOptions(mode=Mode.DA, p_fixed=1.0),
+}
+
+TOPT_DESCRIPTIONS = {
+    "m1": "T-OPT shortest path, p = 1",
+    "m2": "T-OPT unconstrained, p in [0, 2]",
+    "m5": "T-OPT with D_m < 0, p in [0, 2]",
+    "m8": "T-OPT with D_a < 0, p in [0, 2]",
+    "m9": "T-OPT with D_a < 0, p = 1",
+}
+
+
+def topt_preset(name: str) -> ToptOptions:
+    """The options of a paper method preset."""
+    try:
+        return TOPT_PRESETS[name]
+    except KeyError:
+        raise InvalidParameterError(
+            f"unknown T-OPT preset {name!r}; known: {sorted(TOPT_PRESETS)}"
+        ) from None
