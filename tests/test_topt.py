@@ -73,7 +73,9 @@ def test_converged_solution_is_feasible_and_locally_optimal(topt: Topt, preset: 
         w2 = _restore(nlp, prm, w + step, active, fixed, g[active])
         g2 = np.asarray(nlp.f_g(w2, prm)).ravel()
         assert np.all(g2 >= nlp.lbg - 1e-9) and np.all(g2 <= nlp.ubg + 1e-9)
-        assert np.all(w2 >= lbx - 1e-12) and np.all(w2 <= ubx + 1e-12)
+        # IPOPT relaxes bounds by 1e-8 (bound_relax_factor), so the optimum may sit that
+        # far outside; the perturbation itself never moves a bounded variable.
+        assert np.all(w2 >= lbx - 1e-7) and np.all(w2 <= ubx + 1e-7)
         assert float(nlp.f_obj(w2, prm)[0]) >= f0 - 1e-10
 
 
