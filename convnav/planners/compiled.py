@@ -1,0 +1,186 @@
+"""CasADi-compiled kernels for the RRT family's inner loop.
+
+The numpy versions in ``convnav.planners.propagate`` and ``convnav.divergence`` are the
+reference (and what the tests compare these with); here the same formulas are built once
+per hill as CasADi functions, so one call evaluates all candidates of an iteration without
+Python overhead (``benchmarks/rrt.py`` measures the gain):
+
+* ``candidates(q, theta[C], p[C], a)`` -> ends (2 x C), I = int |g|^(p-1) ds (C),
+  D_a and D_m at unit speed (C);
+* ``steer(q[2 x B], target)`` -> theta (B), arc length (B), residual (B): Newton on
+  (theta, length) through the RK4 flow, with CasADi's exact Jacobian.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from convnav.hill import Hill
+from convnav.planners.propagate import SUBSTEPS
+from convnav.topt.symbolic import HillFunctions, sym_entries
+
+NEWTON_STEPS = 6
+STEER_SIZES = (4, 8, 16)  # branches per compiled steering call (inputs are padded)
+
+
+def _rk4_arc(fun: HillFunctions, q: Any, theta: Any, p: Any, length: Any) -> tuple[Any, Any]:
+    c, s = ca.cos(theta), ca.sin(theta)
+
+    def f(z: Any) -> tuple[Any, Any]:
+        g = fun.grad(z)
+        n = ca.sqrt(ca.dot(g, g))
+        u = g / n
+        return ca.vertcat(c * u[0] - s * u[1], s * u[0] + c * u[1]), n ** (p - 1.0)
+
+    h = length / SUBSTEPS
+    z, integral = q, 0.0
+    for _ in range(SUBSTEPS):
+        k1, n1 = f(z)
+        k2, n2 = f(z + 0.5 * h * k1)
+        k3, n3 = f(z + 0.5 * h * k2)
+        k4, n4 = f(z + h * k3)
+        integral = integral + (h / 6.0) * (n1 + 2 * n2 + 2 * n3 + n4)
+        z = z + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+    return z, integral
+
+
+class _Buffered:
+    """A one-input, one-output CasADi function called through its buffer interface: the
+    input and output live in numpy arrays, so a call costs ~10 us instead of ~25 us."""
+
+    def __init__(self, f: ca.Function) -> None:
+        self.f = f
+        self.x = np.zeros(f.numel_in(0))
+        self.y = np.zeros(f.numel_out(0))
+        self._buf, self._trigger = f.buffer()
+        self._buf.set_arg(0, memoryview(self.x))  # type: ignore[call-arg, arg-type]
+        self._buf.set_res(0, memoryview(self.y))  # type: ignore[call-arg, arg-type]
+
+    def __call__(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        self.x[:] = x
+        self._trigger()
+        return self.y.copy()
+
+
+class CompiledKernels:
+    """The RRT kernels for one hill (built on first use, then reused)."""
+
+    def __init__(self, hill: Hill) -> None:
+        fun = HillFunctions(hill)
+        q = ca.SX.sym("q", 2)
+        th, p, a = ca.SX.sym("theta"), ca.SX.sym("p"), ca.SX.sym("a")
+        end, integral = _rk4_arc(fun, q, th, p, a)
+        g, hs = fun.grad_hess(q)
+        s2 = ca.dot(g, g)
+        # Unit speed: alpha |g|^(1-p) = 1, so W = R(theta) (I - p g g^T/|g|^2) H / |g|.
+        rot = ca.vertcat(ca.horzcat(ca.cos(th), -ca.sin(th)), ca.horzcat(ca.sin(th), ca.cos(th)))
+        w = rot @ (ca.SX.eye(2) - p * (g @ g.T) / s2) @ hs / ca.sqrt(s2)
+        aa, bb, cc = sym_entries(w)
+        da = 0.5 * (aa + bb)
+        dm = da + ca.sqrt((0.5 * (aa - bb)) ** 2 + cc**2)
+        one = ca.Function("cand", [q, th, p, a], [end, integral, da, dm])
+        self._one = one
+        self._maps: dict[int, _Buffered] = {}
+        # Steering: Newton on (theta, length) so that the flow from q ends at the target.
+        tgt = ca.SX.sym("t", 2)
+        x = ca.SX.sym("x", 2)  # (theta, length)
+        res = _rk4_arc(fun, q, x[0], 1.0, x[1])[0] - tgt
+        jac = ca.jacobian(res, x)
+        newton = ca.Function("newton", [q, tgt, x], [x - ca.solve(jac, res), res])
+        z = ca.vertcat(ca.atan2(tgt[1] - q[1], tgt[0] - q[0]) - ca.atan2(g[1], g[0]),
+                       ca.norm_2(tgt - q))
+        for _ in range(NEWTON_STEPS):
+            z = newton(q, tgt, z)[0]
+        final = _rk4_arc(fun, q, z[0], 1.0, z[1])[0] - tgt
+        self._steer_one = ca.Function("steer", [q, tgt], [z[0], z[1], ca.norm_2(final)])
+        self._steer_maps: dict[int, _Buffered] = {}
+        self._branch_maps: dict[int, _Buffered] = {}
+
+    def candidates(
+        self, q: NDArray[np.float64], theta: NDArray[np.float64], p: NDArray[np.float64],
+        length: float, sample: NDArray[np.float64], bias: float,
+        box: tuple[float, float, float, float], constraint: int,
+    ) -> tuple[NDArray[np.float64], ...]:
+        """For candidates from one node q (2,): ends (C, 2), I (C,), D_a (C,), D_m (C,) and
+        the selection score |end - sample| exp(bias D_a), +inf where the end leaves ``box``
+        (x_min, x_max, y_min, y_max) or the constraint (0 none, 1 D_m < 0, 2 D_a < 0) fails."""
+        c = theta.size
+        f = self._maps.get(c)
+        if f is None:
+            f = self._maps[c] = self._flat(c)
+        out = f(np.concatenate([q, theta, p, [length], sample, [bias], box, [constraint]]))
+        return (out[: 2 * c].reshape(c, 2), out[2 * c:3 * c], out[3 * c:4 * c],
+                out[4 * c:5 * c], out[5 * c:])
+
+    def _flat(self, c: int) -> _Buffered:
+        """All c candidates as one SX function of one flat input, common terms shared."""
+        x = ca.SX.sym("x", 3 + 2 * c + 8)
+        q, th, p, a = x[0:2], x[2:2 + c].T, x[2 + c:2 + 2 * c].T, x[2 + 2 * c]
+        rest = x[3 + 2 * c:]
+        sample, bias, box, mode = rest[0:2], rest[2], rest[3:7], rest[7]
+        end, integral, da, dm = self._one.map(c)(q, th, p, a)
+        dist = ca.sqrt((end[0, :] - sample[0]) ** 2 + (end[1, :] - sample[1]) ** 2)
+        score = dist * ca.exp(bias * da)
+        inside = (end[0, :] >= box[0]) * (end[0, :] <= box[1]) * (end[1, :] >= box[2]) \
+            * (end[1, :] <= box[3])
+        allowed = ca.if_else(mode == 1, dm < 0, ca.if_else(mode == 2, da < 0, 1))
+        score = ca.if_else(inside * allowed, score, np.inf)
+        out = ca.vertcat(ca.vec(end), integral.T, da.T, dm.T, score.T)
+        return _Buffered(ca.Function("cand_flat", [x], [ca.cse(out)]))
+
+    def branches(
+        self, nodes: NDArray[np.float64], theta: NDArray[np.float64],
+        length: NDArray[np.float64], powers: NDArray[np.float64],
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """For branches (B,) and each of the 3 powers: D_a, D_m at unit speed and
+        I = int |g|^(p-1) ds, each shape (B, 3)."""
+        b = nodes.shape[0]
+        size = next((n for n in STEER_SIZES if n >= b), None)
+        if size is None:
+            parts = [self.branches(nodes[i:i + STEER_SIZES[-1]], theta[i:i + STEER_SIZES[-1]],
+                                   length[i:i + STEER_SIZES[-1]], powers)
+                     for i in range(0, b, STEER_SIZES[-1])]
+            da_, dm_, int_ = zip(*parts, strict=True)
+            return np.concatenate(da_), np.concatenate(dm_), np.concatenate(int_)
+        f = self._branch_maps.get(size)
+        if f is None:
+            x = ca.SX.sym("x", 4 * size + 3)
+            qs = ca.reshape(x[: 2 * size], 2, size)
+            th, ln, pw = x[2 * size:3 * size].T, x[3 * size:4 * size].T, x[4 * size:]
+            outs = []
+            for k in range(3):
+                _, integral, da, dm = self._one.map(size)(qs, th, pw[k], ln)
+                outs += [da.T, dm.T, integral.T]
+            f = self._branch_maps[size] = _Buffered(
+                ca.Function("branch_flat", [x], [ca.cse(ca.vertcat(*outs))]))
+        pad = size - b
+        padded = np.vstack([nodes, np.repeat(nodes[:1], pad, 0)]).reshape(-1)
+        out = f(np.concatenate([padded, np.pad(theta, (0, pad)),
+                                np.pad(length, (0, pad), constant_values=1e-3), powers]))
+        blocks = out.reshape(9, size)[:, :b]
+        return blocks[0::3].T.copy(), blocks[1::3].T.copy(), blocks[2::3].T.copy()
+
+    def steer(self, nodes: NDArray[np.float64], target: NDArray[np.float64]) -> tuple[
+            NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """(theta, length, residual) of exact branches from nodes (B, 2) to target (2,)."""
+        b = nodes.shape[0]
+        size = next((n for n in STEER_SIZES if n >= b), None)
+        if size is None:
+            parts = [self.steer(nodes[i:i + STEER_SIZES[-1]], target)
+                     for i in range(0, b, STEER_SIZES[-1])]
+            return tuple(np.concatenate(x) for x in zip(*parts, strict=True))  # type: ignore
+        f = self._steer_maps.get(size)
+        if f is None:
+            x = ca.SX.sym("x", 2 * size + 2)
+            th, ln, res = self._steer_one.map(size)(ca.reshape(x[: 2 * size], 2, size),
+                                                    x[2 * size:])
+            f = self._steer_maps[size] = _Buffered(
+                ca.Function("steer_flat", [x], [ca.vertcat(th.T, ln.T, res.T)]))
+        padded = np.vstack([nodes, np.repeat(nodes[:1], size - b, axis=0)])
+        out = f(np.concatenate([padded.reshape(-1), target]))
+        return (np.angle(np.exp(1j * out[:b])), out[size:size + b],
+                out[2 * size:2 * size + b])

@@ -1,0 +1,61 @@
+"""The paper's RRT-family methods (sec. 3.1) as named option presets.
+
+| preset | paper method | constraint | a | r |
+|---|---|---|---|---|
+| m3 | B-RRT | none | 0.025 | - |
+| m4 | B-RRT* | none | 0.005 | 0.025 |
+| m6 | CR-RRT | D_m < 0 | 0.025 | - |
+| m7 | CR-RRT* | D_m < 0 | 0.005 | 0.025 |
+| m10 | CR-RRT | D_a < 0 | 0.025 | - |
+| m11 | CR-RRT* | D_a < 0 | 0.005 | 0.025 |
+
+All have p in [0, 2], bias b = 1.5, 16 candidate actions per extension and, for RRT*, the
+goal sampled 5% of the time and k = 300 iterations of rewiring after the goal is first
+reached. Budgets: 20000 iterations (RRT) or 60000 (RRT*), 30 s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from convnav.errors import InvalidParameterError
+from convnav.planners.rrt import Constraint, RrtOptions
+
+_RRT = RrtOptions(bias=1.5, action_size=0.025)
+_STAR = RrtOptions(bias=1.5, action_size=0.005, rewire_radius=0.025, star=True,
+                   max_iter=60000)
+
+RRT_PRESETS: dict[str, RrtOptions] = {
+    "m3": _RRT,
+    "m4": _STAR,
+    "m6": replace(_RRT, constraint=Constraint.DM),
+    "m7": replace(_STAR, constraint=Constraint.DM),
+    "m10": replace(_RRT, constraint=Constraint.DA),
+    "m11": replace(_STAR, constraint=Constraint.DA),
+}
+
+RRT_DESCRIPTIONS = {
+    "m3": "B-RRT, p in [0, 2]",
+    "m4": "B-RRT*, p in [0, 2]",
+    "m6": "CR-RRT with D_m < 0",
+    "m7": "CR-RRT* with D_m < 0",
+    "m10": "CR-RRT with D_a < 0",
+    "m11": "CR-RRT* with D_a < 0",
+}
+
+# The planner names of the CLI, each a base configuration that flags then adjust.
+RRT_METHODS: dict[str, RrtOptions] = {
+    "kd-rrt": RrtOptions(),
+    "b-rrt": _RRT,
+    "cr-rrt": replace(_RRT, constraint=Constraint.DA),
+    "b-rrt-star": _STAR,
+    "cr-rrt-star": replace(_STAR, constraint=Constraint.DA),
+}
+
+
+def rrt_preset(name: str) -> RrtOptions:
+    try:
+        return RRT_PRESETS[name]
+    except KeyError:
+        raise InvalidParameterError(
+            f"unknown RRT preset {name!r}; known: {sorted(RRT_PRESETS)}") from None

@@ -1,0 +1,165 @@
+"""The RRT family with the power controller (paper sec. 2.5): KD-RRT, B-RRT, CR-RRT,
+B-RRT* and CR-RRT*, in one engine.
+
+Each iteration samples a point (uniform on the map; RRT* samples the goal centre 5% of the
+time), finds the nearest node (vectorized over the tree) and draws ``candidates`` actions
+(theta uniform on the circle, p uniform in the power bounds). Each is propagated for arc
+length ``action_size`` (``convnav.planners.propagate``); candidates that leave the map, or
+break the CR constraint at the node, are dropped. The kept candidate is the one whose end is
+nearest the sample, the distance scaled by exp(bias * D_a) for B-RRT.
+
+Divergence in the bias is taken at unit speed: D_a of the action with alpha = |g|^(p - 1),
+in 1 / plan unit. D_a scales with speed, and the time scale of a plan is arbitrary, so this
+makes b = 1.5 mean the same thing whatever the segment durations. The sign used by the CR
+constraints does not depend on speed.
+
+RRT* (B-RRT*, CR-RRT*) extends like KD-RRT: the candidate nearest the sample wins,
+unbiased (CR-RRT* still drops candidates that break its constraint, so every edge meets it);
+the bias of B-RRT* acts in the rewiring. Before the new node is added, every node within
+``rewire_radius`` (the ``rewire_neighbors`` = 8 nearest of them when there are more, which
+bounds the work per iteration in dense trees) grows an exact branch to it (``steer``: the
+heading and arc length that reach it; the robot can head anywhere), with p from {0, 1, 2}
+(within the bounds) chosen per branch to minimize the branch cost: arc length, times
+exp(bias * D_a) for B-RRT*; CR-RRT* keeps only branches that meet its constraint. The
+branch with the least cost from the start becomes the new node's edge. After the first
+node reaches the goal, ``extra_iterations`` (k) more iterations run, and the cheapest goal
+node is returned.
+
+Segment durations: an edge of arc length s lasts s * ``seconds_per_unit`` (800 s per plan
+unit by default, the speed of the T-OPT grid: 0.05 plan units per 40 s step), and its
+alpha is whatever makes the controller cover it in that time, so J_accel compares with
+T-OPT's. Replaying a found plan with ``convnav.simulate`` ends where the tree says.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from convnav.divergence import divergence_heading
+from convnav.errors import InvalidParameterError
+from convnav.hill import Hill
+from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan
+from convnav.planners.tree import Tree
+
+SECONDS_PER_UNIT = 40.0 / 0.05
+STAR_POWERS = (0.0, 1.0, 2.0)
+
+
+class Constraint(StrEnum):
+    NONE = "none"
+    DM = "dm"
+    DA = "da"
+
+
+def _check(name: str, value: float, *, low: float | None = None, strict: bool = False) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise InvalidParameterError(f"`{name}` must be a finite number, got {value!r}")
+    if low is not None and (value < low or (strict and value == low)):
+        raise InvalidParameterError(
+            f"`{name}` must be {'>' if strict else '>='} {low}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class RrtOptions:
+    """Parameters of one RRT-family planner. The defaults are B-RRT's minus the bias."""
+
+    star: bool = False
+    bias: float = 0.0
+    constraint: Constraint = Constraint.NONE
+    action_size: float = 0.025
+    rewire_radius: float = 0.025
+    rewire_neighbors: int = 8
+    candidates: int = 16
+    p_min: float = 0.0
+    p_max: float = 2.0
+    p_fixed: float | None = None
+    goal_sample_rate: float = 0.05
+    extra_iterations: int = 300
+    max_iter: int = 20000
+    time_limit: float = 30.0
+    goal_half_width: float = DEFAULT_GOAL_HALF_WIDTH
+    seconds_per_unit: float = SECONDS_PER_UNIT
+
+    def __post_init__(self) -> None:
+        try:
+            object.__setattr__(self, "constraint", Constraint(self.constraint))
+        except ValueError:
+            raise InvalidParameterError(
+                f"`constraint` must be one of {[c.value for c in Constraint]}, "
+                f"got {self.constraint!r}") from None
+        _check("bias", self.bias)
+        _check("action_size", self.action_size, low=0.0, strict=True)
+        _check("rewire_radius", self.rewire_radius, low=0.0)
+        _check("p_min", self.p_min)
+        _check("p_max", self.p_max)
+        if self.p_fixed is None and self.p_min > self.p_max:
+            raise InvalidParameterError(
+                f"`p_min` must be <= `p_max`, got p_min = {self.p_min}, p_max = {self.p_max}")
+        if self.p_fixed is not None:
+            _check("p_fixed", self.p_fixed)
+        for name in ("candidates", "rewire_neighbors", "extra_iterations", "max_iter"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < (0 if name ==
+                                                                     "extra_iterations" else 1):
+                raise InvalidParameterError(f"`{name}` must be a positive integer, got {v!r}")
+        _check("goal_sample_rate", self.goal_sample_rate, low=0.0)
+        if self.goal_sample_rate >= 1.0:
+            raise InvalidParameterError(
+                f"`goal_sample_rate` must be in [0, 1), got {self.goal_sample_rate!r}")
+        _check("time_limit", self.time_limit, low=0.0, strict=True)
+        _check("goal_half_width", self.goal_half_width, low=0.0, strict=True)
+        _check("seconds_per_unit", self.seconds_per_unit, low=0.0, strict=True)
+
+    @property
+    def p_bounds(self) -> tuple[float, float]:
+        if self.p_fixed is not None:
+            return (float(self.p_fixed), float(self.p_fixed))
+        return (float(self.p_min), float(self.p_max))
+
+
+@dataclass(frozen=True)
+class RrtResult:
+    """Outcome of a search. ``plan`` is None when no path was found; the statistics are
+    there either way."""
+
+    found: bool
+    plan: Plan | None
+    reason: str
+    iterations: int
+    tree_size: int
+    solve_time_s: float
+    best_cost: float
+    goal_nodes: int
+    first_found_iteration: int | None
+    cost_history: list[tuple[int, float]] = field(default_factory=list)
+    tree: Tree | None = None
+
+    def summary(self) -> dict[str, object]:
+        return {"found": self.found, "reason": self.reason, "iterations": self.iterations,
+                "tree_size": self.tree_size, "solve_time_s": self.solve_time_s,
+                "best_cost": self.best_cost if math.isfinite(self.best_cost) else None,
+                "goal_nodes": self.goal_nodes,
+                "first_found_iteration": self.first_found_iteration}
+
+
+def unit_speed_divergence(
+    hill: Hill, q: ArrayLike, theta: ArrayLike, p: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(D_a, D_m) of actions at unit speed, alpha = |g(q)|^(p - 1); 1 / plan unit."""
+    g = np.linalg.norm(hill.gradient(q), axis=-1)
+    d = divergence_heading(hill, q, theta, p, g ** (np.asarray(p, dtype=float) - 1.0))
+    return d.average, d.maximum
+
+
+def _allowed(constraint: Constraint, da: NDArray[np.float64],
+             dm: NDArray[np.float64]) -> NDArray[np.bool_]:
+    if constraint is Constraint.DM:
+        return np.asarray(dm < 0.0)
+    if constraint is Constraint.DA:
+        return np.asarray(da < 0.0)
+    return np.ones(np.shape(da), dtype=bool)

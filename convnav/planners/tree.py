@@ -1,0 +1,94 @@
+"""A growable array tree for the RRT family: positions, parents, actions and costs."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+REINDEX = 512  # nodes added before the k-d tree is rebuilt
+
+
+class Tree:
+    """Nodes in preallocated arrays that double when full. Node 0 is the root.
+
+    Per node: position (2,), parent index (-1 for the root), the action of the edge from
+    the parent (theta, p, alpha, duration, arc length) and the cost-to-come.
+    """
+
+    def __init__(self, root: NDArray[np.float64], capacity: int = 1024) -> None:
+        self.size = 0
+        self._kd: cKDTree | None = None
+        self._indexed = 0
+        self._alloc(capacity)
+        self.add(root, -1, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0)
+
+    def _alloc(self, capacity: int) -> None:
+        old = {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
+        self.pos = np.zeros((capacity, 2))
+        self.parent = np.full(capacity, -1, dtype=int)
+        self.theta = np.zeros(capacity)
+        self.p = np.zeros(capacity)
+        self.alpha = np.zeros(capacity)
+        self.duration = np.zeros(capacity)
+        self.length = np.zeros(capacity)
+        self.cost = np.zeros(capacity)
+        if "pos" in old:
+            n = self.size
+            for name in ("pos", "parent", "theta", "p", "alpha", "duration", "length", "cost"):
+                getattr(self, name)[:n] = old[name][:n]
+
+    def add(self, pos: NDArray[np.float64], parent: int, theta: float, p: float, alpha: float,
+            duration: float, length: float, cost: float) -> int:
+        if self.size == self.pos.shape[0]:
+            self._alloc(2 * self.size)
+        i = self.size
+        self.pos[i] = pos
+        self.parent[i] = parent
+        self.theta[i], self.p[i], self.alpha[i] = theta, p, alpha
+        self.duration[i], self.length[i], self.cost[i] = duration, length, cost
+        self.size += 1
+        return i
+
+    @property
+    def positions(self) -> NDArray[np.float64]:
+        return self.pos[: self.size]
+
+    def _index(self) -> tuple[cKDTree | None, int]:
+        """A k-d tree over the first ``indexed`` nodes, rebuilt when the unindexed tail
+        grows past REINDEX (the tail is searched by brute force, vectorized)."""
+        if self.size - self._indexed > REINDEX:
+            self._kd = cKDTree(self.pos[: self.size])
+            self._indexed = self.size
+        return self._kd, self._indexed
+
+    def nearest(self, q: NDArray[np.float64]) -> int:
+        """Index of the node nearest to q (Euclidean)."""
+        kd, m = self._index()
+        tail = self.pos[m: self.size] - q
+        best_i, best_d = -1, np.inf
+        if tail.shape[0]:
+            j = int(np.argmin(np.einsum("ij,ij->i", tail, tail)))
+            best_i, best_d = m + j, float(tail[j] @ tail[j])
+        if kd is not None:
+            d, j = kd.query(q)
+            if d * d < best_d:
+                best_i = int(j)
+        return best_i
+
+    def within(self, q: NDArray[np.float64], radius: float) -> NDArray[np.int_]:
+        """Indices of the nodes within ``radius`` of q."""
+        kd, m = self._index()
+        tail = self.pos[m: self.size] - q
+        near = m + np.flatnonzero(np.einsum("ij,ij->i", tail, tail) <= radius * radius)
+        if kd is None:
+            return near
+        return np.concatenate([np.asarray(kd.query_ball_point(q, radius), dtype=int), near])
+
+    def path_to(self, i: int) -> NDArray[np.int_]:
+        """Node indices from the root to node i."""
+        out = []
+        while i >= 0:
+            out.append(i)
+            i = int(self.parent[i])
+        return np.asarray(out[::-1], dtype=int)
