@@ -61,22 +61,27 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--rtol", type=_finite, default=1e-8, help="integrator rtol (1e-8)")
     sim.add_argument("--json", action="store_true", help="print one JSON object")
 
+    from convnav.planners.presets import RRT_DESCRIPTIONS, RRT_METHODS
     from convnav.topt.presets import TOPT_DESCRIPTIONS
 
-    presets = "; ".join(f"{k}: {v}" for k, v in TOPT_DESCRIPTIONS.items())
+    described = {**TOPT_DESCRIPTIONS, **RRT_DESCRIPTIONS}
+    presets = "; ".join(f"{k}: {v}" for k, v in sorted(described.items(),
+                                                       key=lambda kv: int(kv[0][1:])))
     plan = sub.add_parser(
         "plan", help="plan a trajectory and write it as convnav-plan/1",
         description="Plan on the paper hill. Methods: shortest (straight line to the goal "
-                    "centre, p = 1), topt (trajectory optimization, options below), and the "
-                    f"paper's presets {presets}.")
+                    "centre, p = 1), topt (trajectory optimization), kd-rrt, b-rrt, cr-rrt, "
+                    "b-rrt-star, cr-rrt-star (the RRT family), and the paper's presets "
+                    f"{presets}.")
     plan.add_argument("--method", required=True,
-                      choices=["shortest", "topt", *TOPT_DESCRIPTIONS],
+                      choices=["shortest", "topt", *RRT_METHODS, *sorted(
+                          described, key=lambda k: int(k[1:]))],
                       help="planner or paper preset")
     plan.add_argument("--start", nargs=2, type=_finite, required=True, metavar=("X", "Y"))
     plan.add_argument("--goal", nargs=2, type=_finite, required=True, metavar=("X", "Y"))
     plan.add_argument("--out", required=True, help="where to write the plan")
     plan.add_argument("--n", type=int, default=None, help="waypoints N (50)")
-    plan.add_argument("--dt", type=_finite, default=None, help="time step dt [s] (40)")
+    plan.add_argument("--dt", type=_finite, default=None, help="time step dt [s] (50)")
     plan.add_argument("--mode", choices=["none", "dm", "da"], default=None,
                       help="T-OPT constraint: none, D_m < 0 (22) or D_a < 0 (23)")
     plan.add_argument("--p-min", type=_finite, default=None, help="lower bound on p (0)")
@@ -85,6 +90,16 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--backend", default="ipopt", help="ipopt (default), scp or slsqp")
     plan.add_argument("--transcription", default=None, help="exact (default) or euler")
     plan.add_argument("--init", default=None, help="initial guess: a plan file")
+    rrt = plan.add_argument_group("RRT family")
+    rrt.add_argument("--constraint", choices=["dm", "da"], default=None,
+                     help="CR-RRT constraint: D_m < 0 (22) or D_a < 0 (23)")
+    rrt.add_argument("--bias", type=_finite, default=None, help="bias b (1.5)")
+    rrt.add_argument("--action-size", type=_finite, default=None, help="action size a")
+    rrt.add_argument("--rewire-radius", type=_finite, default=None, help="rewire radius r")
+    rrt.add_argument("--candidates", type=int, default=None, help="actions per extension (16)")
+    rrt.add_argument("--seed", type=int, default=0, help="random seed (0)")
+    rrt.add_argument("--max-iter", type=int, default=None, help="iteration budget")
+    rrt.add_argument("--time-limit", type=_finite, default=None, help="time budget [s]")
     plan.add_argument("--json", action="store_true", help="print one JSON object")
     return parser
 
@@ -190,6 +205,11 @@ def _plan(args: argparse.Namespace) -> int:
                   f"goal reached {figs['goal_reached']}")
         return EXIT_OK
 
+    from convnav.planners.presets import RRT_METHODS, RRT_PRESETS
+
+    if args.method in RRT_METHODS or args.method in RRT_PRESETS:
+        return _plan_rrt(args, hill)
+
     from convnav.topt import Topt
 
     options = _topt_options(args)
@@ -217,6 +237,59 @@ def _plan(args: argparse.Namespace) -> int:
               f"max violation {result.max_violation:.3g}, {result.iterations} iterations, "
               f"{result.solve_time_s:.3f} s; nothing written to {args.out}")
     return EXIT_OK if result.feasible else EXIT_NOT_FOUND
+
+
+def _rrt_options(args: argparse.Namespace) -> Any:
+    from dataclasses import replace
+
+    from convnav.planners.presets import RRT_METHODS, rrt_preset
+
+    base = RRT_METHODS[args.method] if args.method in RRT_METHODS else rrt_preset(args.method)
+    changes: dict[str, Any] = {}
+    if args.constraint is not None:
+        changes["constraint"] = args.constraint
+    elif args.method == "cr-rrt" or args.method == "cr-rrt-star":
+        changes["constraint"] = "da"
+    for flag, name in (("bias", "bias"), ("action_size", "action_size"),
+                       ("rewire_radius", "rewire_radius"), ("candidates", "candidates"),
+                       ("max_iter", "max_iter"), ("time_limit", "time_limit")):
+        if getattr(args, flag) is not None:
+            changes[name] = getattr(args, flag)
+    if args.p_fixed is not None:
+        changes["p_fixed"] = args.p_fixed
+    if args.p_min is not None:
+        changes["p_min"] = args.p_min
+    if args.p_max is not None:
+        changes["p_max"] = args.p_max
+    return replace(base, **changes)
+
+
+def _plan_rrt(args: argparse.Namespace, hill: Any) -> int:
+    from convnav.plan import write_plan
+    from convnav.planners.search import plan_rrt
+
+    options = _rrt_options(args)
+    res = plan_rrt(hill, args.start, args.goal, options, seed=args.seed, method=args.method)
+    out: dict[str, Any] = {"found": res.found, "solve_time_s": res.solve_time_s,
+                           "iterations": res.iterations, "tree_size": res.tree_size,
+                           "path_length": None, "E_a": None, "E_m": None,
+                           "goal_reached": False, "reason": res.reason}
+    if res.plan is not None:
+        write_plan(res.plan, args.out)
+        figs = _figures(res.plan, hill)
+        out.update({k: figs[k] for k in ("path_length", "E_a", "E_m", "goal_reached")})
+    if args.json:
+        print(json.dumps(out))
+    elif res.found:
+        print(f"wrote {args.out}: {args.method}, {len(res.plan.segments) if res.plan else 0} "
+              f"segments, {res.iterations} iterations, tree {res.tree_size}, "
+              f"{res.solve_time_s:.3f} s")
+        print(f"E_a {out['E_a']:.4g}, E_m {out['E_m']:.4g}, path length "
+              f"{out['path_length']:.4g}, goal reached {out['goal_reached']}")
+    else:
+        print(f"no path found: {res.reason} after {res.iterations} iterations, tree "
+              f"{res.tree_size}, {res.solve_time_s:.3f} s; nothing written to {args.out}")
+    return EXIT_OK if res.found else EXIT_NOT_FOUND
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from convnav.errors import InvalidParameterError
 
 DEFAULT_WAYPOINTS = 50
-DEFAULT_DT = 40.0
+DEFAULT_DT = 50.0
 
 
 @dataclass(frozen=True)

@@ -166,21 +166,26 @@ class CompiledKernels:
 
     def steer(self, nodes: NDArray[np.float64], target: NDArray[np.float64]) -> tuple[
             NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """(theta, length, residual) of exact branches from nodes (B, 2) to target (2,)."""
+        """(theta, length, residual) of exact branches from nodes (B, 2) to targets (B, 2)
+        or to one target (2,)."""
         b = nodes.shape[0]
+        targets = np.broadcast_to(np.asarray(target, dtype=float), (b, 2))
         size = next((n for n in STEER_SIZES if n >= b), None)
         if size is None:
-            parts = [self.steer(nodes[i:i + STEER_SIZES[-1]], target)
-                     for i in range(0, b, STEER_SIZES[-1])]
-            return tuple(np.concatenate(x) for x in zip(*parts, strict=True))  # type: ignore
+            top = STEER_SIZES[-1]
+            parts = [self.steer(nodes[i:i + top], targets[i:i + top]) for i in range(0, b, top)]
+            th_, ln_, res_ = zip(*parts, strict=True)
+            return np.concatenate(th_), np.concatenate(ln_), np.concatenate(res_)
         f = self._steer_maps.get(size)
         if f is None:
-            x = ca.SX.sym("x", 2 * size + 2)
+            x = ca.SX.sym("x", 4 * size)
             th, ln, res = self._steer_one.map(size)(ca.reshape(x[: 2 * size], 2, size),
-                                                    x[2 * size:])
+                                                    ca.reshape(x[2 * size:], 2, size))
             f = self._steer_maps[size] = _Buffered(
                 ca.Function("steer_flat", [x], [ca.vertcat(th.T, ln.T, res.T)]))
-        padded = np.vstack([nodes, np.repeat(nodes[:1], size - b, axis=0)])
-        out = f(np.concatenate([padded.reshape(-1), target]))
+        pad = size - b
+        src = np.vstack([nodes, np.repeat(nodes[:1], pad, axis=0)])
+        dst = np.vstack([targets, np.repeat(targets[:1], pad, axis=0)])
+        out = f(np.concatenate([src.reshape(-1), dst.reshape(-1)]))
         return (np.angle(np.exp(1j * out[:b])), out[size:size + b],
                 out[2 * size:2 * size + b])

@@ -21,12 +21,14 @@ bounds the work per iteration in dense trees) grows an exact branch to it (``ste
 heading and arc length that reach it; the robot can head anywhere), with p from {0, 1, 2}
 (within the bounds) chosen per branch to minimize the branch cost: arc length, times
 exp(bias * D_a) for B-RRT*; CR-RRT* keeps only branches that meet its constraint. The
-branch with the least cost from the start becomes the new node's edge. After the first
+branch with the least cost from the start becomes the new node's edge. Then, as in RRT*,
+the near nodes that are cheaper to reach through the new node are rewired to it (an exact
+branch, same cost and constraint), and their subtrees' costs follow. After the first
 node reaches the goal, ``extra_iterations`` (k) more iterations run, and the cheapest goal
 node is returned.
 
-Segment durations: an edge of arc length s lasts s * ``seconds_per_unit`` (800 s per plan
-unit by default, the speed of the T-OPT grid: 0.05 plan units per 40 s step), and its
+Segment durations: an edge of arc length s lasts s * ``seconds_per_unit`` (1000 s per plan
+unit by default, the speed of the T-OPT grid: about 0.05 plan units per 50 s step), and its
 alpha is whatever makes the controller cover it in that time, so J_accel compares with
 T-OPT's. Replaying a found plan with ``convnav.simulate`` ends where the tree says.
 """
@@ -46,7 +48,7 @@ from convnav.hill import Hill
 from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan
 from convnav.planners.tree import Tree
 
-SECONDS_PER_UNIT = 40.0 / 0.05
+SECONDS_PER_UNIT = 50.0 / 0.05
 STAR_POWERS = (0.0, 1.0, 2.0)
 
 

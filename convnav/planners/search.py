@@ -115,6 +115,8 @@ def plan_rrt(
         th, p, integ, length, cost = edge
         duration = length * o.seconds_per_unit
         k = tree.add(new, parent, th, p, integ / duration, duration, length, cost)
+        if o.star:
+            _rewire(kern, tree, o, k, star_powers)
         if np.all(np.abs(new - q1) <= eta):
             goal_nodes.append(k)
             if first is None:
@@ -123,7 +125,7 @@ def plan_rrt(
                 reason = "goal reached"
                 break
         if first is not None:
-            history.append((it, float(min(tree.cost[j] for j in goal_nodes))))
+            history.append((it, float(np.min(tree.cost[goal_nodes]))))
             if o.star and it >= first + o.extra_iterations:
                 reason = f"goal reached; {o.extra_iterations} more iterations of rewiring done"
                 break
@@ -146,7 +148,8 @@ def _best_parent(
     new: NDArray[np.float64],
     edge: tuple[float, float, float, float, float], star_powers: NDArray[np.float64],
 ) -> tuple[int, tuple[float, float, float, float, float]]:
-    """RRT*'s rewiring of the candidate: the cheapest exact branch from a node within r."""
+    """RRT*'s choice of parent for the candidate: the cheapest exact branch from a node
+    within r."""
     near = tree.within(new, o.rewire_radius)
     near = near[near != nearest]
     if near.size > o.rewire_neighbors:
@@ -172,6 +175,38 @@ def _best_parent(
     k = int(pick[j])
     return int(near[j]), (float(th[j]), float(pw3[k]), float(integral[j, k]),
                           float(length[j]), float(total[j]))
+
+
+def _rewire(kern: CompiledKernels, tree: Tree, o: RrtOptions, k: int,
+            star_powers: NDArray[np.float64]) -> None:
+    """RRT*'s second half: near nodes that are cheaper to reach through the new node k
+    take an exact branch from it (same branch cost and constraint as above)."""
+    new = tree.pos[k]
+    near = tree.within(new, o.rewire_radius)
+    near = near[(near != k) & (near != tree.parent[k])]
+    if near.size > o.rewire_neighbors:
+        d = np.sum((tree.pos[near] - new) ** 2, axis=1)
+        near = near[np.argpartition(d, o.rewire_neighbors)[: o.rewire_neighbors]]
+    if near.size == 0:
+        return
+    th, length, residual = kern.steer(np.broadcast_to(new, (near.size, 2)).copy(),
+                                      tree.pos[near])
+    ok = residual < 1e-9
+    near, th, length = near[ok], th[ok], length[ok]
+    if near.size == 0:
+        return
+    pw3 = np.resize(star_powers, 3)
+    da, dm, integral = kern.branches(np.broadcast_to(new, (near.size, 2)).copy(), th, length,
+                                     pw3)
+    cost = length[:, None] * np.exp(o.bias * da)
+    cost[~_allowed(o.constraint, da, dm)] = np.inf
+    pick = np.argmin(cost, axis=1)
+    through = tree.cost[k] + cost[np.arange(near.size), pick]
+    for j in np.flatnonzero(through < tree.cost[near] - 1e-12):
+        m, c = int(near[j]), int(pick[j])
+        duration = float(length[j]) * o.seconds_per_unit
+        tree.reparent(m, k, float(th[j]), float(pw3[c]), float(integral[j, c]) / duration,
+                      duration, float(length[j]), float(through[j]))
 
 
 def _plan_from_tree(

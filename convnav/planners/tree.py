@@ -20,6 +20,7 @@ class Tree:
         self.size = 0
         self._kd: cKDTree | None = None
         self._indexed = 0
+        self.children: list[list[int]] = []
         self._alloc(capacity)
         self.add(root, -1, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0)
 
@@ -47,8 +48,27 @@ class Tree:
         self.parent[i] = parent
         self.theta[i], self.p[i], self.alpha[i] = theta, p, alpha
         self.duration[i], self.length[i], self.cost[i] = duration, length, cost
+        self.children.append([])
+        if parent >= 0:
+            self.children[parent].append(i)
         self.size += 1
         return i
+
+    def reparent(self, i: int, parent: int, theta: float, p: float, alpha: float,
+                 duration: float, length: float, cost: float) -> None:
+        """Give node i a new incoming edge (its position stays) and shift the cost of its
+        whole subtree by the change."""
+        self.children[int(self.parent[i])].remove(i)
+        self.children[parent].append(i)
+        self.parent[i] = parent
+        self.theta[i], self.p[i], self.alpha[i] = theta, p, alpha
+        self.duration[i], self.length[i] = duration, length
+        delta = cost - self.cost[i]
+        stack = [i]
+        while stack:
+            j = stack.pop()
+            self.cost[j] += delta
+            stack.extend(self.children[j])
 
     @property
     def positions(self) -> NDArray[np.float64]:

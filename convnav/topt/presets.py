@@ -9,7 +9,7 @@
 | m9 | 9 T-OPT Da<0 | 1 | D_a < 0 (23) | cost (19) |
 
 All use the paper's weights (sigma 30, nu 2, gamma 1e5, rho 1e4, epsilon 1), eta = 0.05 and
-convnav's default grid (N = 50, dt = 40 s).
+convnav's default grid (N = 50, dt = 50 s).
 """
 
 from __future__ import annotations

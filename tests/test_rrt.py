@@ -1,0 +1,151 @@
+"""The RRT family: reproducibility, valid edges, constraints, RRT* monotonicity, replay,
+failure evidence, bad parameters, and the compiled kernels against numpy references."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from convnav.errors import InvalidParameterError
+from convnav.planners.compiled import CompiledKernels
+from convnav.planners.presets import RRT_METHODS, rrt_preset
+from convnav.planners.propagate import propagate, steer
+from convnav.planners.rrt import RrtOptions, unit_speed_divergence
+from convnav.planners.search import plan_rrt
+from convnav.simulate import simulate
+from tests.problems import PAPER
+
+START, GOAL = (-1.5, 0.3), (-1.0, 0.9)
+
+
+@pytest.fixture(scope="module")
+def kernels() -> CompiledKernels:
+    return CompiledKernels(PAPER)
+
+
+def test_seeded_runs_are_reproducible(kernels: CompiledKernels) -> None:
+    a = plan_rrt(PAPER, START, GOAL, rrt_preset("m3"), seed=7, kernels=kernels)
+    b = plan_rrt(PAPER, START, GOAL, rrt_preset("m3"), seed=7, kernels=kernels)
+    c = plan_rrt(PAPER, START, GOAL, rrt_preset("m3"), seed=np.random.default_rng(8),
+                 kernels=kernels)
+    assert a.found and b.found and c.found and a.plan and b.plan and c.plan
+    # Identical except the wall time recorded in meta.
+    assert a.plan.segments == b.plan.segments and a.iterations == b.iterations
+    np.testing.assert_array_equal(a.plan.waypoints, b.plan.waypoints)
+    assert c.plan.segments != a.plan.segments
+
+
+@pytest.mark.parametrize("preset", ["m3", "m4", "m10", "m11"])
+def test_edges_are_valid_actions_and_the_plan_replays_to_the_goal(
+    kernels: CompiledKernels, preset: str
+) -> None:
+    opts = rrt_preset(preset)
+    res = plan_rrt(PAPER, START, GOAL, opts, seed=1, kernels=kernels, keep_tree=True)
+    assert res.found and res.plan is not None and res.tree is not None
+    tree = res.tree
+    n = tree.size
+    lo, hi = opts.p_bounds
+    assert np.all((tree.p[1:n] >= lo) & (tree.p[1:n] <= hi))
+    assert np.all(tree.alpha[1:n] >= 0) and np.all(tree.duration[1:n] > 0)
+    assert np.all(PAPER.domain.contains(tree.positions))
+    # Every edge, replayed by the numpy reference propagation, ends at its child.
+    par = tree.parent[1:n]
+    ends, integral = propagate(PAPER, tree.pos[par], tree.theta[1:n], tree.p[1:n, None],
+                               tree.length[1:n])
+    assert np.max(np.abs(ends - tree.pos[1:n])) < 1e-8
+    np.testing.assert_allclose(integral[:, 0] / tree.duration[1:n], tree.alpha[1:n],
+                               rtol=1e-10)
+    if opts.constraint.value != "none":
+        da, dm = unit_speed_divergence(PAPER, tree.pos[par], tree.theta[1:n], tree.p[1:n])
+        assert np.all((dm if opts.constraint.value == "dm" else da) < 0)
+    # The plan, replayed in time by the simulator, ends where the tree says.
+    sim = simulate(res.plan, PAPER)
+    assert res.plan.waypoints is not None
+    assert np.max(np.abs(sim.boundaries - res.plan.waypoints)) < 1e-6
+    assert sim.goal_reached
+
+
+def test_cr_rrt_dm_edges_meet_the_strict_constraint(kernels: CompiledKernels) -> None:
+    opts = replace(rrt_preset("m6"), max_iter=3000)
+    res = plan_rrt(PAPER, (0.2, 0.3), (0.6, 0.7), opts, seed=0, kernels=kernels,
+                   keep_tree=True)
+    tree = res.tree
+    assert tree is not None and tree.size > 50
+    n = tree.size
+    _, dm = unit_speed_divergence(PAPER, tree.pos[tree.parent[1:n]], tree.theta[1:n],
+                                  tree.p[1:n])
+    assert np.all(dm < 0)
+
+
+def test_rrt_star_best_cost_never_increases(kernels: CompiledKernels) -> None:
+    res = plan_rrt(PAPER, START, GOAL, replace(rrt_preset("m4"), extra_iterations=1500),
+                   seed=2, kernels=kernels)
+    assert res.found
+    costs = np.array([c for _, c in res.cost_history])
+    assert costs.size > 1000
+    assert np.all(np.diff(costs) <= 0)
+    assert costs[-1] < costs[0]  # rewiring did find cheaper paths
+    assert res.best_cost == costs[-1]
+
+
+def test_unreachable_within_budget_reports_not_found_with_evidence(
+    kernels: CompiledKernels,
+) -> None:
+    res = plan_rrt(PAPER, START, (1.8, 2.4), replace(rrt_preset("m3"), max_iter=200),
+                   seed=0, kernels=kernels)
+    assert not res.found and res.plan is None
+    assert res.iterations == 200 and res.tree_size > 1 and "budget" in res.reason
+    assert res.summary()["found"] is False and res.first_found_iteration is None
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "needle"),
+    [({"action_size": 0.0}, "action_size"), ({"action_size": -1.0}, "action_size"),
+     ({"rewire_radius": -0.1}, "rewire_radius"), ({"p_min": 2.0, "p_max": 0.0}, "p_min"),
+     ({"candidates": 0}, "candidates"), ({"constraint": "dq"}, "constraint"),
+     ({"bias": float("nan")}, "bias")],
+)
+def test_bad_parameters_are_refused(kwargs, needle: str) -> None:
+    with pytest.raises(InvalidParameterError, match=needle):
+        RrtOptions(**kwargs)
+
+
+def test_bad_endpoints_and_seed_are_refused() -> None:
+    with pytest.raises(InvalidParameterError, match="`start`"):
+        plan_rrt(PAPER, (5.0, 0.0), GOAL)
+    with pytest.raises(InvalidParameterError, match="`seed`"):
+        plan_rrt(PAPER, START, GOAL, seed=1.5)  # type: ignore[arg-type]
+
+
+def test_compiled_kernels_match_numpy_references(kernels: CompiledKernels) -> None:
+    rng = np.random.default_rng(3)
+    q = np.array([0.3, 1.2])
+    th, p = rng.uniform(-np.pi, np.pi, 16), rng.uniform(0, 2, 16)
+    ends, integral, da, dm, score = kernels.candidates(q, th, p, 0.025, np.array([1.0, 1.0]),
+                                                       1.5, (-2, 2, 0, 2.5), 1)
+    ref_end, ref_int = propagate(PAPER, np.broadcast_to(q, (16, 2)), th, p[:, None],
+                                 np.full(16, 0.025))
+    ref_da, ref_dm = unit_speed_divergence(PAPER, q, th, p)
+    np.testing.assert_allclose(ends, ref_end, atol=1e-14)
+    np.testing.assert_allclose(integral, ref_int[:, 0], rtol=1e-12)
+    np.testing.assert_allclose(da, ref_da, atol=1e-12)
+    np.testing.assert_allclose(dm, ref_dm, atol=1e-12)
+    expect = np.linalg.norm(ends - 1.0, axis=1) * np.exp(1.5 * da)
+    expect[ref_dm >= 0] = np.inf
+    np.testing.assert_allclose(score, expect, rtol=1e-12)
+    nodes = q + rng.normal(scale=0.01, size=(11, 2))
+    target = q + np.array([0.012, -0.004])
+    th_c, ln_c, res_c = kernels.steer(nodes, target)
+    ref = steer(PAPER, nodes, target)
+    assert ref.ok.all() and np.all(res_c < 1e-10)
+    np.testing.assert_allclose(ln_c, ref.length, atol=1e-12)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (th_c - ref.theta))), 0.0, atol=1e-9)
+    end, _ = propagate(PAPER, nodes, th_c, np.ones((11, 1)), ln_c)
+    assert np.max(np.abs(end - target)) < 1e-9
+
+
+def test_every_cli_method_name_has_options() -> None:
+    assert set(RRT_METHODS) == {"kd-rrt", "b-rrt", "cr-rrt", "b-rrt-star", "cr-rrt-star"}
+    assert RRT_METHODS["kd-rrt"].bias == 0.0 and RRT_METHODS["b-rrt"].bias == 1.5
