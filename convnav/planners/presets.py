@@ -11,7 +11,7 @@
 
 All have p in [0, 2], bias b = 1.5, 16 candidate actions per extension and, for RRT*, the
 goal sampled 5% of the time and k = 300 iterations of rewiring after the goal is first
-reached. Budgets: 20000 iterations (RRT) or 60000 (RRT*), 30 s.
+reached. Budgets: 20000 iterations and 30 s (RRT), 60000 iterations and 10 s (RRT*).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from convnav.planners.rrt import Constraint, RrtOptions
 
 _RRT = RrtOptions(bias=1.5, action_size=0.025)
 _STAR = RrtOptions(bias=1.5, action_size=0.005, rewire_radius=0.025, star=True,
-                   max_iter=60000)
+                   max_iter=60000, time_limit=10.0)
 
 RRT_PRESETS: dict[str, RrtOptions] = {
     "m3": _RRT,
