@@ -1,0 +1,18 @@
+"""`make demo` runs end to end and writes its plans."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from convnav.demo import main
+from convnav.plan import read_plan
+
+
+def test_demo_runs_and_writes_readable_plans(tmp_path: Path, capsys) -> None:
+    assert main(str(tmp_path)) == 0
+    out = capsys.readouterr().out
+    assert "T-OPT m2" in out and "B-RRT m3" in out and "no feasible plan" not in out
+    names = sorted(p.name for p in tmp_path.glob("demo_*.json"))
+    assert names == ["demo_m2.json", "demo_m3.json", "demo_m8.json", "demo_straight.json"]
+    for p in tmp_path.glob("demo_*.json"):
+        assert len(read_plan(p).segments) >= 1
