@@ -11,7 +11,10 @@ in the goal square. Figures over successes; times are medians over all pairs.
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
+import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -34,6 +37,7 @@ def main() -> None:
     ap.add_argument("--pairs", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--methods", default="m3,m10,m6,m4,m11,m7")
+    ap.add_argument("--ompl-pairs", type=int, default=20)
     args = ap.parse_args()
     hill = PaperHill()
     kernels = CompiledKernels(hill)
@@ -69,7 +73,92 @@ def main() -> None:
     try:
         import ompl  # noqa: F401
     except ImportError:
-        print("\nKD-RRT against OMPL: skipped (the `ompl` package is not installed)")
+        print("\nKD-RRT against OMPL: skipped (the `ompl` package is not installed; "
+              "pip install '.[bench]')")
+        return
+    compare_with_ompl(hill, kernels, random_pairs(hill, args.ompl_pairs, args.seed))
+
+
+def _ompl_solve(start: np.ndarray, goal: np.ndarray, seconds: float) -> tuple[bool, float]:
+    """OMPL 2.0's control-space RRT on the same problem: state (x, y) on the map, control
+    theta, unit-speed propagation by two RK4 steps over each 0.025 step, goal bias 0.05,
+    goal reached within 0.05 of the goal centre (a circle inside convnav's square)."""
+    from ompl import base as ob
+    from ompl import control as oc
+
+    def propagate(state_in, control, duration, state_out) -> None:  # type: ignore[no-untyped-def]
+        x, y, th = state_in[0], state_in[1], control[0]
+        h = duration / 2
+        c, s = math.cos(th), math.sin(th)
+
+        def f(px: float, py: float) -> tuple[float, float]:
+            cu = math.cos(px * (1 + py))
+            gx, gy = cu * (1 + py), 3 + cu * px
+            n = math.hypot(gx, gy)
+            return (c * gx - s * gy) / n, (s * gx + c * gy) / n
+
+        for _ in range(2):
+            k1 = f(x, y)
+            k2 = f(x + 0.5 * h * k1[0], y + 0.5 * h * k1[1])
+            k3 = f(x + 0.5 * h * k2[0], y + 0.5 * h * k2[1])
+            k4 = f(x + h * k3[0], y + h * k3[1])
+            x += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+            y += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        state_out[0], state_out[1] = x, y
+
+    space = ob.RealVectorStateSpace(2)
+    bounds = ob.RealVectorBounds(2)
+    bounds.setLow(0, -2.0)
+    bounds.setHigh(0, 2.0)
+    bounds.setLow(1, 0.0)
+    bounds.setHigh(1, 2.5)
+    space.setBounds(bounds)
+    cspace = oc.RealVectorControlSpace(space, 1)
+    cb = ob.RealVectorBounds(1)
+    cb.setLow(-math.pi)
+    cb.setHigh(math.pi)
+    cspace.setBounds(cb)
+    ss = oc.SimpleSetup(cspace)
+    si = ss.getSpaceInformation()
+    ss.setStateValidityChecker(lambda st: si.satisfiesBounds(st))
+    ss.setStatePropagator(propagate)
+    si.setPropagationStepSize(0.025)
+    si.setMinMaxControlDuration(1, 1)
+    planner = oc.RRT(si)
+    planner.setGoalBias(0.05)
+    ss.setPlanner(planner)
+    a, b = space.allocState(), space.allocState()
+    a[0], a[1] = float(start[0]), float(start[1])
+    b[0], b[1] = float(goal[0]), float(goal[1])
+    ss.setStartAndGoalStates(a, b, 0.05)
+    t = time.perf_counter()
+    solved = ss.solve(seconds)
+    return bool(solved) and ss.haveExactSolutionPath(), time.perf_counter() - t
+
+
+def compare_with_ompl(hill: PaperHill, kernels: CompiledKernels, pairs: np.ndarray) -> None:
+    """KD-RRT with no bias, p = 1, unit-speed actions of 0.025, 8 candidate actions per
+    extension and the same goal bias as OMPL's RRT (0.05), against OMPL on the same pairs,
+    in the same process. The kernels for 8 candidates are built before timing."""
+    from ompl import util as ou
+
+    ou.setLogLevel(ou.LOG_WARN)
+    kernels.candidates(pairs[0, 0], np.zeros(8), np.ones(8), 0.025, pairs[0, 1], 0.0,
+                       (-2.0, 2.0, 0.0, 2.5), 0)
+    opts = replace(rrt_preset("m3"), bias=0.0, p_fixed=1.0, goal_sample_rate=0.05, candidates=8)
+    ours, theirs, found_ours, found_theirs = [], [], 0, 0
+    for i, (start, goal) in enumerate(pairs):
+        res = plan_rrt(hill, start, goal, opts, seed=i, kernels=kernels)
+        ours.append(res.solve_time_s)
+        found_ours += res.found
+        ok, seconds = _ompl_solve(start, goal, 30.0)
+        theirs.append(seconds)
+        found_theirs += ok
+    mo, mt = statistics.median(ours), statistics.median(theirs)
+    print(f"\nKD-RRT against OMPL 2.0 control::RRT ({len(pairs)} pairs, goal bias 0.05 both):")
+    print(f"  convnav KD-RRT  median {mo:.4f} s, found {found_ours}/{len(pairs)}")
+    print(f"  OMPL RRT        median {mt:.4f} s, found {found_theirs}/{len(pairs)}")
+    print(f"  ratio OMPL / convnav: {mt / mo:.2f}x")
 
 
 if __name__ == "__main__":

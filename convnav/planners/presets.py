@@ -26,7 +26,7 @@ from convnav.planners.rrt import Constraint, RrtOptions
 
 _RRT = RrtOptions(bias=1.5, action_size=0.025, max_iter=200000)
 _STAR = RrtOptions(bias=1.5, action_size=0.005, rewire_radius=0.025, star=True,
-                   max_iter=60000, time_limit=10.0)
+                   goal_sample_rate=0.05, max_iter=60000, time_limit=10.0)
 
 RRT_PRESETS: dict[str, RrtOptions] = {
     "m3": _RRT,

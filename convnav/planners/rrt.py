@@ -1,12 +1,13 @@
 """The RRT family with the power controller (paper sec. 2.5): KD-RRT, B-RRT, CR-RRT,
 B-RRT* and CR-RRT*, in one engine.
 
-Each iteration samples a point (uniform on the map; RRT* samples the goal centre 5% of the
-time), finds the nearest node (vectorized over the tree) and draws ``candidates`` actions
-(theta uniform on the circle, p uniform in the power bounds). Each is propagated for arc
-length ``action_size`` (``convnav.planners.propagate``); candidates that leave the map, or
-break the CR constraint at the node, are dropped. The kept candidate is the one whose end is
-nearest the sample, the distance scaled by exp(bias * D_a) for B-RRT.
+Each iteration samples a point (uniform on the map, or the goal centre with probability
+``goal_sample_rate``: 0 for the paper's RRTs, 5% for its RRT*s), finds the nearest node
+(vectorized over the tree) and draws ``candidates`` actions (theta uniform on the circle, p
+uniform in the power bounds). Each is propagated for arc length ``action_size``
+(``convnav.planners.propagate``); candidates that leave the map, or break the CR
+constraint at the node, are dropped. The kept candidate is the one whose end is nearest the
+sample, the distance scaled by exp(bias * D_a) for B-RRT.
 
 Divergence in the bias is taken at unit speed: D_a of the action with alpha = |g|^(p - 1),
 in 1 / plan unit. D_a scales with speed, and the time scale of a plan is arbitrary, so this
@@ -80,7 +81,7 @@ class RrtOptions:
     p_min: float = 0.0
     p_max: float = 2.0
     p_fixed: float | None = None
-    goal_sample_rate: float = 0.05
+    goal_sample_rate: float = 0.0
     extra_iterations: int = 300
     max_iter: int = 20000
     time_limit: float = 30.0

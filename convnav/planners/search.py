@@ -95,7 +95,7 @@ def plan_rrt(
             it -= 1
             break
         u, sample, theta, powers = draws.next()
-        if o.star and u < o.goal_sample_rate:
+        if u < o.goal_sample_rate:
             sample = q1
         i = tree.nearest(sample)
         qi = tree.pos[i]
