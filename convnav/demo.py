@@ -31,8 +31,9 @@ def main(out_dir: str = "logs") -> int:
     plans: list[tuple[str, Plan | None, float]] = [
         ("straight", straight_line_plan(hill, START, GOAL), 0.0)]
     for name in ("m2", "m8"):
-        res = topt.solve(START, GOAL, topt_preset(name), method=name)
-        plans.append((f"T-OPT {name}", res.plan if res.feasible else None, res.solve_time_s))
+        solved = topt.solve(START, GOAL, topt_preset(name), method=name)
+        plans.append((f"T-OPT {name}", solved.plan if solved.feasible else None,
+                      solved.solve_time_s))
     rrt = plan_rrt(hill, START, GOAL, rrt_preset("m3"), seed=0, method="m3")
     plans.append(("B-RRT m3", rrt.plan, rrt.solve_time_s))
     print(f"convnav demo: paper hill, start {list(START)}, goal {list(GOAL)}, 40 particles")
