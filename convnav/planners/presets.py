@@ -11,7 +11,7 @@
 
 All have p in [0, 2], bias b = 1.5, 16 candidate actions per extension and, for RRT*, the
 goal sampled 5% of the time and k = 300 iterations of rewiring after the goal is first
-reached. Budgets: 200000 iterations and 30 s (RRT; 20000 for m6, whose D_m < 0 search
+reached. Budgets: 200000 iterations and 30 s (RRT; 60000 for m6, whose D_m < 0 search
 rarely succeeds and would otherwise spend its whole budget on most pairs), 60000 iterations
 and 10 s (RRT*). With 20000 iterations B-RRT found 87% of 200 pairs; the pairs it missed
 needed 27000 to 180000 iterations.
@@ -31,7 +31,7 @@ _STAR = RrtOptions(bias=1.5, action_size=0.005, rewire_radius=0.025, star=True,
 RRT_PRESETS: dict[str, RrtOptions] = {
     "m3": _RRT,
     "m4": _STAR,
-    "m6": replace(_RRT, constraint=Constraint.DM, max_iter=20000),
+    "m6": replace(_RRT, constraint=Constraint.DM, max_iter=60000),
     "m7": replace(_STAR, constraint=Constraint.DM),
     "m10": replace(_RRT, constraint=Constraint.DA),
     "m11": replace(_STAR, constraint=Constraint.DA),
