@@ -1,0 +1,66 @@
+"""validation.robot and validation.scene: static robots on the heightfield read the slope
+from their IMU and heading; robots off the terrain are refused."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from convnav.errors import InvalidParameterError
+from tests.problems import PAPER
+from validation.robot import gradient_estimate, normal_from_imu, yaw_from_quat
+from validation.scene import build_scene, robot_name
+from validation.terrain import build_terrain
+
+
+def test_static_robots_read_the_gradient_direction() -> None:
+    """60 robots at random points and headings settle for 3 s with their wheels held.
+    Their slope estimate (accelerometer tilt + heading, nothing else) points along the
+    analytic gradient where they came to rest. Measured over this set: RMS 1.1 deg, max
+    2.4 deg (the chassis rests on three contacts 15 cm apart on a curved surface, and
+    still rocks slightly); tolerances RMS 2 deg, max 4 deg, magnitude 10%."""
+    terrain = build_terrain(PAPER)
+    rng = np.random.default_rng(0)
+    n = 60
+    q = PAPER.domain.sample(rng, n)
+    yaw = rng.uniform(-np.pi, np.pi, n)
+    model = build_scene(terrain, q, yaw)
+    data = mujoco.MjData(model)
+    for _ in range(600):
+        mujoco.mj_step(model, data)
+    names = [robot_name(i) for i in range(n)]
+    acc = np.array([data.sensor(f"{r}_acc").data for r in names])
+    quat = np.array([data.sensor(f"{r}_quat").data for r in names])
+    rest = np.array([data.body(r).xpos[:2] for r in names])
+    est = gradient_estimate(acc, yaw_from_quat(quat), terrain.scale.horizontal_m,
+                            terrain.scale.vertical_m)
+    true = PAPER.gradient(terrain.to_plan(rest))
+    ang = np.degrees(np.abs(np.angle(np.exp(1j * (np.arctan2(est[:, 1], est[:, 0])
+                                                   - np.arctan2(true[:, 1], true[:, 0]))))))
+    assert np.sqrt(np.mean(ang**2)) < 2.0 and ang.max() < 4.0
+    ratio = np.linalg.norm(est, axis=1) / np.linalg.norm(true, axis=1)
+    assert np.all(np.abs(ratio - 1) < 0.1)
+    # Upright: nobody tipped over.
+    assert all(data.body(r).xmat[8] > 0.8 for r in names)
+
+
+def test_imu_geometry_by_hand() -> None:
+    # Level and heading 0.3: the up axis is world z.
+    np.testing.assert_allclose(normal_from_imu([0, 0, 9.81], 0.3), [0, 0, 1], atol=1e-15)
+    # Facing +x, nose pitched up by 10 deg: world up has a +x component in the body frame,
+    # the chassis normal leans back (-x), and the surface rises towards +x: dz/dx > 0.
+    a = np.radians(10.0)
+    n = normal_from_imu([9.81 * np.sin(a), 0, 9.81 * np.cos(a)], 0.0)
+    np.testing.assert_allclose(n, [-np.sin(a), 0, np.cos(a)], atol=1e-12)
+    g = gradient_estimate([9.81 * np.sin(a), 0, 9.81 * np.cos(a)], 0.0, 10.0, 0.5)
+    np.testing.assert_allclose(g, [np.tan(a) * 20.0, 0.0], atol=1e-12)
+    # Yaw from a quaternion about z.
+    psi = 1.1
+    assert abs(yaw_from_quat([np.cos(psi / 2), 0, 0, np.sin(psi / 2)]) - psi) < 1e-12
+
+
+def test_robot_off_the_terrain_is_refused() -> None:
+    terrain = build_terrain(PAPER)
+    with pytest.raises(InvalidParameterError, match=r"robot r001 start .* lies off the terrain"):
+        build_scene(terrain, [[0.0, 1.0], [3.0, 1.0]], [0.0, 0.0])
