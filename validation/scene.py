@@ -10,6 +10,7 @@ import math
 import re
 from pathlib import Path
 from string import Template
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -72,7 +73,7 @@ def scene_xml(terrain: Terrain, starts: ArrayLike, yaws: ArrayLike,
 
 
 def build_scene(terrain: Terrain, starts: ArrayLike, yaws: ArrayLike,
-                timestep: float = 0.005) -> object:
+                timestep: float = 0.005) -> Any:
     """The compiled MjModel, with the heightfield data written."""
     import mujoco
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -135,7 +136,7 @@ def build_terrain(hill: Hill, scale: TerrainScale | None = None) -> Terrain:
 
 
 def terrain_model(terrain: Terrain, extra_assets: str = "", extra_bodies: str = "",
-                  timestep: float = 0.005) -> object:
+                  timestep: float = 0.005) -> Any:
     """A MuJoCo model of the terrain alone (plus optional MJCF), its heightfield written."""
     import mujoco
 
