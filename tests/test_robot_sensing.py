@@ -17,9 +17,10 @@ from validation.terrain import build_terrain
 def test_static_robots_read_the_gradient_direction() -> None:
     """60 robots at random points and headings settle for 3 s with their wheels held.
     Their slope estimate (accelerometer tilt + heading, nothing else) points along the
-    analytic gradient where they came to rest. Measured over this set: RMS 1.1 deg, max
-    2.4 deg (the chassis rests on three contacts 15 cm apart on a curved surface, and
-    still rocks slightly); tolerances RMS 2 deg, max 4 deg, magnitude 10%."""
+    analytic gradient where they came to rest. Measured over this set: RMS 0.62 deg, max
+    1.54 deg, magnitude within 2.9% (the chassis rests on three contacts ~12 cm apart on a
+    curved surface, and still rocks slightly); tolerances RMS 2 deg, max 4 deg, magnitude
+    10%."""
     terrain = build_terrain(PAPER)
     rng = np.random.default_rng(0)
     n = 60
