@@ -21,15 +21,11 @@ import numpy as np
 
 from convnav.hill import PaperHill
 from convnav.metrics import acceleration_cost
-from convnav.paper import TABLE1
+from convnav.paper import TABLE1, mean_sd
 from convnav.topt import Topt, Transcription
 from convnav.topt.assess import assess
 from convnav.topt.presets import topt_preset
 from convnav.trials import random_pairs
-
-
-def _ms(x: list[float]) -> str:
-    return f"{np.mean(x):+.3f} ± {np.std(x):.3f}" if x else "n/a"
 
 
 def main() -> None:
@@ -67,8 +63,8 @@ def main() -> None:
                 em_below += a.simulation.E_m < 1.0
         row = TABLE1[name]
         med = statistics.median(times)
-        print(f"{name:<6} {100 * ok / len(pairs):>6.1f} {row.success:>6.1f} {_ms(lea):>16} "
-              f"{row.log_ea[0]:>+7.2f} {_ms(lem):>16} {row.log_em[0]:>+7.3f} "
+        print(f"{name:<6} {100 * ok / len(pairs):>6.1f} {row.success:>6.1f} {mean_sd(lea):>16} "
+              f"{row.log_ea[0]:>+7.2f} {mean_sd(lem):>16} {row.log_em[0]:>+7.3f} "
               f"{(np.mean(jac) if jac else float('nan')):>9.3g} "
               f"{(np.mean(lengths) if lengths else float('nan')):>7.3f} {med:>8.3f} "
               f"{row.time_s[0]:>8.3g} {row.time_s[0] / med:>8.0f}x {em_below:>3}/{ok:<3}")

@@ -185,6 +185,11 @@ def _figures(plan: Any, hill: Any) -> dict[str, Any]:
             "end": res.end.tolist()}
 
 
+def _figures_line(figs: dict[str, Any]) -> str:
+    return (f"E_a {figs['E_a']:.4g}, E_m {figs['E_m']:.4g}, path length "
+            f"{figs['path_length']:.4g}, goal reached {figs['goal_reached']}")
+
+
 def _plan(args: argparse.Namespace) -> int:
     from convnav.hill import PaperHill
     from convnav.plan import read_plan, write_plan
@@ -230,8 +235,7 @@ def _plan(args: argparse.Namespace) -> int:
         print(f"wrote {args.out}: {args.method} ({options.mode.value}, {args.backend}), "
               f"status {result.status.value}, objective {result.objective:.6g}, "
               f"{result.iterations} iterations, {result.solve_time_s:.3f} s")
-        print(f"E_a {figs['E_a']:.4g}, E_m {figs['E_m']:.4g}, path length "
-              f"{figs['path_length']:.4g}, goal reached {figs['goal_reached']}")
+        print(_figures_line(figs))
     else:
         print(f"no feasible plan: status {result.status.value} ({result.solver_status}), "
               f"max violation {result.max_violation:.3g}, {result.iterations} iterations, "
@@ -284,8 +288,7 @@ def _plan_rrt(args: argparse.Namespace, hill: Any) -> int:
         print(f"wrote {args.out}: {args.method}, {len(res.plan.segments) if res.plan else 0} "
               f"segments, {res.iterations} iterations, tree {res.tree_size}, "
               f"{res.solve_time_s:.3f} s")
-        print(f"E_a {out['E_a']:.4g}, E_m {out['E_m']:.4g}, path length "
-              f"{out['path_length']:.4g}, goal reached {out['goal_reached']}")
+        print(_figures_line(out))
     else:
         print(f"no path found: {res.reason} after {res.iterations} iterations, tree "
               f"{res.tree_size}, {res.solve_time_s:.3f} s; nothing written to {args.out}")

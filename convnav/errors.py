@@ -24,19 +24,24 @@ class HillError(ConvnavError, ValueError):
     """A hill cannot be built, or a query falls where the hill is not defined."""
 
 
-def require_finite(name: str, value: float) -> float:
-    """Return ``value`` as a float, or raise naming ``name`` when it is NaN or infinite."""
+def check_number(name: str, value: object, *, low: float | None = None,
+                 strict: bool = False) -> float:
+    """``value`` as a float, or InvalidParameterError naming ``name`` when it is not a finite
+    real number, or is below ``low`` (or equal to it, with ``strict``)."""
     import math
 
-    v = float(value)
-    if not math.isfinite(v):
-        raise InvalidParameterError(f"`{name}` must be finite, got {value!r}")
-    return v
+    if isinstance(value, bool) or not isinstance(value, int | float) or \
+            not math.isfinite(value):
+        raise InvalidParameterError(f"`{name}` must be a finite number, got {value!r}")
+    if low is not None and (value < low or (strict and value == low)):
+        raise InvalidParameterError(
+            f"`{name}` must be {'>' if strict else '>='} {low:g}, got {value!r}")
+    return float(value)
 
 
-def require_positive(name: str, value: float) -> float:
-    """Return ``value`` as a float when it is finite and > 0, else raise naming ``name``."""
-    v = require_finite(name, value)
-    if v <= 0.0:
-        raise InvalidParameterError(f"`{name}` must be > 0, got {value!r}")
-    return v
+def check_integer(name: str, value: object, *, low: int) -> int:
+    """``value`` as an int, or InvalidParameterError naming ``name`` when it is not an
+    integer >= ``low``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise InvalidParameterError(f"`{name}` must be an integer >= {low}, got {value!r}")
+    return value

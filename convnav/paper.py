@@ -6,7 +6,10 @@ planning time T [s] (mean, sd), measured by the authors in MATLAB.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+
+import numpy as np
 
 
 @dataclass(frozen=True)
@@ -44,3 +47,8 @@ TABLE1: dict[str, PaperRow] = {
     "m11": PaperRow("CR-RRT* Da<0", "[0,2]", 83.5, (-3.01, 1.5), (0.028, 0.278), (9.2, 2.27),
                     (708, 939)),
 }
+
+
+def mean_sd(values: Sequence[float]) -> str:
+    """Table 1's cell format: mean ± one standard deviation, or n/a when empty."""
+    return f"{np.mean(values):+.3f} ± {np.std(values):.3f}" if len(values) else "n/a"

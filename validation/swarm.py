@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from convnav.errors import InvalidParameterError
+from convnav.errors import check_integer, check_number
 from convnav.geometry import convex_hull_area
 from convnav.hill import Hill
 from convnav.plan import Plan
@@ -57,18 +57,13 @@ class SwarmOptions:
     scale: TerrainScale = field(default_factory=TerrainScale)
 
     def __post_init__(self) -> None:
-        if isinstance(self.particles, bool) or not isinstance(self.particles, int) \
-                or self.particles < 3:
-            raise InvalidParameterError(f"`particles` must be an integer >= 3, "
-                                        f"got {self.particles!r}")
+        check_integer("particles", self.particles, low=3)
+        check_integer("control_every", self.control_every, low=1)
         for name in ("timestep", "target_speed_mps", "heading_gain", "max_turn_rate",
                      "max_speed_mps", "filter_tau_s"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise InvalidParameterError(f"`{name}` must be > 0, got {v!r}")
-        if self.settle_s < 0 or self.catch_up_gain < 0 or self.control_every < 1:
-            raise InvalidParameterError("`settle_s` and `catch_up_gain` must be >= 0 and "
-                                        "`control_every` >= 1")
+            check_number(name, getattr(self, name), low=0.0, strict=True)
+        check_number("settle_s", self.settle_s, low=0.0)
+        check_number("catch_up_gain", self.catch_up_gain, low=0.0)
 
 
 @dataclass(frozen=True)

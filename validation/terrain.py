@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from convnav.errors import InvalidParameterError
+from convnav.errors import InvalidParameterError, check_number
 from convnav.hill import Hill
 
 
@@ -37,12 +37,8 @@ class TerrainScale:
 
     def __post_init__(self) -> None:
         for name in ("horizontal_m", "vertical_m", "cell_m", "base_m"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise InvalidParameterError(f"`{name}` must be a finite number > 0, got {v!r}")
-        if not (isinstance(self.margin, int | float) and math.isfinite(self.margin)
-                and self.margin >= 0):
-            raise InvalidParameterError(f"`margin` must be >= 0, got {self.margin!r}")
+            check_number(name, getattr(self, name), low=0.0, strict=True)
+        check_number("margin", self.margin, low=0.0)
 
 
 @dataclass(frozen=True)

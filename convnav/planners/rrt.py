@@ -44,7 +44,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from convnav.divergence import divergence_heading
-from convnav.errors import InvalidParameterError
+from convnav.errors import InvalidParameterError, check_integer, check_number
 from convnav.hill import Hill
 from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan
 from convnav.planners.tree import Tree
@@ -57,14 +57,6 @@ class Constraint(StrEnum):
     NONE = "none"
     DM = "dm"
     DA = "da"
-
-
-def _check(name: str, value: float, *, low: float | None = None, strict: bool = False) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise InvalidParameterError(f"`{name}` must be a finite number, got {value!r}")
-    if low is not None and (value < low or (strict and value == low)):
-        raise InvalidParameterError(
-            f"`{name}` must be {'>' if strict else '>='} {low}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -95,28 +87,26 @@ class RrtOptions:
             raise InvalidParameterError(
                 f"`constraint` must be one of {[c.value for c in Constraint]}, "
                 f"got {self.constraint!r}") from None
-        _check("bias", self.bias)
-        _check("action_size", self.action_size, low=0.0, strict=True)
-        _check("rewire_radius", self.rewire_radius, low=0.0)
-        _check("p_min", self.p_min)
-        _check("p_max", self.p_max)
+        check_number("bias", self.bias)
+        check_number("action_size", self.action_size, low=0.0, strict=True)
+        check_number("rewire_radius", self.rewire_radius, low=0.0)
+        check_number("p_min", self.p_min)
+        check_number("p_max", self.p_max)
         if self.p_fixed is None and self.p_min > self.p_max:
             raise InvalidParameterError(
                 f"`p_min` must be <= `p_max`, got p_min = {self.p_min}, p_max = {self.p_max}")
         if self.p_fixed is not None:
-            _check("p_fixed", self.p_fixed)
-        for name in ("candidates", "rewire_neighbors", "extra_iterations", "max_iter"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < (0 if name ==
-                                                                     "extra_iterations" else 1):
-                raise InvalidParameterError(f"`{name}` must be a positive integer, got {v!r}")
-        _check("goal_sample_rate", self.goal_sample_rate, low=0.0)
+            check_number("p_fixed", self.p_fixed)
+        for name in ("candidates", "rewire_neighbors", "max_iter"):
+            check_integer(name, getattr(self, name), low=1)
+        check_integer("extra_iterations", self.extra_iterations, low=0)
+        check_number("goal_sample_rate", self.goal_sample_rate, low=0.0)
         if self.goal_sample_rate >= 1.0:
             raise InvalidParameterError(
                 f"`goal_sample_rate` must be in [0, 1), got {self.goal_sample_rate!r}")
-        _check("time_limit", self.time_limit, low=0.0, strict=True)
-        _check("goal_half_width", self.goal_half_width, low=0.0, strict=True)
-        _check("seconds_per_unit", self.seconds_per_unit, low=0.0, strict=True)
+        check_number("time_limit", self.time_limit, low=0.0, strict=True)
+        check_number("goal_half_width", self.goal_half_width, low=0.0, strict=True)
+        check_number("seconds_per_unit", self.seconds_per_unit, low=0.0, strict=True)
 
     @property
     def p_bounds(self) -> tuple[float, float]:

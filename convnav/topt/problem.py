@@ -28,7 +28,6 @@ robot executes; ``euler`` is the paper's (20), q_{i+1} = q_i + v_i dt.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from enum import StrEnum
 
@@ -37,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from convnav.controller import power_field
 from convnav.discretization import Discretization
-from convnav.errors import InvalidParameterError
+from convnav.errors import InvalidParameterError, check_integer, check_number
 from convnav.hill import Hill
 from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan
 
@@ -64,14 +63,6 @@ class Objective(StrEnum):
     SHORTEST = "shortest"
 
 
-def _check_weight(name: str, value: float, *, positive: bool = False) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise InvalidParameterError(f"`{name}` must be a finite number, got {value!r}")
-    if value < 0 or (positive and value == 0):
-        raise InvalidParameterError(f"`{name}` must be {'> 0' if positive else '>= 0'}, "
-                                    f"got {value!r}")
-
-
 @dataclass(frozen=True)
 class Weights:
     """Cost weights of (19), the paper's values by default. A zero switches a term off."""
@@ -84,8 +75,8 @@ class Weights:
 
     def __post_init__(self) -> None:
         for name in ("sigma", "nu", "gamma", "rho"):
-            _check_weight(name, getattr(self, name))
-        _check_weight("epsilon", self.epsilon, positive=True)
+            check_number(name, getattr(self, name), low=0.0)
+        check_number("epsilon", self.epsilon, low=0.0, strict=True)
 
 
 DEFAULT_MARGIN = 1e-3
@@ -133,42 +124,35 @@ class ToptOptions:
                     f"`{name}` must be one of {allowed}, got {value!r}"
                 ) from None
         for name in ("p_min", "p_max"):
-            _finite(name, getattr(self, name))
+            check_number(name, getattr(self, name))
         if self.p_fixed is None and self.p_min > self.p_max:
             raise InvalidParameterError(
                 f"`p_min` must be <= `p_max`, got p_min = {self.p_min}, p_max = {self.p_max}"
             )
         if self.p_fixed is not None:
-            _finite("p_fixed", self.p_fixed)
+            check_number("p_fixed", self.p_fixed)
         if not isinstance(self.weights, Weights):
             raise InvalidParameterError("`weights` must be a Weights object")
         if not isinstance(self.grid, Discretization):
             raise InvalidParameterError("`grid` must be a Discretization object")
-        if isinstance(self.rk4_substeps, bool) or not isinstance(self.rk4_substeps, int) \
-                or self.rk4_substeps < 1:
-            raise InvalidParameterError(
-                f"`rk4_substeps` must be an integer >= 1, got {self.rk4_substeps!r}"
-            )
-        _finite("margin", self.margin)
+        check_integer("rk4_substeps", self.rk4_substeps, low=1)
+        check_number("margin", self.margin)
         if self.margin < 0:
             raise InvalidParameterError(f"`margin` must be >= 0, got {self.margin!r}")
-        _finite("max_step", self.max_step)
+        check_number("max_step", self.max_step)
         if self.max_step <= 0:
             raise InvalidParameterError(f"`max_step` must be > 0, got {self.max_step!r}")
-        _finite("goal_half_width", self.goal_half_width)
+        check_number("goal_half_width", self.goal_half_width)
         if self.goal_half_width <= 0:
             raise InvalidParameterError(
                 f"`goal_half_width` must be > 0, got {self.goal_half_width!r}")
-        _finite("goal_tolerance", self.goal_tolerance)
+        check_number("goal_tolerance", self.goal_tolerance)
         if not 0 <= self.goal_tolerance < self.goal_half_width:
             raise InvalidParameterError(
                 f"`goal_tolerance` must be in [0, goal_half_width), got {self.goal_tolerance!r}"
             )
-        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) \
-                or self.max_iter < 1:
-            raise InvalidParameterError(f"`max_iter` must be an integer >= 1, got "
-                                        f"{self.max_iter!r}")
-        _finite("time_limit", self.time_limit)
+        check_integer("max_iter", self.max_iter, low=1)
+        check_number("time_limit", self.time_limit)
         if self.time_limit <= 0:
             raise InvalidParameterError(f"`time_limit` must be > 0, got {self.time_limit!r}")
 
@@ -184,12 +168,6 @@ class ToptOptions:
         """What the compiled NLP depends on; start, goal, bounds and weights are inputs."""
         return (self.grid.n, self.grid.dt, self.mode, self.objective, self.transcription,
                 self.rk4_substeps)
-
-
-def _finite(name: str, value: object) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or \
-            not math.isfinite(value):
-        raise InvalidParameterError(f"`{name}` must be a finite number, got {value!r}")
 
 
 @dataclass(frozen=True)
