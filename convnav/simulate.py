@@ -28,7 +28,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
 from convnav.errors import ConvnavError, InvalidParameterError
@@ -105,6 +105,16 @@ def circle_particles(center: NDArray[np.float64], radius: float, n: int) -> Floa
     """n points evenly spaced on the circle of radius r around center, shape (n, 2)."""
     ang = 2.0 * np.pi * np.arange(n) / n
     return np.asarray(center, dtype=float) + radius * np.stack([np.cos(ang), np.sin(ang)], -1)
+
+
+def convergence_ratios(nominal_end: ArrayLike, particle_ends: ArrayLike,
+                       radius: float) -> tuple[float, float]:
+    """(E_a, E_m): hull area of the particle ends over pi r^2, and their largest distance
+    from the nominal end over r."""
+    ends = np.asarray(particle_ends, dtype=float)
+    e_a = convex_hull_area(ends) / (math.pi * radius * radius)
+    e_m = float(np.max(np.linalg.norm(ends - np.asarray(nominal_end), axis=-1))) / radius
+    return e_a, e_m
 
 
 SegmentObserver = Callable[[int, FloatArray, FloatArray, FloatArray, FloatArray], None]
@@ -221,8 +231,7 @@ def simulate(
     end = y[:2].copy()
     ends = y[2:npos].reshape(n, 2).copy()
     phi = y[npos:npos + 4].reshape(2, 2).copy()
-    e_a = convex_hull_area(ends) / (math.pi * r * r)
-    e_m = float(np.max(np.linalg.norm(ends - end, axis=-1))) / r
+    e_a, e_m = convergence_ratios(end, ends, r)
     traj = None
     if keep_trajectories:
         ys = np.concatenate([c[2] for c in chunks], axis=1)

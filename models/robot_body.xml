@@ -19,5 +19,5 @@
           rgba="0.1 0.1 0.1 1"/>
   </body>
   <geom name="${name}_caster" type="sphere" size="0.02" pos="-0.065 0 -0.02" mass="0.05"
-        contype="2" conaffinity="1" friction="0.01 0.001 0.0001" rgba="0.5 0.5 0.5 1"/>
+        contype="2" conaffinity="1" priority="1" friction="0.01 0.001 0.0001" rgba="0.5 0.5 0.5 1"/>
 </body>

@@ -12,6 +12,9 @@ The robot never uses its position.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -44,3 +47,121 @@ def gradient_estimate(accel: ArrayLike, yaw: ArrayLike, horizontal_m: float,
     n = normal_from_imu(accel, yaw)
     slope = np.stack([-n[..., 0] / n[..., 2], -n[..., 1] / n[..., 2]], axis=-1)
     return slope * (horizontal_m / vertical_m)
+
+
+def up_from_quat(quat: ArrayLike) -> NDArray[np.float64]:
+    """World-frame chassis up-axis R e_z (..., 3) of unit quaternions (w, x, y, z)."""
+    q = np.asarray(quat, dtype=float)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)],
+                    axis=-1)
+
+
+def gradient_from_up(up: ArrayLike, horizontal_m: float,
+                     vertical_m: float) -> NDArray[np.float64]:
+    """grad h in plan units (..., 2) from the world-frame surface normal (..., 3)."""
+    n = np.asarray(up, dtype=float)
+    return np.stack([-n[..., 0] / n[..., 2], -n[..., 1] / n[..., 2]], axis=-1) \
+        * (horizontal_m / vertical_m)
+
+
+@dataclass(frozen=True)
+class ControllerGains:
+    """The onboard controller's settings.
+
+    ``tilt``: "attitude" reads the chassis up-axis from the orientation sensor (an AHRS's
+    roll and pitch), "accelerometer" from the low-passed specific force (exact at rest,
+    contaminated by the robot's own accelerations while driving). ``filter_tau_s``: the
+    up-axis low-pass time constant. Heading: PI on the wrapped heading error, turn rate
+    limited to ``max_turn_rate``; speed limited to ``max_speed_mps`` separately (a
+    per-wheel limit would starve steering while the speed ramps). ``catch_up_gain`` [1/s]
+    feeds back the horizontal distance the wheels say the robot is behind its plan clock.
+    """
+
+    tilt: str = "attitude"
+    filter_tau_s: float = 0.1
+    heading_kp: float = 8.0
+    heading_ki: float = 4.0
+    max_turn_rate: float = 4.0
+    max_speed_mps: float = 0.8
+    catch_up_gain: float = 5.0
+    turn_feedforward: bool = True
+    heading_lead_s: float = 0.125
+    half_track_m: float = 0.07
+    wheel_radius_m: float = 0.04
+
+    def __post_init__(self) -> None:
+        from convnav.errors import InvalidParameterError, check_number
+
+        if self.tilt not in ("attitude", "accelerometer"):
+            raise InvalidParameterError(
+                f"tilt must be 'attitude' or 'accelerometer', got {self.tilt!r}")
+        for name in ("filter_tau_s", "max_turn_rate", "max_speed_mps", "half_track_m",
+                     "wheel_radius_m"):
+            check_number(name, getattr(self, name), low=0.0, strict=True)
+        for name in ("heading_kp", "heading_ki", "catch_up_gain", "heading_lead_s"):
+            check_number(name, getattr(self, name), low=0.0)
+
+
+class OnboardController:
+    """The power controller run on the robots' own sensors, for many robots at once.
+
+    Per control step and robot: filter the chassis up-axis, estimate grad h from it
+    (:func:`gradient_from_up`), steer to angle(grad h) + theta_k, and drive at the plan's
+    horizontal speed alpha_k |grad h|^(1 - p_k) L (``alpha_scaled`` already carries the time
+    scale), converted to speed along the surface with the sensed slope along the heading.
+    The distance covered is integrated from the wheel encoders, projected to the horizontal
+    with the same slope, and the lag behind the plan clock is fed back. No position is read.
+    """
+
+    def __init__(self, gains: ControllerGains, scale: Any, dt: float, quat: ArrayLike,
+                 accel: ArrayLike, wheel_angle: ArrayLike) -> None:
+        self.g, self.scale, self.dt = gains, scale, dt
+        self.beta = dt / (gains.filter_tau_s + dt)
+        self.up = self._up(quat, accel)
+        self.angle = np.array(wheel_angle, dtype=float)
+        n = self.angle.shape[0]
+        self.planned = np.zeros(n)
+        self.travelled = np.zeros(n)
+        self.integral = np.zeros(n)
+        self.last_dir: NDArray[np.float64] | None = None
+
+    def _up(self, quat: ArrayLike, accel: ArrayLike) -> NDArray[np.float64]:
+        if self.g.tilt == "attitude":
+            return up_from_quat(quat)
+        return normal_from_imu(accel, yaw_from_quat(quat))
+
+    def command(self, quat: ArrayLike, accel: ArrayLike, wheel_angle: ArrayLike,
+                theta: float, p: float, alpha_scaled: float
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Wheel speed commands (left, right) [rad/s] for one control step."""
+        g = self.g
+        self.up += self.beta * (self._up(quat, accel) - self.up)
+        up = self.up / np.linalg.norm(self.up, axis=-1, keepdims=True)
+        L, S = self.scale.horizontal_m, self.scale.vertical_m
+        grad = gradient_from_up(up, L, S)
+        yaw = yaw_from_quat(quat)
+        direction = np.arctan2(grad[:, 1], grad[:, 0])
+        heading = direction + theta
+        ff = np.zeros_like(direction)
+        if g.turn_feedforward and self.last_dir is not None:
+            ff = np.angle(np.exp(1j * (direction - self.last_dir))) / self.dt
+        self.last_dir = direction
+        gn = np.linalg.norm(grad, axis=1)
+        v_h = alpha_scaled * gn ** (1.0 - p) * L  # horizontal m/s
+        slope = (S / L) * (grad[:, 0] * np.cos(yaw) + grad[:, 1] * np.sin(yaw))
+        stretch = np.sqrt(1.0 + slope * slope)  # surface metres per horizontal metre
+        angle = np.asarray(wheel_angle, dtype=float)
+        self.travelled += (angle - self.angle) * g.wheel_radius_m / stretch
+        self.angle = angle.copy()
+        lag = self.planned - self.travelled
+        v = np.clip(v_h * stretch + g.catch_up_gain * lag, 0.0, g.max_speed_mps)
+        err = np.angle(np.exp(1j * (heading - yaw)))
+        self.integral = np.clip(self.integral + err * self.dt,
+                                -g.max_turn_rate / max(g.heading_ki, 1e-9),
+                                g.max_turn_rate / max(g.heading_ki, 1e-9))
+        w = np.clip(ff + g.heading_kp * err + g.heading_ki * self.integral,
+                    -g.max_turn_rate, g.max_turn_rate)
+        self.planned += v_h * self.dt
+        r, b = g.wheel_radius_m, g.half_track_m
+        return (v - w * b) / r, (v + w * b) / r

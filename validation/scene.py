@@ -60,7 +60,7 @@ def scene_xml(terrain: Terrain, starts: ArrayLike, yaws: ArrayLike,
     asset, geom = terrain.mjcf()
     body_xml = re.sub(r"<!--.*?-->", "", "\n".join(bodies), flags=re.S)
     return f"""<mujoco model="convnav_swarm">
-  <option timestep="{timestep}" integrator="implicitfast"/>
+  <option timestep="{timestep}" integrator="implicitfast" cone="elliptic" impratio="10"/>
   <asset>{asset}</asset>
   <worldbody>
     <light pos="0 0 50" dir="0 0 -1"/>

@@ -1,0 +1,158 @@
+"""Benchmark: physics (MuJoCo swarm) against kinematic (convnav.simulate) convergence.
+
+Agreement. A validation set of plans on the paper hill: for each of ``--pairs`` seeded
+start/goal pairs (``random_pairs(hill, n, seed)``), the straight line, T-OPT m2 and m8 (p in
+[0, 2], which sit at its bounds over long stretches), T-OPT m9 (p = 1), B-RRT m3 and CR-RRT
+m10. Each plan runs kinematically and in physics (40 particles), and again in physics with
+the settle time perturbed (1.0 s -> ``--settle2`` s), which changes every robot's resting
+state and so separates run-to-run noise from systematic error. Prints the distribution of
+|delta log E_a| and |delta log E_m| (median, 95th percentile, max) and every plan's row.
+
+Speed. The 41-robot swarm (``validation.swarm.rollout``: one ``mujoco.batch.Batch`` copy per
+robot, ``--threads`` threads, control every 2 steps) against a baseline run side by side in
+the same process: all 41 robots in one MjModel, stepped by ``mj_step`` with the same numpy
+controller every 2 steps. Prints real-time factors and their ratio.
+
+    .venv/bin/python benchmarks/physics.py [--pairs 4] [--seed 7] [--speed-only] [--out F]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+from convnav.hill import PaperHill
+from convnav.methods import plan_method
+from convnav.plan import Plan
+from convnav.topt import Topt
+from convnav.trials import random_pairs
+from validation.compare import compare
+from validation.robot import OnboardController
+from validation.scene import build_scene, robot_name
+from validation.swarm import SwarmOptions, default_time_scale, rollout, swarm_starts
+from validation.terrain import build_terrain
+
+METHODS = ("straight", "m2", "m8", "m9", "m3", "m10")
+
+
+def validation_set(hill: PaperHill, pairs: int, seed: int) -> list[tuple[str, Plan]]:
+    topt = Topt(hill)
+    out = []
+    for i, (s, g) in enumerate(random_pairs(hill, pairs, seed)):
+        for m in METHODS:
+            res = plan_method(m, hill, s, g, seed=i, topt=topt)
+            if res.plan is not None:
+                out.append((f"pair{i}-{m}", res.plan))
+    return out
+
+
+def single_model_realtime(plan: Plan, hill: PaperHill, seconds: float) -> float:
+    """Baseline: every robot in one model, mj_step, the same controller every 2 steps."""
+    import mujoco
+
+    o = SwarmOptions()
+    terrain = build_terrain(hill, o.scale)
+    starts = swarm_starts(plan, o.particles)
+    g0 = hill.gradient(np.asarray(plan.start))
+    yaw0 = math.atan2(g0[1], g0[0]) + float(plan.segments.theta[0])
+    model = build_scene(terrain, starts, np.full(len(starts), yaw0), o.timestep)
+    data = mujoco.MjData(model)
+    names = [robot_name(i) for i in range(len(starts))]
+
+    def adr(s: str) -> np.ndarray:
+        return np.array([model.sensor_adr[model.sensor(f"{r}_{s}").id] for r in names])
+
+    a_acc, a_quat, a_l, a_r = adr("acc"), adr("quat"), adr("enc_l"), adr("enc_r")
+    act_l = np.array([model.actuator(f"{r}_wheel_l").id for r in names])
+    act_r = np.array([model.actuator(f"{r}_wheel_r").id for r in names])
+    sd = data.sensordata
+    k = default_time_scale(plan, hill, o)
+    robot = OnboardController(o.gains, o.scale, o.timestep * o.control_every,
+                              sd[a_quat[:, None] + np.arange(4)],
+                              sd[a_acc[:, None] + np.arange(3)], 0.5 * (sd[a_l] + sd[a_r]))
+    seg = plan.segments
+    steps = round(seconds / (o.timestep * o.control_every))
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        wl, wr = robot.command(sd[a_quat[:, None] + np.arange(4)],
+                               sd[a_acc[:, None] + np.arange(3)], 0.5 * (sd[a_l] + sd[a_r]),
+                               float(seg.theta[0]), float(seg.p[0]), float(seg.alpha[0]) * k)
+        data.ctrl[act_l], data.ctrl[act_r] = wl, wr
+        for _ in range(o.control_every):
+            mujoco.mj_step(model, data)
+    return steps * o.timestep * o.control_every / (time.perf_counter() - t0)
+
+
+def speed(hill: PaperHill, threads: int, lines: list[str]) -> None:
+    from convnav.planners.shortest import straight_line_plan
+
+    plan = straight_line_plan(hill, (-1.5, 0.3), (-0.5, 1.0))
+    o = SwarmOptions(threads=threads, settle_s=0.5)
+    k = default_time_scale(plan, hill, o)
+    batch_rt, base_rt = [], []
+    for _ in range(3):
+        res = rollout(plan, hill, o, time_scale=k)
+        batch_rt.append(res.realtime_factor)
+        base_rt.append(single_model_realtime(plan, hill, 10.0))
+    b, s = float(np.median(batch_rt)), float(np.median(base_rt))
+    lines.append(f"speed, 41 robots, median of 3: Batch ({threads} threads) {b:.1f}x real time "
+                 f"({res.simulated_s:.0f} s simulated); one model + mj_step {s:.1f}x; "
+                 f"ratio {b / s:.2f}")
+    print(lines[-1], flush=True)
+
+
+def q(a: np.ndarray, f: float) -> float:
+    return float(np.quantile(a, f))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--pairs", type=int, default=4)
+    ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--settle2", type=float, default=1.37)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--speed-only", action="store_true")
+    ap.add_argument("--out", default=None, help="also write the printed lines here")
+    args = ap.parse_args()
+    hill = PaperHill()
+    lines: list[str] = []
+    speed(hill, args.threads, lines)
+    if not args.speed_only:
+        plans = validation_set(hill, args.pairs, args.seed)
+        terrain = build_terrain(hill)
+        print(f"{len(plans)} plans; per plan: kinematic log E_a, log E_m; physics minus "
+              f"kinematic (settle 1.0 s | {args.settle2} s); nominal end difference")
+        rows = []
+        for name, plan in plans:
+            a = compare(plan, hill, SwarmOptions(threads=args.threads), terrain)
+            b = compare(plan, hill, SwarmOptions(threads=args.threads, settle_s=args.settle2),
+                        terrain)
+            rows.append((a.delta_log_E_a, a.delta_log_E_m, b.delta_log_E_a, b.delta_log_E_m))
+            lines.append(
+                f"{name:16} kin {a.kinematic.log_E_a:+7.3f} {a.kinematic.log_E_m:+7.3f} | "
+                f"dEa {a.delta_log_E_a:+.3f} {b.delta_log_E_a:+.3f} | dEm "
+                f"{a.delta_log_E_m:+.3f} {b.delta_log_E_m:+.3f} | end "
+                f"{a.nominal_end_difference:.4f} | {a.physics.simulated_s:5.0f} s sim "
+                f"{a.physics.realtime_factor:4.1f}x | invalid {len(a.physics.invalid)}")
+            print(lines[-1], flush=True)
+        r = np.abs(np.array(rows))
+        noise = np.abs(np.array([x[0] - x[2] for x in rows])), \
+            np.abs(np.array([x[1] - x[3] for x in rows]))
+        for label, col, nz in (("log E_a", 0, noise[0]), ("log E_m", 1, noise[1])):
+            both = np.concatenate([r[:, col], r[:, col + 2]])
+            lines.append(
+                f"|delta {label}| over {len(rows)} plans x 2 settle times: median "
+                f"{np.median(both):.3f} (target <= 0.05), p95 {q(both, 0.95):.3f} (target <= "
+                f"0.15), max {both.max():.3f}; run-to-run |difference| median "
+                f"{np.median(nz):.3f}, max {nz.max():.3f}")
+            print(lines[-1], flush=True)
+    if args.out:
+        with open(args.out, "w", encoding="utf-8") as f:
+            f.write("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()

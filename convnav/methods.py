@@ -1,0 +1,88 @@
+"""The paper's 11 methods (sec. 3.1), plus the straight-line baseline, behind one call.
+
+| name | paper method | planner |
+|---|---|---|
+| m1 | 1 T-OPT shortest | T-OPT, path term only, p = 1 |
+| m2 | 2 T-OPT uncon | T-OPT cost (19), p in [0, 2] |
+| m3 | 3 B-RRT | RRT, bias 1.5 |
+| m4 | 4 B-RRT* | RRT*, bias 1.5 |
+| m5 | 5 T-OPT D_m < 0 | T-OPT, (22) |
+| m6 | 6 CR-RRT D_m < 0 | RRT, (22) |
+| m7 | 7 CR-RRT* D_m < 0 | RRT*, (22) |
+| m8 | 8 T-OPT D_a < 0 | T-OPT, (23), p in [0, 2] |
+| m9 | 9 T-OPT D_a < 0, p = 1 | T-OPT, (23), p = 1 |
+| m10 | 10 CR-RRT D_a < 0 | RRT, (23) |
+| m11 | 11 CR-RRT* D_a < 0 | RRT*, (23) |
+| straight | - | straight line to the goal centre, p = 1 |
+
+The parameters of each are those of :mod:`convnav.topt.presets` and
+:mod:`convnav.planners.presets`. :func:`plan_method` runs one and returns a
+:class:`MethodOutcome`: the plan when one was found, and the planner's status and
+statistics either way.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from numpy.typing import ArrayLike
+
+from convnav.errors import InvalidParameterError
+from convnav.hill import Hill
+from convnav.plan import Plan
+from convnav.planners.presets import RRT_DESCRIPTIONS, RRT_PRESETS
+from convnav.topt.presets import TOPT_DESCRIPTIONS, TOPT_PRESETS
+
+METHODS: tuple[str, ...] = tuple(f"m{i}" for i in range(1, 12))
+DESCRIPTIONS: dict[str, str] = {**TOPT_DESCRIPTIONS, **RRT_DESCRIPTIONS,
+                                "straight": "straight line to the goal centre, p = 1"}
+
+
+@dataclass(frozen=True)
+class MethodOutcome:
+    """What one planner run gave. ``status`` is the planner's own word ("found",
+    "no path within budget: ...", a T-OPT status); ``plan`` is None unless ``success``."""
+
+    method: str
+    success: bool
+    plan: Plan | None
+    status: str
+    time_s: float
+    stats: dict[str, Any] = field(default_factory=dict)
+
+
+def check_method(name: str) -> str:
+    if name not in DESCRIPTIONS:
+        raise InvalidParameterError(
+            f"method: unknown {name!r}; known: {', '.join([*METHODS, 'straight'])}")
+    return name
+
+
+def plan_method(name: str, hill: Hill, start: ArrayLike, goal: ArrayLike, *, seed: int = 0,
+                topt: Any = None) -> MethodOutcome:
+    """Plan from start to goal with method ``name``. ``seed`` drives the RRT planners;
+    ``topt`` may pass a :class:`convnav.topt.Topt` to reuse its compiled problems."""
+    check_method(name)
+    if name == "straight":
+        from convnav.planners.shortest import straight_line_plan
+
+        t0 = time.perf_counter()
+        plan = straight_line_plan(hill, start, goal)
+        return MethodOutcome(name, True, plan, "written", time.perf_counter() - t0)
+    if name in TOPT_PRESETS:
+        from convnav.topt import Topt
+
+        solver = topt if topt is not None else Topt(hill)
+        res = solver.solve(start, goal, TOPT_PRESETS[name], method=name)
+        stats = {"iterations": res.iterations, "objective": res.objective,
+                 "max_violation": res.max_violation, "solver_status": res.solver_status}
+        return MethodOutcome(name, res.feasible, res.plan if res.feasible else None,
+                             res.status.value, res.solve_time_s, stats)
+    from convnav.planners.search import plan_rrt
+
+    rrt = plan_rrt(hill, start, goal, RRT_PRESETS[name], seed=seed, method=name)
+    return MethodOutcome(name, rrt.found, rrt.plan if rrt.found else None,
+                         "found" if rrt.found else rrt.reason, rrt.solve_time_s,
+                         {"iterations": rrt.iterations, "tree_size": rrt.tree_size})

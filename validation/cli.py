@@ -1,0 +1,132 @@
+"""``python -m validation``: headless physics rollouts of convnav plans.
+
+    python -m validation compare PLAN.json [--particles N] [--record logs/NAME.rrd] [--json]
+    python -m validation rollout PLAN.json [--particles N] [--json]
+
+Common options: --settle S (seconds at rest before the plan), --speed V (m/s of the plan's
+fastest segment), --threads T. Exit status: 0 when every robot stayed valid, 1 when some
+tipped, left the terrain or went NaN (they are named), 2 on bad input (one line on stderr).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from convnav.cli import EXIT_BAD_INPUT, EXIT_NOT_FOUND, EXIT_OK, _Parser
+from convnav.errors import ConvnavError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="python -m validation",
+                     description="MuJoCo physics validation of convnav plans")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for name, text in (("compare", "kinematic and physics figures side by side"),
+                       ("rollout", "the physics swarm alone")):
+        p = sub.add_parser(name, help=text)
+        p.add_argument("plan", help="a convnav-plan/1 file")
+        p.add_argument("--particles", type=int, default=40, help="robots besides the nominal")
+        p.add_argument("--settle", type=float, default=None, help="settle time [s] (1.0)")
+        p.add_argument("--speed", type=float, default=None,
+                       help="speed of the plan's fastest segment [m/s] (0.15)")
+        p.add_argument("--threads", type=int, default=2, help="stepping threads (2)")
+        p.add_argument("--json", action="store_true", help="print one JSON object")
+        if name == "compare":
+            p.add_argument("--record", default=None, metavar="PATH",
+                           help="write a rerun recording (.rrd) of the comparison")
+    return parser
+
+
+def _options(args: argparse.Namespace) -> Any:
+    from dataclasses import replace
+
+    from validation.swarm import SwarmOptions
+
+    o = SwarmOptions()
+    changes: dict[str, Any] = {"particles": args.particles, "threads": args.threads}
+    if args.settle is not None:
+        changes["settle_s"] = args.settle
+    if args.speed is not None:
+        changes["target_speed_mps"] = args.speed
+    return replace(o, **changes)
+
+
+def _fmt(v: float) -> str:
+    return f"{v:+.4f}" if math.isfinite(v) else str(v)
+
+
+def _rollout(args: argparse.Namespace) -> int:
+    from convnav.plan import read_plan
+    from validation.swarm import rollout
+
+    plan = read_plan(args.plan)
+    options = _options(args)
+    res = rollout(plan, plan.build_hill(), options)
+    if args.json:
+        print(json.dumps({"E_a": res.E_a, "E_m": res.E_m, "end": res.end.tolist(),
+                          "goal_reached": res.goal_reached,
+                          "realtime_factor": res.realtime_factor,
+                          "invalid_robots": res.invalid, "time_scale": res.time_scale}))
+    else:
+        print(f"physics  {args.plan}: {options.particles} robots + nominal, "
+              f"time scale {res.time_scale:.3g}, {res.simulated_s:.1f} s simulated at "
+              f"{res.realtime_factor:.1f}x real time")
+        print(f"log E_a {_fmt(res.log_E_a)}  log E_m {_fmt(res.log_E_m)}  goal reached "
+              f"{res.goal_reached}  end [{res.end[0]:.5f}, {res.end[1]:.5f}]")
+        for line in res.invalid:
+            print(f"invalid robot {line}")
+    return EXIT_OK if res.valid else EXIT_NOT_FOUND
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from convnav.plan import read_plan
+    from validation.compare import compare
+
+    plan = read_plan(args.plan)
+    hill = plan.build_hill()
+    if args.record is not None:
+        from validation.record import check_record_path
+
+        check_record_path(args.record)
+    cmp = compare(plan, hill, _options(args))
+    if args.record is not None:
+        from validation.record import record_comparison
+
+        record_comparison(cmp, hill, args.record)
+    if args.json:
+        print(json.dumps(cmp.summary()))
+    else:
+        k, p = cmp.kinematic, cmp.physics
+        print(f"plan {args.plan} ({plan.method or 'unknown method'}, {len(plan.segments)} "
+              f"segments), {args.particles} particles")
+        print(f"{'':10} {'log E_a':>9} {'log E_m':>9} {'goal':>5}  end")
+        for label, r in (("kinematic", k), ("physics", p)):
+            print(f"{label:10} {_fmt(r.log_E_a):>9} {_fmt(r.log_E_m):>9} "
+                  f"{r.goal_reached!s:>5}  [{r.end[0]:.5f}, {r.end[1]:.5f}]")
+        d = cmp.end_differences
+        print(f"delta      {_fmt(cmp.delta_log_E_a):>9} {_fmt(cmp.delta_log_E_m):>9}"
+              f"        nominal end {cmp.nominal_end_difference:.4g}; particles median "
+              f"{float(__import__('numpy').median(d)):.4g}, max {float(d.max()):.4g}")
+        print(f"physics ran at {p.realtime_factor:.1f}x real time (time scale "
+              f"{p.time_scale:.3g}); invalid robots: {', '.join(p.invalid) or 'none'}")
+        if args.record is not None:
+            print(f"recording written to {args.record} (open with: rerun {args.record})")
+    return EXIT_OK if p.valid else EXIT_NOT_FOUND
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return {"compare": _compare, "rollout": _rollout}[args.command](args)
+    except ConvnavError as exc:
+        print(f"python -m validation: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())
