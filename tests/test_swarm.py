@@ -1,9 +1,5 @@
-"""validation.swarm: a swarm rollout runs in physics, keeps every robot upright and on the
-terrain, moves the nominal robot along its plan, and reports what it measured.
-
-Agreement with the kinematic figures is NOT asserted yet (see the module docstring): the
-bound on the nominal's end point below is a sanity check (it fails if the robots drive the
-wrong way, stall or tip), not the issue's agreement target."""
+"""validation.swarm: a rollout keeps every robot upright, reports what it measured, and names
+every robot that fails instead of dropping it."""
 
 from __future__ import annotations
 
@@ -11,24 +7,39 @@ import numpy as np
 import pytest
 
 from convnav.errors import InvalidParameterError
+from convnav.plan import Plan, Segments
 from convnav.planners.shortest import straight_line_plan
-from convnav.simulate import simulate
 from tests.problems import PAPER
+from validation.robot import ControllerGains
 from validation.swarm import SwarmOptions, rollout
 
 
-def test_rollout_runs_and_the_nominal_follows_its_plan() -> None:
+def test_rollout_reports_paths_and_figures() -> None:
     plan = straight_line_plan(PAPER, (-1.5, 0.3), (-0.5, 1.0))
-    kin = simulate(plan, PAPER)
-    res = rollout(plan, PAPER, SwarmOptions(particles=8))
+    res = rollout(plan, PAPER, SwarmOptions(particles=6, record_every=10))
     assert res.valid, res.invalid
-    assert res.paths.shape[1] == 9 and np.all(np.isfinite(res.paths))
-    start = np.asarray(plan.start)
-    planned = np.linalg.norm(kin.end - start)
-    # It went most of the way, in the planned direction (measured: 0.36 of 1.21 off).
-    assert np.linalg.norm(res.end - kin.end) < 0.5 * planned
-    assert np.dot(res.end - start, kin.end - start) > 0.5 * planned**2
+    assert res.paths.shape[1:] == (7, 2) and np.all(np.isfinite(res.paths))
+    assert res.quats.shape == (res.paths.shape[0], 7, 4)
+    # Samples every 10 control steps (0.1 s), and the last one at the plan's end.
+    assert res.times[1] == pytest.approx(0.1)
+    assert res.times[-1] == pytest.approx(res.simulated_s - 1.0, abs=0.011)
+    np.testing.assert_allclose(res.paths[0, 1:], res.paths[0, 0]
+                               + 0.05 * np.c_[np.cos(np.arange(6) * np.pi / 3),
+                                              np.sin(np.arange(6) * np.pi / 3)], atol=2e-3)
     assert res.E_a > 0 and res.E_m > 0 and res.realtime_factor > 0
+
+
+def test_robots_that_fail_are_named_not_dropped() -> None:
+    """A plan that drives straight downhill off the map's edge: every robot leaves the
+    heightfield (and falls off it), each is reported by name with its reason, and the
+    rollout is marked invalid rather than measured on the survivors."""
+    seg = Segments(theta=[np.pi], p=[1.0], alpha=[0.01], duration=[60.0])
+    plan = Plan(hill=PAPER.spec(), start=(-1.8, 0.2), goal=(-1.8, 0.1), segments=seg)
+    res = rollout(plan, PAPER, SwarmOptions(particles=4), time_scale=5.0)
+    assert not res.valid
+    names = [line.split(":")[0] for line in res.invalid]
+    assert sorted(names) == ["nominal", "r001", "r002", "r003", "r004"]
+    assert all(line.split(":", 1)[1].strip() for line in res.invalid)
 
 
 def test_bad_swarm_options_are_refused() -> None:
@@ -36,3 +47,10 @@ def test_bad_swarm_options_are_refused() -> None:
         SwarmOptions(particles=2)
     with pytest.raises(InvalidParameterError, match="timestep"):
         SwarmOptions(timestep=0.0)
+    with pytest.raises(InvalidParameterError, match="tilt"):
+        ControllerGains(tilt="gyro")
+    with pytest.raises(InvalidParameterError, match="max_turn_rate"):
+        ControllerGains(max_turn_rate=-1.0)
+    plan = straight_line_plan(PAPER, (-1.5, 0.3), (-0.5, 1.0))
+    with pytest.raises(InvalidParameterError, match="time_scale"):
+        rollout(plan, PAPER, SwarmOptions(particles=3), time_scale=float("nan"))

@@ -115,7 +115,7 @@ def _compare(args: argparse.Namespace) -> int:
               f"{p.time_scale:.3g}); invalid robots: {', '.join(p.invalid) or 'none'}")
         if args.record is not None:
             print(f"recording written to {args.record} (open with: rerun {args.record})")
-    return EXIT_OK if p.valid else EXIT_NOT_FOUND
+    return EXIT_OK if cmp.physics.valid else EXIT_NOT_FOUND
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -18,7 +18,7 @@ from convnav.hill import Hill
 from convnav.plan import Plan
 from convnav.simulate import SimulationResult, simulate
 from validation.swarm import SwarmOptions, SwarmResult, rollout
-from validation.terrain import Terrain
+from validation.terrain import Terrain, build_terrain
 
 
 def _number(v: float) -> float | None:
@@ -30,6 +30,7 @@ class Comparison:
     plan: Plan
     kinematic: SimulationResult
     physics: SwarmResult
+    options: SwarmOptions
 
     @property
     def nominal_end_difference(self) -> float:
@@ -71,6 +72,7 @@ def compare(plan: Plan, hill: Hill | None = None, options: SwarmOptions | None =
     """Simulate the plan kinematically and in physics with the same particles."""
     o = options or SwarmOptions()
     hill = hill or plan.build_hill()
+    terrain = terrain or build_terrain(hill, o.scale)  # refuses what physics cannot build
     kin = simulate(plan, hill, particles=o.particles, keep_trajectories=True)
     phys = rollout(plan, hill, o, terrain=terrain)
-    return Comparison(plan, kin, phys)
+    return Comparison(plan, kin, phys, o)

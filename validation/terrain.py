@@ -24,6 +24,8 @@ from numpy.typing import ArrayLike, NDArray
 from convnav.errors import InvalidParameterError, check_number
 from convnav.hill import Hill
 
+MAX_CELLS = 16_000_000  # 128 MB of float64 heights; MuJoCo stores them again as float32
+
 
 @dataclass(frozen=True)
 class TerrainScale:
@@ -123,6 +125,10 @@ def build_terrain(hill: Hill, scale: TerrainScale | None = None) -> Terrain:
     step = scale.cell_m / scale.horizontal_m
     ncol = math.ceil((x1 - x0) / step - 1e-9) + 1
     nrow = math.ceil((y1 - y0) / step - 1e-9) + 1
+    if nrow * ncol > MAX_CELLS:
+        raise InvalidParameterError(
+            f"hill.domain: the terrain would need {nrow} x {ncol} heightfield samples at "
+            f"{scale.cell_m} m (limit {MAX_CELLS}); use a smaller domain or a coarser cell_m")
     x1, y1 = x0 + (ncol - 1) * step, y0 + (nrow - 1) * step
     xs, ys = np.meshgrid(np.linspace(x0, x1, ncol), np.linspace(y0, y1, nrow))
     heights = scale.vertical_m * hill.height(np.stack([xs, ys], axis=-1))

@@ -1,0 +1,112 @@
+"""Physics against kinematic convergence on the fixed plans of tests/data (see
+tests/data/make_plans.py for what each is), plus the ``python -m validation`` CLI.
+
+Every plan runs with 12 particles (the same 12 starting points on both sides), settle
+1.0 s, default controller. Tolerances, from what these plans measured (the settle time
+perturbed to 1.37 s moved no figure by more than 0.01, so the differences are systematic,
+not noise):
+
+| plan | kin log E_a | d log E_a | d log E_m | nominal end |
+|---|---|---|---|---|
+| convergent_topt_m2 | -1.100 | -0.004 | +0.005 | 0.0078 |
+| divergent_straight | +0.994 | -0.006 | -0.016 | 0.0170 |
+| jagged_rrt_m3 | -2.201 | +0.030 | +0.002 | 0.0076 |
+| straight_p2 | -0.238 | -0.008 | +0.005 | 0.0062 |
+
+so |d log E_a| <= 0.1, |d log E_m| <= 0.05 and nominal end within 0.03 plan units (0.3 m
+on a 10 to 50 m path) are ~3x the worst measured. A controller that ignores theta, drives at
+the wrong speed or reads the slope in the wrong frame breaks all three (the first version,
+with a caster that dragged, was off by 0.35 in end point and 0.44 in log E_a).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from convnav.plan import read_plan, write_plan
+from validation.cli import main
+from validation.compare import compare
+from validation.swarm import SwarmOptions
+
+DATA = Path(__file__).resolve().parent / "data"
+PLANS = ["convergent_topt_m2", "divergent_straight", "jagged_rrt_m3", "straight_p2"]
+OPTIONS = SwarmOptions(particles=12)
+
+
+@pytest.mark.parametrize("name", PLANS)
+def test_physics_agrees_with_the_kinematic_prediction(name: str) -> None:
+    c = compare(read_plan(DATA / f"{name}.json"), options=OPTIONS)
+    assert c.physics.valid, c.physics.invalid
+    k, p = c.kinematic, c.physics
+    if abs(k.log_E_a) > 0.5:
+        assert np.sign(p.log_E_a) == np.sign(k.log_E_a)
+    assert abs(c.delta_log_E_a) <= 0.1, c.delta_log_E_a
+    assert abs(c.delta_log_E_m) <= 0.05, c.delta_log_E_m
+    assert c.nominal_end_difference <= 0.03
+    # goal_reached is not compared: T-OPT plans end on the goal square's edge (here 0.249
+    # against an edge at 0.25), where a millimetre decides it.
+
+
+def test_strong_contraction_hits_the_physical_resolution_floor() -> None:
+    """T-OPT m8 squeezes the cloud to kinematic log E_a -7.7: a line ~1 m long and well under
+    a millimetre wide. Physics cannot resolve that: the robots' own millimetre-scale
+    scatter (contact and heading noise) sets a floor, measured at log E_a -6.1 to -6.25.
+    The test pins what does hold: both strongly convergent, the same E_m to 0.05, the same
+    end point to 0.01, and physics above the kinematic figure (a floor, not a bias)."""
+    c = compare(read_plan(DATA / "convergent_topt_m8.json"), options=OPTIONS)
+    assert c.physics.valid
+    assert c.kinematic.log_E_a < -7 and c.physics.log_E_a < -5
+    assert c.physics.log_E_a > c.kinematic.log_E_a
+    assert abs(c.delta_log_E_m) <= 0.05
+    assert c.nominal_end_difference <= 0.01
+
+
+def test_compare_cli_prints_the_documented_json(capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["compare", str(DATA / "straight_p2.json"), "--particles", "5", "--json"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    for side in ("kinematic", "physics"):
+        assert set(out[side]) == {"E_a", "E_m", "end", "goal_reached"}
+        assert len(out[side]["end"]) == 2
+    assert out["invalid_robots"] == [] and out["realtime_factor"] > 0
+    rc = main(["rollout", str(DATA / "straight_p2.json"), "--particles", "4", "--json"])
+    assert rc == 0 and json.loads(capsys.readouterr().out)["invalid_robots"] == []
+
+
+def _run(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "validation", *args], capture_output=True,
+                          text=True, timeout=120)
+
+
+def test_bad_plans_are_refused_with_one_line(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "convnav-plan/1", "hill": {"kind": "paper"}}')
+    r = _run("compare", str(bad))
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+    plan = read_plan(DATA / "straight_p2.json")
+    # A start at the domain's corner with a circle wider than the terrain's margin.
+    from dataclasses import replace
+
+    off = replace(plan, start=(-2.0, 0.0), uncertainty_radius=0.4, waypoints=None)
+    write_plan(off, tmp_path / "off.json")
+    r = _run("rollout", str(tmp_path / "off.json"))
+    assert r.returncode == 2 and "off the terrain" in r.stderr and "Traceback" not in r.stderr
+
+    # A hill the testbed cannot build: a grid hill over a domain too large to sample.
+    huge = json.loads((DATA / "straight_p2.json").read_text())
+    ramp = np.add.outer(np.arange(8.0), np.arange(8.0))
+    huge["hill"] = {"kind": "grid", "heights": ramp.tolist(), "x": [0, 2000],
+                    "y": [0, 2000]}
+    huge["start"], huge["goal"] = [10, 10], [20, 20]
+    huge.pop("waypoints", None)
+    (tmp_path / "huge.json").write_text(json.dumps(huge))
+    r = _run("compare", str(tmp_path / "huge.json"))
+    assert r.returncode == 2 and "hill.domain" in r.stderr and "Traceback" not in r.stderr
