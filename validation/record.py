@@ -11,12 +11,13 @@ Entity tree:
 
 | path | what |
 |---|---|
-| world/terrain | the hill as a mesh, coloured by height (or by the sign of the Gaussian curvature) |
+| world/terrain | the hill as a mesh, coloured by height (or by Gaussian curvature sign) |
 | world/gradient | grad h arrows on a coarse grid |
 | world/goal | the goal square |
 | world/plan | the planned path (the plan's waypoints, else the kinematic nominal path) |
 | world/kinematic/{nominal,particles,hull} | the kinematic simulation over time |
-| world/physics/{nominal,particles,hull,robots} | the physics swarm over time; robots as boxes with their orientation |
+| world/physics/{nominal,particles,hull} | the physics swarm over time |
+| world/physics/robots | the robots' bodies as boxes, with their orientation |
 | plots/log_area_ratio/{kinematic,physics} | running log of hull area / (pi r^2) |
 | plots/log_max_distance/{kinematic,physics} | running log of max particle distance / r |
 | plots/D_a, plots/D_m, plots/p | the plan's divergences at each segment start, and p |
@@ -162,7 +163,7 @@ class _Scene:
 
 def _segment_index(plan: Plan, t: float) -> int:
     ends = np.cumsum(plan.segments.duration)
-    return int(min(np.searchsorted(ends, t, side="right"), len(ends) - 1))
+    return min(int(np.searchsorted(ends, t, side="right")), len(ends) - 1)
 
 
 def _note(plan: Plan, kin: SimulationResult, phys: Any, extra: dict[str, Any]) -> str:
