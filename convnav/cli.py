@@ -1,6 +1,6 @@
 """The ``convnav`` command line: thin argument parsing over the library.
 
-    convnav simulate PLAN.json [--particles N] [--rtol R] [--json]
+    convnav simulate PLAN.json [--particles N] [--rtol R] [--json] [--record PATH.rrd]
     convnav plan --method shortest|topt|m1|m2|m5|m8|m9 --start X Y --goal X Y --out PLAN.json
                  [--mode none|dm|da] [--p-min P --p-max P | --p-fixed P]
                  [--backend ipopt|scp|slsqp] [--transcription exact|euler] [--init PLAN.json]
@@ -60,6 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--particles", type=int, default=40, help="particles on the circle (40)")
     sim.add_argument("--rtol", type=_finite, default=1e-8, help="integrator rtol (1e-8)")
     sim.add_argument("--json", action="store_true", help="print one JSON object")
+    sim.add_argument("--record", default=None, metavar="PATH",
+                     help="write a rerun recording (.rrd) of the simulation")
 
     from convnav.planners.presets import RRT_DESCRIPTIONS, RRT_METHODS
     from convnav.topt.presets import TOPT_DESCRIPTIONS
@@ -111,7 +113,16 @@ def _simulate(args: argparse.Namespace) -> int:
 
     plan = read_plan(args.plan)
     hill = plan.build_hill()
-    res = simulate(plan, hill, particles=args.particles, rtol=args.rtol)
+    if args.record is not None:
+        from validation.record import check_record_path
+
+        check_record_path(args.record)
+    res = simulate(plan, hill, particles=args.particles, rtol=args.rtol,
+                   keep_trajectories=args.record is not None)
+    if args.record is not None:
+        from validation.record import record
+
+        record(args.record, plan, hill, res)
     j_accel = acceleration_cost(plan, res.boundaries, hill)
     if args.json:
         out: dict[str, Any] = {
@@ -137,6 +148,8 @@ def _simulate(args: argparse.Namespace) -> int:
         print(f"path length  {res.path_length:.6g}")
         print(f"goal_reached {res.goal_reached}")
         print(f"end          [{res.end[0]:.6f}, {res.end[1]:.6f}]")
+        if args.record is not None:
+            print(f"recording    {args.record} (open with: rerun {args.record})")
     return EXIT_OK
 
 

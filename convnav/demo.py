@@ -1,8 +1,11 @@
-"""``make demo``: plan on the paper hill and compare the kinematic convergence figures.
+"""``make demo``: plan on the paper hill, then check the plans in physics.
 
 From a fixed start to a fixed goal it plans the straight-line baseline (p = 1), T-OPT
-method 2 (unconstrained, p in [0, 2]), T-OPT method 8 (D_a < 0) and B-RRT (method 3),
-simulates each with 40 particles, prints a table, and writes the plans to logs/.
+method 2 (unconstrained, p in [0, 2]), T-OPT method 8 (D_a < 0) and B-RRT (method 3);
+simulates each kinematically (40 particles) and the straight line and T-OPT m2 also in
+MuJoCo physics (the nominal robot and 40 perturbed copies); prints the comparison table;
+writes the plans to logs/demo_*.json and the rerun recordings logs/demo.rrd (T-OPT m2) and
+logs/demo_straight.rrd.
 """
 
 from __future__ import annotations
@@ -23,6 +26,11 @@ from convnav.topt.presets import topt_preset
 
 START = (-1.5, 0.3)
 GOAL = (1.2, 2.0)
+PHYSICS = {"straight": "demo_straight.rrd", "T-OPT m2": "demo.rrd"}
+
+
+def _f(v: float) -> str:
+    return f"{v:+8.3f}" if math.isfinite(v) else f"{v!s:>8}"
 
 
 def main(out_dir: str = "logs") -> int:
@@ -39,6 +47,7 @@ def main(out_dir: str = "logs") -> int:
     print(f"convnav demo: paper hill, start {list(START)}, goal {list(GOAL)}, 40 particles")
     print(f"{'method':<10} {'log E_a':>8} {'log E_m':>8} {'lin log E_a':>11} {'J_accel':>9} "
           f"{'length':>7} {'goal':>5} {'plan s':>7}")
+    out = Path(out_dir)
     for label, plan, seconds in plans:
         if plan is None:
             print(f"{label:<10} no feasible plan")
@@ -46,10 +55,28 @@ def main(out_dir: str = "logs") -> int:
         res = simulate(plan, hill)
         j = acceleration_cost(plan, res.boundaries, hill)
         lin = math.log(res.linearized.E_a) if res.linearized.E_a > 0 else -math.inf
-        print(f"{label:<10} {res.log_E_a:>+8.3f} {res.log_E_m:>+8.3f} {lin:>+11.3f} "
+        print(f"{label:<10} {_f(res.log_E_a)} {_f(res.log_E_m)} {lin:>+11.3f} "
               f"{j:>9.3g} {res.path_length:>7.3f} {res.goal_reached!s:>5} {seconds:>7.3f}")
-        write_plan(plan, Path(out_dir) / f"demo_{label.split()[-1]}.json")
+        write_plan(plan, out / f"demo_{label.split()[-1]}.json")
     print(f"plans written to {out_dir}/demo_*.json")
+
+    from validation.compare import compare
+    from validation.record import record_comparison
+
+    print("\nphysics (MuJoCo, 41 robots) against kinematic:")
+    print(f"{'method':<10} {'kin log E_a':>11} {'phys log E_a':>12} {'kin log E_m':>11} "
+          f"{'phys log E_m':>12} {'end diff':>8} {'real time':>9} invalid")
+    for label, plan, _ in plans:
+        if plan is None or label not in PHYSICS:
+            continue
+        c = compare(plan, hill)
+        k, p = c.kinematic, c.physics
+        print(f"{label:<10} {_f(k.log_E_a):>11} {_f(p.log_E_a):>12} {_f(k.log_E_m):>11} "
+              f"{_f(p.log_E_m):>12} {c.nominal_end_difference:>8.4f} "
+              f"{p.realtime_factor:>8.1f}x {len(p.invalid)}")
+        record_comparison(c, hill, out / PHYSICS[label])
+    print(f"\nrecordings written: {', '.join(f'{out_dir}/{v}' for v in PHYSICS.values())}")
+    print(f"open with: rerun {out_dir}/demo.rrd")
     return 0
 
 

@@ -1,4 +1,4 @@
-"""`make demo` runs end to end and writes its plans."""
+"""`make demo` runs end to end: plans, kinematic and physics figures, recordings."""
 
 from __future__ import annotations
 
@@ -16,3 +16,9 @@ def test_demo_runs_and_writes_readable_plans(tmp_path: Path, capsys) -> None:
     assert names == ["demo_m2.json", "demo_m3.json", "demo_m8.json", "demo_straight.json"]
     for p in tmp_path.glob("demo_*.json"):
         assert len(read_plan(p).segments) >= 1
+    # The physics table, and the recordings (each well under the 50 MB target).
+    assert "physics (MuJoCo, 41 robots) against kinematic" in out
+    for name in ("demo.rrd", "demo_straight.rrd"):
+        rrd = tmp_path / name
+        assert rrd.exists() and 0 < rrd.stat().st_size < 50e6
+    assert "rerun " in out and "demo.rrd" in out

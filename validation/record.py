@@ -50,8 +50,9 @@ CHASSIS_HALF_M = (0.075, 0.05, 0.02)
 
 
 def check_record_path(path: str | Path) -> Path:
-    """Refuse a recording path before any work is done: it must end in .rrd and its
-    folder must exist or be creatable."""
+    """Refuse a recording path before any work is done: it must end in .rrd, its folder
+    must exist or be creatable, and rerun-sdk must be importable."""
+    _rerun()
     p = Path(path)
     if p.suffix != ".rrd":
         raise InvalidParameterError(f"--record: the recording must be a .rrd file, got {p}")
