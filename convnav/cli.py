@@ -5,6 +5,9 @@
                  [--mode none|dm|da] [--p-min P --p-max P | --p-fixed P]
                  [--backend ipopt|scp|slsqp] [--transcription exact|euler] [--init PLAN.json]
                  [--n N] [--dt DT] [--json]
+    convnav experiment --trials 200 --seed 0 --methods m1,...|all --jobs J --out DIR
+                 [--executor process|dask --scheduler ADDRESS] [--no-extras] [--no-figures]
+    convnav figures DIR
 
 Exit status: 0 on success, 1 when a planner ends without a feasible plan (its status is
 printed and nothing is written), 2 on bad input (one line on stderr, no traceback).
@@ -103,6 +106,24 @@ def build_parser() -> argparse.ArgumentParser:
     rrt.add_argument("--max-iter", type=int, default=None, help="iteration budget")
     rrt.add_argument("--time-limit", type=_finite, default=None, help="time budget [s]")
     plan.add_argument("--json", action="store_true", help="print one JSON object")
+
+    exp = sub.add_parser("experiment", help="the paper's experiment: methods over random trials",
+                         description="Run (or resume) methods m1-m11 over seeded random "
+                                     "start/goal pairs; writes trials.csv, plans/, table1.md, "
+                                     "table2.md, significance.md, summary.json and figures/.")
+    exp.add_argument("--trials", type=int, default=200, help="random trials (200)")
+    exp.add_argument("--seed", type=int, default=0, help="seed of the trial pairs (0)")
+    exp.add_argument("--methods", default="all", help="m1,m2,... or all (default)")
+    exp.add_argument("--jobs", type=int, default=1, help="worker processes (1)")
+    exp.add_argument("--out", required=True, help="output folder DIR")
+    exp.add_argument("--executor", choices=["process", "dask"], default="process")
+    exp.add_argument("--scheduler", default=None, help="dask scheduler address")
+    exp.add_argument("--no-extras", action="store_true",
+                     help="skip the path-weight sweep (price-of-convergence figure) and the "
+                          "extra B-RRT runs of Fig. 2")
+    exp.add_argument("--no-figures", action="store_true", help="do not draw figures/")
+    fig = sub.add_parser("figures", help="redraw DIR/figures/ from a stored experiment")
+    fig.add_argument("dir", help="an experiment folder")
     return parser
 
 
@@ -308,16 +329,50 @@ def _plan_rrt(args: argparse.Namespace, hill: Any) -> int:
     return EXIT_OK if res.found else EXIT_NOT_FOUND
 
 
+def _experiment(args: argparse.Namespace) -> int:
+    from convnav.experiment import ExperimentConfig, parse_methods, run_experiment
+
+    config = ExperimentConfig(trials=args.trials, seed=args.seed,
+                              methods=parse_methods(args.methods), extras=not args.no_extras)
+    summary = run_experiment(config, args.out, jobs=args.jobs, executor=args.executor,
+                             scheduler=args.scheduler)
+    if not args.no_figures:
+        from convnav.figures import draw_all
+
+        draw_all(args.out)
+    for m, r in summary["table1"].items():
+        pct = "n/a" if r["success_pct"] is None else f"{r['success_pct']:.1f}%"
+        ea = r["log_Ea"]["mean"]
+        print(f"{m:4} success {pct:>6} ({r['successes']}/{r['trials']}), mean log E_a "
+              f"{'n/a' if ea is None else format(ea, '+.3f')}")
+    print(f"wrote {args.out}/trials.csv, table1.md, table2.md, significance.md, summary.json"
+          f"{'' if args.no_figures else ', figures/'} ({summary['wall_s_last_run']:.0f} s)")
+    return EXIT_OK
+
+
+def _figures_cmd(args: argparse.Namespace) -> int:
+    from convnav.figures import draw_all
+
+    for path in draw_all(args.dir):
+        print(f"wrote {path}")
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status."""
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        handler = {"simulate": _simulate, "plan": _plan}[args.command]
+        handler = {"simulate": _simulate, "plan": _plan, "experiment": _experiment,
+                   "figures": _figures_cmd}[args.command]
         return handler(args)
     except ConvnavError as exc:
         print(f"convnav: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("convnav: interrupted; finished work is kept (an experiment resumes when run "
+              "again with the same arguments)", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -346,10 +346,15 @@ def read_plan(path: str | Path) -> Plan:
     return parse_plan(text, str(p.resolve().parent))
 
 
+def plan_to_json(plan: Plan) -> str:
+    """The plan file's text, exactly as write_plan writes it."""
+    return json.dumps(plan.to_dict(), indent=1, allow_nan=False) + "\n"
+
+
 def write_plan(plan: Plan, path: str | Path) -> Path:
     """Write the plan as UTF-8 JSON, atomically (a temporary file renamed into place)."""
     p = Path(path)
-    text = json.dumps(plan.to_dict(), indent=1, allow_nan=False) + "\n"
+    text = plan_to_json(plan)
     p.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", dir=p.parent)
     try:

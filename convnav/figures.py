@@ -1,0 +1,210 @@
+"""Figures of an experiment folder (matplotlib, PNG, DIR/figures/), drawn from what the
+experiment stored: its rows, plans and Pareto sweep. Plans are re-simulated (deterministic,
+~40 ms each) where a figure needs particle paths.
+
+| file | what |
+|---|---|
+| fig1_divergence.png | paper Fig. 1: the most diverging m1 plan, the most converging T-OPT one |
+| fig2_map.png | paper Fig. 2 (a): topographic map with gradient arrows |
+| fig2_topt_vs_brrt.png | paper Fig. 2 (b): T-OPT against B-RRT runs of trial 0 |
+| fig2_particles.png | paper Fig. 2 (c): particles of T-OPT and the straight line |
+| fig2_p.png | paper Fig. 2 (d): p per waypoint for T-OPT and the B-RRTs |
+| log_ea_distribution.png | log E_a per method over successful trials |
+| price_of_convergence.png | mean path length against mean log E_a as rho sweeps |
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from convnav.errors import InvalidParameterError
+from convnav.hill import PaperHill
+from convnav.plan import Plan, read_plan
+from convnav.simulate import simulate
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _load(dir_: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    if not (dir_ / "summary.json").exists():
+        raise InvalidParameterError(f"dir: {dir_} holds no experiment (no summary.json)")
+    from convnav.experiment import read_trials_csv
+
+    summary = json.loads((dir_ / "summary.json").read_text(encoding="utf-8"))
+    return summary, read_trials_csv(dir_ / "trials.csv")
+
+
+def _plan(dir_: Path, method: str, trial: int) -> Plan | None:
+    p = dir_ / "plans" / f"{method}_{trial:04d}.json"
+    return read_plan(p) if p.exists() else None
+
+
+def _terrain(ax: Any, hill: PaperHill, arrows: bool = False) -> None:
+    d = hill.domain
+    xs, ys = np.linspace(d.x_min, d.x_max, 161), np.linspace(d.y_min, d.y_max, 101)
+    gx, gy = np.meshgrid(xs, ys)
+    h = hill.height(np.stack([gx, gy], -1))
+    cs = ax.contour(gx, gy, h, levels=14, colors="0.6", linewidths=0.6)
+    ax.clabel(cs, fontsize=6, fmt="%.2g")
+    if arrows:
+        ax_, ay_ = np.meshgrid(np.linspace(d.x_min, d.x_max, 17), np.linspace(d.y_min, d.y_max, 11))
+        g = hill.gradient(np.stack([ax_, ay_], -1))
+        n = np.linalg.norm(g, axis=-1, keepdims=True)
+        u = g / np.maximum(n, 1e-12)
+        ax.quiver(ax_, ay_, u[..., 0], u[..., 1], n[..., 0], cmap="viridis", scale=30)
+    ax.set_aspect("equal")
+    ax.set_xlim(d.x_min, d.x_max)
+    ax.set_ylim(d.y_min, d.y_max)
+
+
+def _goal(ax: Any, plan: Plan) -> None:
+    c, w = np.asarray(plan.goal), plan.goal_half_width
+    sq = c + w * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]])
+    ax.plot(sq[:, 0], sq[:, 1], color="gold", lw=1.5)
+
+
+def _cloud(ax: Any, plan: Plan, hill: PaperHill, color: str, label: str) -> Any:
+    res = simulate(plan, hill, keep_trajectories=True)
+    tr = res.trajectories
+    assert tr is not None
+    ax.plot(tr.nominal[:, 0], tr.nominal[:, 1], color=color, lw=1.2, label=label)
+    for i in range(0, tr.particles.shape[1], 4):
+        ax.plot(tr.particles[:, i, 0], tr.particles[:, i, 1], color=color, lw=0.3, alpha=0.5)
+    ax.scatter(res.particle_ends[:, 0], res.particle_ends[:, 1], s=3, color=color)
+    return res
+
+
+def draw_all(dir_: str | Path) -> list[Path]:
+    """Draw every figure into DIR/figures/; returns the files written."""
+    d = Path(dir_)
+    summary, rows = _load(d)
+    plt = _plt()
+    hill = PaperHill()
+    out = d / "figures"
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+
+    def save(fig: Any, name: str) -> None:
+        fig.tight_layout()
+        path = out / name
+        fig.savefig(path, dpi=130)
+        plt.close(fig)
+        written.append(path)
+
+    ok = [r for r in rows if r["success"] and r["log_Ea"] is not None]
+    # Fig. 1: diverging (shortest) against converging (T-OPT).
+    div = max((r for r in ok if r["method"] in ("m1",)), key=lambda r: r["log_Ea"], default=None)
+    conv = min((r for r in ok if r["method"] in ("m8", "m2")), key=lambda r: r["log_Ea"],
+               default=None)
+    if div is not None or conv is not None:
+        fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+        for ax, r, color, title in ((axes[0], div, "tab:red", "diverging"),
+                                    (axes[1], conv, "tab:blue", "converging")):
+            _terrain(ax, hill)
+            if r is not None:
+                plan = _plan(d, r["method"], r["trial"])
+                if plan is not None:
+                    _cloud(ax, plan, hill, color, r["method"])
+                    _goal(ax, plan)
+                    ax.set_title(f"{title}: {r['method']} trial {r['trial']}, "
+                                 f"log E_a {r['log_Ea']:+.2f}")
+        save(fig, "fig1_divergence.png")
+
+    # Fig. 2 (a): map.
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    _terrain(ax, hill, arrows=True)
+    ax.set_title("paper hill: height contours and gradient direction (colour: |grad h|)")
+    save(fig, "fig2_map.png")
+
+    topt = _plan(d, "m8", 0) or _plan(d, "m2", 0)
+    brrts = [p for p in [_plan(d, "m3", 0)] if p is not None]
+    for path in sorted((d / "figure").glob("m3_0000_seed*.plan.json")) \
+            if (d / "figure").exists() else []:
+        brrts.append(read_plan(path))
+    if topt is not None or brrts:
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        _terrain(ax, hill)
+        for i, p in enumerate(brrts[:5]):
+            tb = simulate(p, hill, particles=3, keep_trajectories=True).trajectories
+            assert tb is not None
+            ax.plot(tb.nominal[:, 0], tb.nominal[:, 1], color="tab:orange", lw=0.9,
+                    label="B-RRT (m3)" if i == 0 else None)
+        if topt is not None:
+            tt = simulate(topt, hill, particles=3, keep_trajectories=True).trajectories
+            assert tt is not None
+            ax.plot(tt.nominal[:, 0], tt.nominal[:, 1], color="tab:blue", lw=1.8,
+                    label=f"T-OPT ({topt.method})")
+            _goal(ax, topt)
+        ax.legend(fontsize=7)
+        ax.set_title("trial 0: T-OPT against B-RRT runs")
+        save(fig, "fig2_topt_vs_brrt.png")
+
+    if topt is not None:
+        from convnav.planners.shortest import straight_line_plan
+
+        straight = straight_line_plan(hill, topt.start, topt.goal)
+        fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+        for ax, p, color, label in ((axes[0], straight, "tab:red", "straight line, p = 1"),
+                                    (axes[1], topt, "tab:blue", f"T-OPT {topt.method}")):
+            _terrain(ax, hill)
+            res = _cloud(ax, p, hill, color, label)
+            _goal(ax, p)
+            ax.set_title(f"{label}: E_a {res.E_a:.3g}, E_m {res.E_m:.3g}", fontsize=9)
+        save(fig, "fig2_particles.png")
+
+        fig, ax = plt.subplots(figsize=(7, 3))
+        ax.step(np.arange(len(topt.segments)), topt.segments.p, where="post", color="tab:blue",
+                lw=1.8, label=f"T-OPT {topt.method}")
+        for i, p in enumerate(brrts[:5]):
+            ax.step(np.arange(len(p.segments)), p.segments.p, where="post", color="tab:orange",
+                    lw=0.7, alpha=0.8, label="B-RRT (m3)" if i == 0 else None)
+        ax.set_xlabel("waypoint / action")
+        ax.set_ylabel("p")
+        ax.legend(fontsize=7)
+        save(fig, "fig2_p.png")
+
+    methods = [m for m in summary["methods"]
+               if any(r["method"] == m for r in ok)]
+    if methods:
+        fig, ax = plt.subplots(figsize=(8, 3.8))
+        data = [[r["log_Ea"] for r in ok if r["method"] == m] for m in methods]
+        ax.boxplot(data, tick_labels=methods, showfliers=True)
+        ax.axhline(0.0, color="0.5", lw=0.8)
+        ax.set_ylabel("log E_a (successful trials)")
+        save(fig, "log_ea_distribution.png")
+
+    front = [f for f in summary.get("pareto", []) if f["log_Ea"] is not None]
+    if front or methods:
+        fig, ax = plt.subplots(figsize=(6.5, 4.5))
+        if front:
+            ax.plot([f["log_Ea"] for f in front], [f["path_length"] for f in front], "o-",
+                    color="tab:blue", label="T-OPT m2, rho swept")
+            for f in front:
+                ax.annotate(f"rho={f['rho']:g}", (f["log_Ea"], f["path_length"]), fontsize=6)
+        from convnav.experiment import PARETO_TRIALS
+
+        # The methods over the same trials as the sweep, so that the points compare.
+        for m in methods:
+            sub = [r for r in ok if r["method"] == m and r["trial"] < PARETO_TRIALS]
+            if sub:
+                x = float(np.mean([r["log_Ea"] for r in sub]))
+                y = float(np.mean([r["path_length"] for r in sub]))
+                ax.scatter(x, y, marker="s", s=18)
+                ax.annotate(m, (x, y), fontsize=7)
+        ax.set_xlabel("mean log E_a")
+        ax.set_ylabel("mean path length [plan units]")
+        ax.set_title("the price of convergence")
+        ax.legend(fontsize=7)
+        save(fig, "price_of_convergence.png")
+    return written

@@ -1,0 +1,155 @@
+"""convnav.experiment: a small experiment end to end, its tables recomputed from trials.csv,
+resume after an interruption, refusal of a mismatched rerun, failure rows, and the Dask
+executor against the process pool."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import convnav.methods
+from convnav.cli import main
+from convnav.experiment import (
+    CSV_COLUMNS,
+    ExperimentConfig,
+    ExperimentError,
+    read_trials_csv,
+    run_experiment,
+)
+
+SMALL = ExperimentConfig(trials=2, seed=3, methods=("m1", "m9", "m3"), extras=False)
+
+
+def _rows_without_time(path: Path) -> list[dict[str, Any]]:
+    rows = read_trials_csv(path)
+    for r in rows:
+        r.pop("time_s")
+    return rows
+
+
+def _summary_without_time(path: Path) -> dict[str, Any]:
+    s = json.loads(path.read_text())
+    for k in ("wall_s_last_run", "wall_s_total"):
+        s.pop(k, None)
+    for r in s["table1"].values():
+        r.pop("time_s")
+    return s
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("exp") / "ref"
+    run_experiment(SMALL, out, jobs=1, progress=False)
+    return out
+
+
+def test_a_small_experiment_runs_end_to_end(reference: Path) -> None:
+    with open(reference / "trials.csv", newline="") as f:
+        reader = csv.reader(f)
+        assert next(reader) == CSV_COLUMNS
+        body = list(reader)
+    assert len(body) == 6
+    for name in ("table1.md", "table2.md", "significance.md", "summary.json", "config.json"):
+        assert (reference / name).stat().st_size > 0
+    for r in read_trials_csv(reference / "trials.csv"):
+        plan = reference / "plans" / f"{r['method']}_{r['trial']:04d}.json"
+        assert plan.exists() == (r["log_Ea"] is not None)
+
+
+def test_tables_agree_with_trials_csv(reference: Path) -> None:
+    rows = read_trials_csv(reference / "trials.csv")
+    table1 = (reference / "table1.md").read_text()
+    for m in SMALL.methods:
+        mine = [r for r in rows if r["method"] == m]
+        ok = [r for r in mine if r["success"]]
+        pct = 100.0 * len(ok) / len(mine)
+        line = next(x for x in table1.splitlines() if x.startswith(f"| {m} "))
+        cells = [c.strip() for c in line.split("|")[1:-1]]
+        assert cells[1].startswith(f"{pct:.1f} ({len(ok)}/{len(mine)})")
+        if ok:
+            ea = np.array([r["log_Ea"] for r in ok])
+            assert cells[2] == f"{ea.mean():+.3f} ± {ea.std():.3f}"
+    # Table 2, recomputed: share of jointly successful trials with the smaller E_a.
+    summary = json.loads((reference / "summary.json").read_text())
+    ea = {(r["method"], r["trial"]): r["log_Ea"] for r in rows if r["success"]}
+    for a in ("m9", "m3"):
+        for b in ("m9", "m3"):
+            joint = [t for t in range(SMALL.trials) if (a, t) in ea and (b, t) in ea]
+            want = np.mean([ea[a, t] < ea[b, t] for t in joint]) if joint else None
+            assert summary["table2"][a][b] == pytest.approx(want)
+
+
+def test_an_interrupted_run_resumes_to_the_same_files(tmp_path: Path, reference: Path) -> None:
+    out = tmp_path / "resumed"
+    seen: list[str] = []
+
+    def stop_after_two(unit: Any) -> None:
+        seen.append(unit.key)
+        if len(seen) == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_experiment(SMALL, out, jobs=1, progress=False, on_unit=stop_after_two)
+    assert len(list((out / "rows").rglob("*.json"))) == 2
+    assert not (out / "trials.csv").exists()
+    redone: list[str] = []
+    run_experiment(SMALL, out, jobs=1, progress=False, on_unit=lambda u: redone.append(u.key))
+    assert len(redone) == 4 and not set(redone) & set(seen)  # only what was missing
+    assert _rows_without_time(out / "trials.csv") == _rows_without_time(
+        reference / "trials.csv")
+    for name in ("table2.md", "significance.md"):
+        assert (out / name).read_text() == (reference / name).read_text()
+    assert _summary_without_time(out / "summary.json") == _summary_without_time(
+        reference / "summary.json")
+
+
+def test_a_mismatched_rerun_is_refused(tmp_path: Path, reference: Path,
+                                       capsys: pytest.CaptureFixture[str]) -> None:
+    before = (reference / "trials.csv").read_text()
+    for other in (ExperimentConfig(trials=2, seed=4, methods=SMALL.methods, extras=False),
+                  ExperimentConfig(trials=2, seed=3, methods=("m1",), extras=False)):
+        with pytest.raises(ExperimentError, match="different"):
+            run_experiment(other, reference, progress=False)
+    assert (reference / "trials.csv").read_text() == before
+    rc = main(["experiment", "--trials", "2", "--seed", "5", "--methods", "m1",
+               "--out", str(reference), "--no-figures", "--no-extras"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "different" in err and len(err.strip().splitlines()) == 1
+    assert main(["experiment", "--trials", "2", "--methods", "m99", "--out",
+                 str(tmp_path / "x")]) == 2
+
+
+def test_a_planner_failure_is_a_row_with_its_reason(tmp_path: Path,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    real = convnav.methods.plan_method
+
+    def flaky(name: str, hill: Any, start: Any, goal: Any, **kw: Any) -> Any:
+        if name == "m9":
+            raise RuntimeError("solver exploded")
+        return real(name, hill, start, goal, **kw)
+
+    monkeypatch.setattr(convnav.methods, "plan_method", flaky)
+    cfg = ExperimentConfig(trials=2, seed=3, methods=("m1", "m9"), extras=False)
+    run_experiment(cfg, tmp_path / "e", progress=False)
+    rows = read_trials_csv(tmp_path / "e" / "trials.csv")
+    bad = [r for r in rows if r["method"] == "m9"]
+    assert len(bad) == 2 and not any(r["success"] for r in bad)
+    assert all("RuntimeError: solver exploded" in r["reason"] for r in bad)
+    assert all(r["success"] for r in rows if r["method"] == "m1")
+
+
+def test_the_dask_executor_gives_the_process_pool_rows(tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    cfg = ExperimentConfig(trials=2, seed=3, methods=("m1", "m3"), extras=False)
+    run_experiment(cfg, tmp_path / "pool", jobs=2, progress=False)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        run_experiment(cfg, tmp_path / "dask", executor="dask",
+                       scheduler=cluster.scheduler_address, progress=False)
+    assert _rows_without_time(tmp_path / "dask" / "trials.csv") == _rows_without_time(
+        tmp_path / "pool" / "trials.csv")
