@@ -3,20 +3,21 @@ tests/data/make_plans.py for what each is), plus the ``python -m validation`` CL
 
 Every plan runs with 12 particles (the same 12 starting points on both sides), settle
 1.0 s, default controller. Tolerances, from what these plans measured (the settle time
-perturbed to 1.37 s moved no figure by more than 0.01, so the differences are systematic,
+perturbed to 1.37 s moved no figure by more than 0.003, so the differences are systematic,
 not noise):
 
 | plan | kin log E_a | d log E_a | d log E_m | nominal end |
 |---|---|---|---|---|
-| convergent_topt_m2 | -1.100 | -0.004 | +0.005 | 0.0078 |
-| divergent_straight | +0.994 | -0.006 | -0.016 | 0.0170 |
-| jagged_rrt_m3 | -2.201 | +0.030 | +0.002 | 0.0076 |
-| straight_p2 | -0.238 | -0.008 | +0.005 | 0.0062 |
+| convergent_topt_m2 | -1.100 | -0.002 | +0.005 | 0.0094 |
+| divergent_straight | +0.994 | -0.006 | -0.020 | 0.0191 |
+| jagged_rrt_m3 | -2.201 | +0.006 | +0.001 | 0.0074 |
+| straight_p2 | -0.238 | -0.001 | +0.010 | 0.0060 |
 
 so |d log E_a| <= 0.1, |d log E_m| <= 0.05 and nominal end within 0.03 plan units (0.3 m
 on a 10 to 50 m path) are ~3x the worst measured. A controller that ignores theta, drives at
 the wrong speed or reads the slope in the wrong frame breaks all three (the first version,
-with a caster that dragged, was off by 0.35 in end point and 0.44 in log E_a).
+with a caster that dragged, was off by 0.35 in end point and 0.44 in log E_a; with the
+caster fixed but the filter at 0.1 s instead of 0.3 s, jagged_rrt_m3 was off by 0.030).
 """
 
 from __future__ import annotations
@@ -55,8 +56,10 @@ def test_physics_agrees_with_the_kinematic_prediction(name: str) -> None:
 
 def test_strong_contraction_hits_the_physical_resolution_floor() -> None:
     """T-OPT m8 squeezes the cloud to kinematic log E_a -7.7: a line ~1 m long and well under
-    a millimetre wide. Physics cannot resolve that: the robots' own millimetre-scale
-    scatter (contact and heading noise) sets a floor, measured at log E_a -6.1 to -6.25.
+    a millimetre wide. Physics cannot resolve that: position-dependent slope-sensing errors
+    (the heightfield's flat triangles tilt the chassis by up to ~0.3 deg against the smooth
+    surface, differently for robots at different places along the line) and contact noise
+    set a floor, measured here at log E_a -6.3 to -6.5 (settle 1.0 s and 1.37 s).
     The test pins what does hold: both strongly convergent, the same E_m to 0.05, the same
     end point to 0.01, and physics above the kinematic figure (a floor, not a bias)."""
     c = compare(read_plan(DATA / "convergent_topt_m8.json"), options=OPTIONS)

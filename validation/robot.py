@@ -7,6 +7,15 @@ up-axis in the world frame, n = R(yaw, pitch, roll) e_z, which for a robot resti
 ground is the surface normal; the surface slope is then dz/dx = -n_x / n_z,
 dz/dy = -n_y / n_z, and in plan units grad h = (L / S) (dz/dx, dz/dy).
 
+The onboard controller (:class:`OnboardController`) reads the chassis up-axis from the
+orientation sensor's attitude by default (what an AHRS reports as roll and pitch; the
+accelerometer's tilt is the alternative, exact at rest but, while driving, contaminated by
+the robot's own accelerations: measured 0.17 plan units of end-point error against 0.02
+on a 1.2-unit straight line). It low-passes the up-axis with a 0.3 s time constant, which
+averages the heightfield's flat triangles (5 cm cells) over ~4.5 cm of travel at
+0.15 m/s: on the fixed test plans it cut |d log E_a| from 0.030 to 0.006 (jagged RRT) and
+from 1.62 to 1.39 (T-OPT m8) against 0.1 s.
+
 The robot never uses its position.
 """
 
@@ -79,7 +88,7 @@ class ControllerGains:
     """
 
     tilt: str = "attitude"
-    filter_tau_s: float = 0.1
+    filter_tau_s: float = 0.3
     heading_kp: float = 8.0
     heading_ki: float = 4.0
     max_turn_rate: float = 4.0
