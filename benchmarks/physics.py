@@ -130,7 +130,8 @@ def main() -> None:
             a = compare(plan, hill, SwarmOptions(threads=args.threads), terrain)
             b = compare(plan, hill, SwarmOptions(threads=args.threads, settle_s=args.settle2),
                         terrain)
-            rows.append((a.delta_log_E_a, a.delta_log_E_m, b.delta_log_E_a, b.delta_log_E_m))
+            rows.append((a.delta_log_E_a, a.delta_log_E_m, b.delta_log_E_a, b.delta_log_E_m,
+                         a.kinematic.log_E_a))
             lines.append(
                 f"{name:16} kin {a.kinematic.log_E_a:+7.3f} {a.kinematic.log_E_m:+7.3f} | "
                 f"dEa {a.delta_log_E_a:+.3f} {b.delta_log_E_a:+.3f} | dEm "
@@ -138,7 +139,8 @@ def main() -> None:
                 f"{a.nominal_end_difference:.4f} | {a.physics.simulated_s:5.0f} s sim "
                 f"{a.physics.realtime_factor:4.1f}x | invalid {len(a.physics.invalid)}")
             print(lines[-1], flush=True)
-        r = np.abs(np.array(rows))
+        r = np.abs(np.array(rows)[:, :4])
+        kin = np.array(rows)[:, 4]
         noise = np.abs(np.array([x[0] - x[2] for x in rows])), \
             np.abs(np.array([x[1] - x[3] for x in rows]))
         for label, col, nz in (("log E_a", 0, noise[0]), ("log E_m", 1, noise[1])):
@@ -149,6 +151,14 @@ def main() -> None:
                 f"0.15), max {both.max():.3f}; run-to-run |difference| median "
                 f"{np.median(nz):.3f}, max {nz.max():.3f}")
             print(lines[-1], flush=True)
+        for lo, hi in ((-4.0, math.inf), (-6.0, -4.0), (-math.inf, -6.0)):
+            sel = (kin > lo) & (kin <= hi)
+            if sel.any():
+                both = np.concatenate([r[sel, 0], r[sel, 2]])
+                lines.append(f"  |delta log E_a| for kinematic log E_a in ({lo:g}, {hi:g}]: "
+                             f"{int(sel.sum())} plans, median {np.median(both):.3f}, p95 "
+                             f"{q(both, 0.95):.3f}, max {both.max():.3f}")
+                print(lines[-1], flush=True)
     if args.out:
         with open(args.out, "w", encoding="utf-8") as f:
             f.write("\n".join(lines) + "\n")
