@@ -153,3 +153,31 @@ def test_the_dask_executor_gives_the_process_pool_rows(tmp_path: Path) -> None:
                        scheduler=cluster.scheduler_address, progress=False)
     assert _rows_without_time(tmp_path / "dask" / "trials.csv") == _rows_without_time(
         tmp_path / "pool" / "trials.csv")
+
+
+def test_a_killed_run_resumes_to_the_same_rows(tmp_path: Path, reference: Path) -> None:
+    """kill -9 in the middle of a run: the rows written survive, nothing half-written is
+    taken for a result, and the rerun completes to the uninterrupted run's rows."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "convnav", "experiment", "--trials", "2", "--seed", "3",
+           "--methods", "m1,m9,m3", "--jobs", "1", "--no-extras", "--no-figures",
+           "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if len(list((out / "rows").rglob("*.json"))) >= 3:
+            break
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done = len(list((out / "rows").rglob("*.json")))
+    assert 3 <= done < 6, done
+    assert subprocess.run(cmd, capture_output=True, timeout=300).returncode == 0
+    assert _rows_without_time(out / "trials.csv") == _rows_without_time(
+        reference / "trials.csv")
