@@ -62,6 +62,10 @@ class _Buffered:
 
     def __call__(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         self.x[:] = x
+        return self.run()
+
+    def run(self) -> NDArray[np.float64]:
+        """Evaluate on the input already written into ``self.x``; a copy of the output."""
         self._trigger()
         return self.y.copy()
 
@@ -112,7 +116,16 @@ class CompiledKernels:
         f = self._maps.get(c)
         if f is None:
             f = self._maps[c] = self._flat(c)
-        out = f(np.concatenate([q, theta, p, [length], sample, [bias], box, [constraint]]))
+        buf = f.x  # written in place, then the function runs on it
+        buf[0:2] = q
+        buf[2:2 + c] = theta
+        buf[2 + c:2 + 2 * c] = p
+        buf[2 + 2 * c] = length
+        buf[3 + 2 * c:5 + 2 * c] = sample
+        buf[5 + 2 * c] = bias
+        buf[6 + 2 * c:10 + 2 * c] = box
+        buf[10 + 2 * c] = constraint
+        out = f.run()
         return (out[: 2 * c].reshape(c, 2), out[2 * c:3 * c], out[3 * c:4 * c],
                 out[4 * c:5 * c], out[5 * c:])
 

@@ -103,7 +103,7 @@ def plan_rrt(
         ends, integral, da, _, score = kern.candidates(qi, theta, powers, o.action_size, sample,
                                                        0.0 if o.star else o.bias, box,
                                                        mode_code)
-        b = int(np.argmin(score))
+        b = int(score.argmin())
         if not math.isfinite(score[b]):
             continue
         new = ends[b]
@@ -117,7 +117,7 @@ def plan_rrt(
         k = tree.add(new, parent, th, p, integ / duration, duration, length, cost)
         if o.star:
             _rewire(kern, tree, o, k, star_powers)
-        if np.all(np.abs(new - q1) <= eta):
+        if abs(new[0] - q1[0]) <= eta and abs(new[1] - q1[1]) <= eta:
             goal_nodes.append(k)
             if first is None:
                 first = it

@@ -85,11 +85,12 @@ class Tree:
     def nearest(self, q: NDArray[np.float64]) -> int:
         """Index of the node nearest to q (Euclidean)."""
         kd, m = self._index()
-        tail = self.pos[m: self.size] - q
         best_i, best_d = -1, np.inf
-        if tail.shape[0]:
-            j = int(np.argmin(np.einsum("ij,ij->i", tail, tail)))
-            best_i, best_d = m + j, float(tail[j] @ tail[j])
+        if m < self.size:
+            tail = self.pos[m: self.size] - q
+            d2 = np.einsum("ij,ij->i", tail, tail)
+            j = int(d2.argmin())
+            best_i, best_d = m + j, float(d2[j])
         if kd is not None:
             d, j = kd.query(q)
             if d * d < best_d:
