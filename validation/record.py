@@ -38,7 +38,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from convnav.errors import InvalidParameterError
-from convnav.geometry import convex_hull_area
 from convnav.hill import Hill, curvature_sign
 from convnav.plan import Plan
 from convnav.simulate import SimulationResult
@@ -81,9 +80,18 @@ def _frames(n: int) -> NDArray[np.int_]:
     return np.unique(np.append(np.linspace(0, n - 1, MAX_FRAMES).round().astype(int), n - 1))
 
 
+def _ring_area(ring: NDArray[np.float64]) -> float:
+    """Shoelace area of a closed ring (first point repeated last)."""
+    if len(ring) < 4:
+        return 0.0
+    x, y = ring[:, 0], ring[:, 1]
+    return 0.5 * abs(float(np.dot(x[:-1], y[1:]) - np.dot(x[1:], y[:-1])))
+
+
 def _ratios(nominal: NDArray[np.float64], particles: NDArray[np.float64],
-            r: float) -> tuple[float, float]:
-    area = convex_hull_area(particles) / (math.pi * r * r)
+            r: float, ring: NDArray[np.float64] | None = None) -> tuple[float, float]:
+    hull = ring if ring is not None else _hull(particles)
+    area = _ring_area(hull) / (math.pi * r * r)
     dist = float(np.max(np.linalg.norm(particles - nominal, axis=-1))) / r
     return (math.log(area) if area > 0 else -math.inf, math.log(dist) if dist > 0 else -math.inf)
 
@@ -151,15 +159,27 @@ class _Scene:
                                               radii=0.004), static=True)
 
     def cloud(self, root: str, t: float, nominal: NDArray[np.float64],
-              particles: NDArray[np.float64], color: list[int]) -> None:
+              particles: NDArray[np.float64], color: list[int]) -> NDArray[np.float64]:
+        """Log one frame of a cloud; returns its convex hull ring."""
         rr, rec = self.rr, self.rec
+        rgb = np.array([color], dtype=np.uint8)
+        ring = _hull(particles)
         rec.set_time("sim_time", duration=t)
         rec.log(f"{root}/nominal", rr.Points3D(self.lift(nominal[None]), radii=0.008,
-                                               colors=[color]))
+                                               colors=rgb))
         rec.log(f"{root}/particles", rr.Points3D(self.lift(particles), radii=0.003,
-                                                 colors=[color]))
-        rec.log(f"{root}/hull", rr.LineStrips3D([self.lift(_hull(particles))], radii=0.0015,
-                                                colors=[color]))
+                                                 colors=rgb))
+        rec.log(f"{root}/hull", rr.LineStrips3D([self.lift(ring)], radii=0.0015, colors=rgb))
+        return ring
+
+
+def _series(rr: Any, rec: Any, entity: str, times: list[float], segments: list[int],
+            values: list[float]) -> None:
+    """One time series in one call (send_columns), on both timelines."""
+    rec.send_columns(entity,
+                     indexes=[rr.TimeColumn("sim_time", duration=np.asarray(times, float)),
+                              rr.TimeColumn("segment", sequence=np.asarray(segments, int))],
+                     columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
 
 
 def _segment_index(plan: Plan, t: float) -> int:
@@ -229,52 +249,65 @@ def record(path: str | Path, plan: Plan, hill: Hill, kinematic: SimulationResult
     ends = np.concatenate([[0.0], np.cumsum(s.duration)])
     starts_q = kinematic.boundaries[:-1]
     div = divergence_heading(hill, starts_q, s.theta, s.p, s.alpha)
-    for k in range(len(s)):
-        rec.set_time("segment", sequence=k)
-        rec.set_time("sim_time", duration=float(ends[k]))
-        rec.log("plots/D_a", rr.Scalars(float(div.average[k])))
-        rec.log("plots/D_m", rr.Scalars(float(div.maximum[k])))
-        rec.log("plots/p", rr.Scalars(float(s.p[k])))
-    rec.reset_time()
+    seg_t, seg_k = list(ends[:-1]), list(range(len(s)))
+    _series(rr, rec, "plots/D_a", seg_t, seg_k, list(div.average))
+    _series(rr, rec, "plots/D_m", seg_t, seg_k, list(div.maximum))
+    _series(rr, rec, "plots/p", seg_t, seg_k, list(s.p))
     path_q = plan.waypoints if plan.waypoints is not None else kinematic.trajectories.nominal
     rec.log("world/plan", rr.LineStrips3D([scene.lift(np.asarray(path_q), 0.006)],
                                           colors=[[255, 255, 255]], radii=0.003), static=True)
 
     tr = kinematic.trajectories
     r = plan.radius
+    ts: list[float] = []
+    ks: list[int] = []
+    las: list[float] = []
+    lms: list[float] = []
     for i in _frames(len(tr.time)):
         t = float(tr.time[i])
         rec.set_time("segment", sequence=int(tr.segment[i]))
-        scene.cloud("world/kinematic", t, tr.nominal[i], tr.particles[i], [90, 200, 255])
-        la, lm = _ratios(tr.nominal[i], tr.particles[i], r)
-        rec.log("plots/log_area_ratio/kinematic", rr.Scalars(la))
-        rec.log("plots/log_max_distance/kinematic", rr.Scalars(lm))
+        ring = scene.cloud("world/kinematic", t, tr.nominal[i], tr.particles[i],
+                           [90, 200, 255])
+        la, lm = _ratios(tr.nominal[i], tr.particles[i], r, ring)
+        ts.append(t)
+        ks.append(int(tr.segment[i]))
+        las.append(la)
+        lms.append(lm)
     # The final state exactly as reported.
     t_end = float(ends[-1])
     rec.set_time("segment", sequence=len(s) - 1)
     scene.cloud("world/kinematic", t_end, kinematic.end, kinematic.particle_ends,
                 [90, 200, 255])
-    rec.log("plots/log_area_ratio/kinematic", rr.Scalars(kinematic.log_E_a))
-    rec.log("plots/log_max_distance/kinematic", rr.Scalars(kinematic.log_E_m))
+    ts.append(t_end)
+    ks.append(len(s) - 1)
+    las.append(kinematic.log_E_a)
+    lms.append(kinematic.log_E_m)
+    _series(rr, rec, "plots/log_area_ratio/kinematic", ts, ks, las)
+    _series(rr, rec, "plots/log_max_distance/kinematic", ts, ks, lms)
 
     if physics is not None:
         half = np.array(CHASSIS_HALF_M) / horizontal_m * np.array([1, 1, 1])
         frames = _frames(len(physics.times))
+        ts, ks, las, lms = [], [], [], []
         for i in frames:
             t = float(physics.times[i]) * physics.time_scale
             rec.set_time("segment", sequence=_segment_index(plan, t))
             pos = physics.paths[i]
-            scene.cloud("world/physics", t, pos[0], pos[1:], [255, 120, 60])
+            ring = scene.cloud("world/physics", t, pos[0], pos[1:], [255, 120, 60])
             centers = np.c_[pos, physics.heights_m[i] / horizontal_m]
             wxyz = physics.quats[i]
             rec.log("world/physics/robots",
                     rr.Boxes3D(centers=centers, half_sizes=np.broadcast_to(half, centers.shape),
-                               quaternions=[rr.Quaternion(xyzw=[q[1], q[2], q[3], q[0]])
-                                            for q in wxyz],
-                               colors=[[255, 120, 60]], fill_mode="solid"))
-            la, lm = _ratios(pos[0], pos[1:], r)
-            rec.log("plots/log_area_ratio/physics", rr.Scalars(la))
-            rec.log("plots/log_max_distance/physics", rr.Scalars(lm))
+                               quaternions=wxyz[:, [1, 2, 3, 0]],
+                               colors=np.array([[255, 120, 60]], dtype=np.uint8),
+                               fill_mode="solid"))
+            la, lm = _ratios(pos[0], pos[1:], r, ring)
+            ts.append(t)
+            ks.append(_segment_index(plan, t))
+            las.append(la)
+            lms.append(lm)
+        _series(rr, rec, "plots/log_area_ratio/physics", ts, ks, las)
+        _series(rr, rec, "plots/log_max_distance/physics", ts, ks, lms)
     rec.reset_time()
     rec.log("notes", rr.TextDocument(_note(plan, kinematic, physics, extra or {}),
                                      media_type=rr.MediaType.MARKDOWN), static=True)
