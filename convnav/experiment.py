@@ -609,7 +609,9 @@ class Progress:
         self.ok[method] = self.ok.get(method, 0) + int(success)
         self.new += int(fresh)
         now = time.perf_counter()
-        if now - self.last > 1.0 or sum(self.done.values()) == sum(self.totals.values()):
+        tty = getattr(self.stream or sys.stderr, "isatty", lambda: False)()
+        every = 1.0 if tty else 10.0  # a log file gets a line every 10 s, a terminal a live line
+        if now - self.last > every or sum(self.done.values()) == sum(self.totals.values()):
             self.last = now
             self.show()
 
