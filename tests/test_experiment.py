@@ -181,3 +181,17 @@ def test_a_killed_run_resumes_to_the_same_rows(tmp_path: Path, reference: Path) 
     assert subprocess.run(cmd, capture_output=True, timeout=300).returncode == 0
     assert _rows_without_time(out / "trials.csv") == _rows_without_time(
         reference / "trials.csv")
+
+
+def test_the_progress_line_shows_counts_successes_and_an_eta() -> None:
+    import io
+
+    from convnav.experiment import Progress
+
+    out = io.StringIO()
+    bar = Progress({"m1": 2, "m3": 1}, stream=out)
+    bar.update("m1", True)
+    bar.update("m1", False)
+    bar.update("m3", True)  # the last unit always prints
+    line = out.getvalue().strip().splitlines()[-1]
+    assert "m1 2/2 ok 1" in line and "m3 1/1 ok 1" in line and "ETA 0s" in line
