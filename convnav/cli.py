@@ -22,7 +22,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any, NoReturn
 
-from convnav.errors import ConvnavError
+from convnav.errors import ConvnavError, json_number
 
 EXIT_OK = 0
 EXIT_NOT_FOUND = 1
@@ -48,10 +48,6 @@ def _finite(text: str) -> float:
     if not math.isfinite(v):
         raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
     return v
-
-
-def _json_number(v: float) -> float | None:
-    return v if math.isfinite(v) else None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -147,10 +143,10 @@ def _simulate(args: argparse.Namespace) -> int:
     j_accel = acceleration_cost(plan, res.boundaries, hill)
     if args.json:
         out: dict[str, Any] = {
-            "E_a": _json_number(res.E_a),
-            "E_m": _json_number(res.E_m),
-            "log_E_a": _json_number(res.log_E_a),
-            "log_E_m": _json_number(res.log_E_m),
+            "E_a": json_number(res.E_a),
+            "E_m": json_number(res.E_m),
+            "log_E_a": json_number(res.log_E_a),
+            "log_E_m": json_number(res.log_E_m),
             "J_accel": j_accel,
             "goal_reached": res.goal_reached,
             "end": res.end.tolist(),
@@ -214,7 +210,7 @@ def _figures(plan: Any, hill: Any) -> dict[str, Any]:
     from convnav.simulate import simulate
 
     res = simulate(plan, hill)
-    return {"E_a": _json_number(res.E_a), "E_m": _json_number(res.E_m),
+    return {"E_a": json_number(res.E_a), "E_m": json_number(res.E_m),
             "goal_reached": res.goal_reached, "path_length": res.path_length,
             "end": res.end.tolist()}
 

@@ -7,6 +7,8 @@ the offending field, the value seen and what would be accepted.
 
 from __future__ import annotations
 
+import math
+
 
 class ConvnavError(Exception):
     """Root of every deliberate convnav error."""
@@ -45,3 +47,8 @@ def check_integer(name: str, value: object, *, low: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
         raise InvalidParameterError(f"`{name}` must be an integer >= {low}, got {value!r}")
     return value
+
+
+def json_number(v: float | None) -> float | None:
+    """A number for JSON output: the float itself if finite, else None (JSON has no NaN)."""
+    return float(v) if v is not None and math.isfinite(v) else None

@@ -33,7 +33,6 @@ import csv
 import io
 import json
 import math
-import os
 import sys
 import time
 import traceback
@@ -44,10 +43,11 @@ from typing import Any
 
 import numpy as np
 
-from convnav.errors import ConvnavError, InvalidParameterError, check_integer
+from convnav.errors import ConvnavError, InvalidParameterError, check_integer, json_number
 from convnav.hill import PaperHill
 from convnav.methods import DESCRIPTIONS, METHODS, check_method
 from convnav.paper import TABLE1
+from convnav.plan import atomic_write_text
 
 FORMAT = "convnav-experiment/1"
 CSV_COLUMNS = ["method", "trial", "start_x", "start_y", "goal_x", "goal_y", "success",
@@ -138,10 +138,6 @@ def unit_seed(seed: int, trial: int, method: str) -> int:
     return int(np.random.SeedSequence([seed, trial, index]).generate_state(1)[0])
 
 
-def _number(v: float) -> float | None:
-    return float(v) if v is not None and math.isfinite(v) else None
-
-
 # One Topt per process, so that each worker compiles the NLPs once.
 _TOPT: dict[str, Any] = {}
 
@@ -215,8 +211,8 @@ def run_unit(unit: Unit) -> dict[str, Any]:
         else:
             plan_text = plan_to_json(plan)
             sim = simulate(plan, hill, particles=unit.particles, radius=unit.radius)
-            row.update(log_Ea=_number(sim.log_E_a), log_Em=_number(sim.log_E_m),
-                       J_accel=_number(acceleration_cost(plan, sim.boundaries, hill)),
+            row.update(log_Ea=json_number(sim.log_E_a), log_Em=json_number(sim.log_E_m),
+                       J_accel=json_number(acceleration_cost(plan, sim.boundaries, hill)),
                        path_length=sim.path_length, goal_reached=bool(sim.goal_reached),
                        success=bool(sim.goal_reached))
             row["reason"] = "" if sim.goal_reached else "plan does not end in the goal square"
@@ -226,16 +222,6 @@ def run_unit(unit: Unit) -> dict[str, Any]:
                          f"({Path(last.filename).name}:{last.lineno})")
         row["success"] = False
     return {"row": row, "plan": plan_text}
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 class Experiment:
@@ -263,7 +249,7 @@ class Experiment:
             raise ExperimentError(f"out: {self.dir} exists, is not empty and holds no "
                                   "config.json; use a new folder")
         else:
-            _atomic_write(cfg, json.dumps(want, indent=2, sort_keys=True) + "\n")
+            atomic_write_text(cfg, json.dumps(want, indent=2, sort_keys=True) + "\n")
 
     def pairs(self) -> np.ndarray:
         from convnav.trials import random_pairs
@@ -299,11 +285,11 @@ class Experiment:
 
     def store(self, unit: Unit, result: dict[str, Any]) -> None:
         if result["plan"] is not None and unit.kind == "trial":
-            _atomic_write(self.dir / "plans" / f"{unit.method}_{unit.trial:04d}.json",
+            atomic_write_text(self.dir / "plans" / f"{unit.method}_{unit.trial:04d}.json",
                           result["plan"])
         if result["plan"] is not None and unit.kind == "figure":
-            _atomic_write(self.dir / f"{unit.key}.plan.json", result["plan"])
-        _atomic_write(self.dir / f"{unit.key}.json",
+            atomic_write_text(self.dir / f"{unit.key}.plan.json", result["plan"])
+        atomic_write_text(self.dir / f"{unit.key}.json",
                       json.dumps(result["row"], sort_keys=True) + "\n")
 
     # -- results -------------------------------------------------------------------------------
@@ -327,7 +313,7 @@ class Experiment:
 
     def write_tables(self, wall_s: float | None = None) -> dict[str, Any]:
         rows = self.rows()
-        _atomic_write(self.dir / "trials.csv", trials_csv(rows))
+        atomic_write_text(self.dir / "trials.csv", trials_csv(rows))
         summary = summarize(rows, self.config.methods, self.pareto_rows())
         if wall_s is not None:
             prev = self.dir / "summary.json"
@@ -337,10 +323,10 @@ class Experiment:
                 summary["wall_s_total"] = old.get("wall_s_total", 0.0) + wall_s
             else:
                 summary["wall_s_total"] = wall_s
-        _atomic_write(self.dir / "table1.md", table1_md(summary))
-        _atomic_write(self.dir / "table2.md", table2_md(summary))
-        _atomic_write(self.dir / "significance.md", significance_md(summary))
-        _atomic_write(self.dir / "summary.json", json.dumps(summary, indent=2) + "\n")
+        atomic_write_text(self.dir / "table1.md", table1_md(summary))
+        atomic_write_text(self.dir / "table2.md", table2_md(summary))
+        atomic_write_text(self.dir / "significance.md", significance_md(summary))
+        atomic_write_text(self.dir / "summary.json", json.dumps(summary, indent=2) + "\n")
         return summary
 
 

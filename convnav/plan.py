@@ -351,20 +351,27 @@ def plan_to_json(plan: Plan) -> str:
     return json.dumps(plan.to_dict(), indent=1, allow_nan=False) + "\n"
 
 
-def write_plan(plan: Plan, path: str | Path) -> Path:
-    """Write the plan as UTF-8 JSON, atomically (a temporary file renamed into place)."""
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    """Write UTF-8 text atomically: a temporary file in the same folder, flushed to disk,
+    then renamed into place. A crash leaves the old file or the new one, never half."""
     p = Path(path)
-    text = plan_to_json(plan)
     p.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", dir=p.parent)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
         os.replace(tmp, p)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
     return p
+
+
+def write_plan(plan: Plan, path: str | Path) -> Path:
+    """Write the plan as UTF-8 JSON, atomically (a temporary file renamed into place)."""
+    return atomic_write_text(path, plan_to_json(plan))
 
 
 def segments_from_waypoints(

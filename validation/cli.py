@@ -17,6 +17,8 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
+
 from convnav.cli import EXIT_BAD_INPUT, EXIT_NOT_FOUND, EXIT_OK, _Parser
 from convnav.errors import ConvnavError
 
@@ -110,7 +112,7 @@ def _compare(args: argparse.Namespace) -> int:
         d = cmp.end_differences
         print(f"delta      {_fmt(cmp.delta_log_E_a):>9} {_fmt(cmp.delta_log_E_m):>9}"
               f"        nominal end {cmp.nominal_end_difference:.4g}; particles median "
-              f"{float(__import__('numpy').median(d)):.4g}, max {float(d.max()):.4g}")
+              f"{float(np.median(d)):.4g}, max {float(d.max()):.4g}")
         print(f"physics ran at {p.realtime_factor:.1f}x real time (time scale "
               f"{p.time_scale:.3g}); invalid robots: {', '.join(p.invalid) or 'none'}")
         if args.record is not None:

@@ -7,22 +7,18 @@ robot.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from convnav.errors import json_number
 from convnav.hill import Hill
 from convnav.plan import Plan
 from convnav.simulate import SimulationResult, simulate
 from validation.swarm import SwarmOptions, SwarmResult, rollout
 from validation.terrain import Terrain, build_terrain
-
-
-def _number(v: float) -> float | None:
-    return v if math.isfinite(v) else None
 
 
 @dataclass(frozen=True)
@@ -54,14 +50,14 @@ class Comparison:
     def summary(self) -> dict[str, Any]:
         """The ``--json`` object of ``python -m validation compare``."""
         def side(r: Any) -> dict[str, Any]:
-            return {"E_a": _number(r.E_a), "E_m": _number(r.E_m), "end": r.end.tolist(),
+            return {"E_a": json_number(r.E_a), "E_m": json_number(r.E_m), "end": r.end.tolist(),
                     "goal_reached": bool(r.goal_reached)}
 
         return {"kinematic": side(self.kinematic), "physics": side(self.physics),
-                "realtime_factor": _number(self.physics.realtime_factor),
+                "realtime_factor": json_number(self.physics.realtime_factor),
                 "invalid_robots": list(self.physics.invalid),
-                "delta_log_E_a": _number(self.delta_log_E_a),
-                "delta_log_E_m": _number(self.delta_log_E_m),
+                "delta_log_E_a": json_number(self.delta_log_E_a),
+                "delta_log_E_m": json_number(self.delta_log_E_m),
                 "nominal_end_difference": self.nominal_end_difference,
                 "end_differences": self.end_differences.tolist(),
                 "time_scale": self.physics.time_scale}

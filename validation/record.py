@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from convnav.errors import InvalidParameterError
+from convnav.geometry import convex_hull, polygon_area
 from convnav.hill import Hill, curvature_sign
 from convnav.plan import Plan
 from convnav.simulate import SimulationResult
@@ -80,40 +81,12 @@ def _frames(n: int) -> NDArray[np.int_]:
     return np.unique(np.append(np.linspace(0, n - 1, MAX_FRAMES).round().astype(int), n - 1))
 
 
-def _ring_area(ring: NDArray[np.float64]) -> float:
-    """Shoelace area of a closed ring (first point repeated last)."""
-    if len(ring) < 4:
-        return 0.0
-    x, y = ring[:, 0], ring[:, 1]
-    return 0.5 * abs(float(np.dot(x[:-1], y[1:]) - np.dot(x[1:], y[:-1])))
-
-
 def _ratios(nominal: NDArray[np.float64], particles: NDArray[np.float64],
-            r: float, ring: NDArray[np.float64] | None = None) -> tuple[float, float]:
-    hull = ring if ring is not None else _hull(particles)
-    area = _ring_area(hull) / (math.pi * r * r)
+            r: float, hull: NDArray[np.float64]) -> tuple[float, float]:
+    """Log area ratio and log max-distance ratio of one frame, the hull as E_a's."""
+    area = polygon_area(hull) / (math.pi * r * r)
     dist = float(np.max(np.linalg.norm(particles - nominal, axis=-1))) / r
     return (math.log(area) if area > 0 else -math.inf, math.log(dist) if dist > 0 else -math.inf)
-
-
-def _hull(points: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The convex hull's vertices in order, closed (Andrew's monotone chain)."""
-    pts = sorted(map(tuple, np.asarray(points, dtype=float)))
-    if len(pts) < 3:
-        return np.array(pts + pts[:1])
-
-    def chain(seq: list[tuple[float, ...]]) -> list[tuple[float, ...]]:
-        out: list[tuple[float, ...]] = []
-        for pt in seq:
-            while len(out) >= 2 and ((out[-1][0] - out[-2][0]) * (pt[1] - out[-2][1])
-                                     - (out[-1][1] - out[-2][1]) * (pt[0] - out[-2][0])) <= 0:
-                out.pop()
-            out.append(pt)
-        return out
-
-    lower, upper = chain(pts), chain(pts[::-1])
-    ring = lower[:-1] + upper[:-1]
-    return np.array(ring + ring[:1])
 
 
 class _Scene:
@@ -160,17 +133,18 @@ class _Scene:
 
     def cloud(self, root: str, t: float, nominal: NDArray[np.float64],
               particles: NDArray[np.float64], color: list[int]) -> NDArray[np.float64]:
-        """Log one frame of a cloud; returns its convex hull ring."""
+        """Log one frame of a cloud; returns its convex hull."""
         rr, rec = self.rr, self.rec
         rgb = np.array([color], dtype=np.uint8)
-        ring = _hull(particles)
+        hull = convex_hull(particles)
+        ring = np.vstack([hull, hull[:1]])
         rec.set_time("sim_time", duration=t)
         rec.log(f"{root}/nominal", rr.Points3D(self.lift(nominal[None]), radii=0.008,
                                                colors=rgb))
         rec.log(f"{root}/particles", rr.Points3D(self.lift(particles), radii=0.003,
                                                  colors=rgb))
         rec.log(f"{root}/hull", rr.LineStrips3D([self.lift(ring)], radii=0.0015, colors=rgb))
-        return ring
+        return hull
 
 
 def _series(rr: Any, rec: Any, entity: str, times: list[float], segments: list[int],
@@ -266,9 +240,9 @@ def record(path: str | Path, plan: Plan, hill: Hill, kinematic: SimulationResult
     for i in _frames(len(tr.time)):
         t = float(tr.time[i])
         rec.set_time("segment", sequence=int(tr.segment[i]))
-        ring = scene.cloud("world/kinematic", t, tr.nominal[i], tr.particles[i],
+        hull = scene.cloud("world/kinematic", t, tr.nominal[i], tr.particles[i],
                            [90, 200, 255])
-        la, lm = _ratios(tr.nominal[i], tr.particles[i], r, ring)
+        la, lm = _ratios(tr.nominal[i], tr.particles[i], r, hull)
         ts.append(t)
         ks.append(int(tr.segment[i]))
         las.append(la)
@@ -293,7 +267,7 @@ def record(path: str | Path, plan: Plan, hill: Hill, kinematic: SimulationResult
             t = float(physics.times[i]) * physics.time_scale
             rec.set_time("segment", sequence=_segment_index(plan, t))
             pos = physics.paths[i]
-            ring = scene.cloud("world/physics", t, pos[0], pos[1:], [255, 120, 60])
+            hull = scene.cloud("world/physics", t, pos[0], pos[1:], [255, 120, 60])
             centers = np.c_[pos, physics.heights_m[i] / horizontal_m]
             wxyz = physics.quats[i]
             rec.log("world/physics/robots",
@@ -301,7 +275,7 @@ def record(path: str | Path, plan: Plan, hill: Hill, kinematic: SimulationResult
                                quaternions=wxyz[:, [1, 2, 3, 0]],
                                colors=np.array([[255, 120, 60]], dtype=np.uint8),
                                fill_mode="solid"))
-            la, lm = _ratios(pos[0], pos[1:], r, ring)
+            la, lm = _ratios(pos[0], pos[1:], r, hull)
             ts.append(t)
             ks.append(_segment_index(plan, t))
             las.append(la)

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from convnav.errors import check_integer, check_number
+from convnav.errors import InvalidParameterError, check_integer, check_number
 from convnav.hill import Hill
 from convnav.plan import Plan
 from convnav.simulate import circle_particles, convergence_ratios
@@ -150,14 +150,12 @@ def rollout(plan: Plan, hill: Hill | None = None, options: SwarmOptions | None =
     n = starts.shape[0]
     g0 = hill.gradient(np.asarray(plan.start))
     yaw0 = math.atan2(g0[1], g0[0]) + float(plan.segments.theta[0])
-    model = build_scene(terrain, starts[:1], [yaw0], o.timestep)  # raises if off terrain
     bad = ~terrain.covers(starts)
     if bad.any():
-        from convnav.errors import InvalidParameterError
-
         i = int(np.flatnonzero(bad)[0])
         raise InvalidParameterError(f"start: robot {robot_name(i)} at {starts[i].tolist()} "
                                     f"lies off the terrain")
+    model = build_scene(terrain, starts[:1], [yaw0], o.timestep)
     batch = mujoco.batch.Batch(model, n, nthread=o.threads, persistent=True)
     _place(batch, terrain, starts, yaw0)
     name = robot_name(0)
@@ -175,9 +173,13 @@ def rollout(plan: Plan, hill: Hill | None = None, options: SwarmOptions | None =
     wall0 = time.perf_counter()
     ctrl[:] = 0.0
     batch.step(nstep=max(round(o.settle_s / o.timestep), 1), stage=stage)
-    robot = OnboardController(o.gains, o.scale, dt_ctrl, sensors[:, adr["quat"]:adr["quat"] + 4],
-                              sensors[:, adr["acc"]:adr["acc"] + 3],
-                              0.5 * (sensors[:, adr["enc_l"]] + sensors[:, adr["enc_r"]]))
+
+    def read() -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """What each robot senses: orientation, accelerometer, mean wheel angle."""
+        return (sensors[:, adr["quat"]:adr["quat"] + 4], sensors[:, adr["acc"]:adr["acc"] + 3],
+                0.5 * (sensors[:, adr["enc_l"]] + sensors[:, adr["enc_r"]]))
+
+    robot = OnboardController(o.gains, o.scale, dt_ctrl, *read())
     paths, quats, heights, times = [], [], [], []
 
     def sample(t: float) -> None:
@@ -206,10 +208,7 @@ def rollout(plan: Plan, hill: Hill | None = None, options: SwarmOptions | None =
         # segment's heading a little early, so that the heading error integrates to ~0.
         klead = min(int(np.searchsorted(ends_real, t + o.gains.heading_lead_s,
                                         side="right")), len(seg) - 1)
-        wl, wr = robot.command(sensors[:, adr["quat"]:adr["quat"] + 4],
-                               sensors[:, adr["acc"]:adr["acc"] + 3],
-                               0.5 * (sensors[:, adr["enc_l"]] + sensors[:, adr["enc_r"]]),
-                               float(seg.theta[klead]), float(seg.p[kseg]),
+        wl, wr = robot.command(*read(), float(seg.theta[klead]), float(seg.p[kseg]),
                                float(seg.alpha[kseg]) * k)
         ctrl[:, 0], ctrl[:, 1] = wl, wr
         advance(o.control_every)
