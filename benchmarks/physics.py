@@ -8,6 +8,12 @@ the settle time perturbed (1.0 s -> ``--settle2`` s), which changes every robot'
 state and so separates run-to-run noise from systematic error. Prints the distribution of
 |delta log E_a| and |delta log E_m| (median, 95th percentile, max) and every plan's row.
 
+Diagnosis (skip with ``--no-exact``): each plan runs a third time in physics with
+``SwarmOptions(sensing="exact")``, the robots given the analytic gradient at their true
+positions instead of their tilt. What remains of the disagreement then is locomotion
+(wheels, contacts, turning, speed tracking); what disappears was slope sensing on the
+heightfield.
+
 Speed. The 41-robot swarm (``validation.swarm.rollout``: one ``mujoco.batch.Batch`` copy per
 robot, ``--threads`` threads, control every 2 steps) against a baseline run side by side in
 the same process: all 41 robots in one MjModel, stepped by ``mj_step`` with the same numpy
@@ -115,6 +121,8 @@ def main() -> None:
     ap.add_argument("--settle2", type=float, default=1.37)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--speed-only", action="store_true")
+    ap.add_argument("--no-exact", action="store_true",
+                    help="skip the exact-slope diagnostic rollout")
     ap.add_argument("--out", default=None, help="also write the printed lines here")
     args = ap.parse_args()
     hill = PaperHill()
@@ -124,18 +132,24 @@ def main() -> None:
         plans = validation_set(hill, args.pairs, args.seed)
         terrain = build_terrain(hill)
         print(f"{len(plans)} plans; per plan: kinematic log E_a, log E_m; physics minus "
-              f"kinematic (settle 1.0 s | {args.settle2} s); nominal end difference")
+              f"kinematic (settle 1.0 s | {args.settle2} s | exact slope, 1.0 s); nominal "
+              f"end difference")
         rows = []
         for name, plan in plans:
             a = compare(plan, hill, SwarmOptions(threads=args.threads), terrain)
             b = compare(plan, hill, SwarmOptions(threads=args.threads, settle_s=args.settle2),
                         terrain)
+            x = math.nan, math.nan
+            if not args.no_exact:
+                e = compare(plan, hill, SwarmOptions(threads=args.threads, sensing="exact"),
+                            terrain)
+                x = e.delta_log_E_a, e.delta_log_E_m
             rows.append((a.delta_log_E_a, a.delta_log_E_m, b.delta_log_E_a, b.delta_log_E_m,
-                         a.kinematic.log_E_a))
+                         a.kinematic.log_E_a, x[0], x[1]))
             lines.append(
                 f"{name:16} kin {a.kinematic.log_E_a:+7.3f} {a.kinematic.log_E_m:+7.3f} | "
-                f"dEa {a.delta_log_E_a:+.3f} {b.delta_log_E_a:+.3f} | dEm "
-                f"{a.delta_log_E_m:+.3f} {b.delta_log_E_m:+.3f} | end "
+                f"dEa {a.delta_log_E_a:+.3f} {b.delta_log_E_a:+.3f} {x[0]:+.3f} | dEm "
+                f"{a.delta_log_E_m:+.3f} {b.delta_log_E_m:+.3f} {x[1]:+.3f} | end "
                 f"{a.nominal_end_difference:.4f} | {a.physics.simulated_s:5.0f} s sim "
                 f"{a.physics.realtime_factor:4.1f}x | invalid {len(a.physics.invalid)}")
             print(lines[-1], flush=True)
@@ -151,13 +165,24 @@ def main() -> None:
                 f"0.15), max {both.max():.3f}; run-to-run |difference| median "
                 f"{np.median(nz):.3f}, max {nz.max():.3f}")
             print(lines[-1], flush=True)
+        exact = np.abs(np.array(rows)[:, 5:7])
         for lo, hi in ((-4.0, math.inf), (-6.0, -4.0), (-math.inf, -6.0)):
             sel = (kin > lo) & (kin <= hi)
             if sel.any():
                 both = np.concatenate([r[sel, 0], r[sel, 2]])
+                ex = "" if args.no_exact else (
+                    f"; exact slope: median {np.median(exact[sel, 0]):.3f}, max "
+                    f"{exact[sel, 0].max():.3f}")
                 lines.append(f"  |delta log E_a| for kinematic log E_a in ({lo:g}, {hi:g}]: "
                              f"{int(sel.sum())} plans, median {np.median(both):.3f}, p95 "
-                             f"{q(both, 0.95):.3f}, max {both.max():.3f}")
+                             f"{q(both, 0.95):.3f}, max {both.max():.3f}{ex}")
+                print(lines[-1], flush=True)
+        if not args.no_exact:
+            for label, col in (("log E_a", 0), ("log E_m", 1)):
+                lines.append(
+                    f"|delta {label}| with exact slope (diagnostic, locomotion alone) over "
+                    f"{len(rows)} plans: median {np.median(exact[:, col]):.3f}, p95 "
+                    f"{q(exact[:, col], 0.95):.3f}, max {exact[:, col].max():.3f}")
                 print(lines[-1], flush=True)
     if args.out:
         with open(args.out, "w", encoding="utf-8") as f:

@@ -2,22 +2,23 @@
 tests/data/make_plans.py for what each is), plus the ``python -m validation`` CLI.
 
 Every plan runs with 12 particles (the same 12 starting points on both sides), settle
-1.0 s, default controller. Tolerances, from what these plans measured (the settle time
-perturbed to 1.37 s moved no figure by more than 0.003, so the differences are systematic,
-not noise):
+1.0 s, default controller. Tolerances, from what these plans measured (settle 1.0 s | the
+settle time perturbed to 1.37 s | the diagnostic exact-slope sensing, settle 1.0 s):
 
 | plan | kin log E_a | d log E_a | d log E_m | nominal end |
 |---|---|---|---|---|
-| convergent_topt_m2 | -1.100 | -0.002 | +0.005 | 0.0094 |
-| divergent_straight | +0.994 | -0.006 | -0.020 | 0.0191 |
-| jagged_rrt_m3 | -2.201 | +0.006 | +0.001 | 0.0074 |
-| straight_p2 | -0.238 | -0.001 | +0.010 | 0.0060 |
+| convergent_topt_m2 | -1.100 | +0.012 / +0.012 / +0.004 | +0.006 / +0.005 / -0.001 | 0.0127 |
+| divergent_straight | +0.994 | -0.027 / -0.027 / -0.007 | -0.027 / -0.026 / -0.011 | 0.0131 |
+| jagged_rrt_m3 | -2.201 | +0.011 / +0.020 / +0.026 | +0.002 / +0.011 / +0.002 | 0.0052 |
+| straight_p2 | -0.238 | +0.034 / +0.037 / +0.009 | +0.022 / +0.023 / +0.010 | 0.0191 |
+| convergent_topt_m8 | -7.719 | +0.087 / +0.364 / -0.061 | +0.005 / +0.006 / +0.000 | 0.0009 |
 
 so |d log E_a| <= 0.1, |d log E_m| <= 0.05 and nominal end within 0.03 plan units (0.3 m
-on a 10 to 50 m path) are ~3x the worst measured. A controller that ignores theta, drives at
-the wrong speed or reads the slope in the wrong frame breaks all three (the first version,
-with a caster that dragged, was off by 0.35 in end point and 0.44 in log E_a; with the
-caster fixed but the filter at 0.1 s instead of 0.3 s, jagged_rrt_m3 was off by 0.030).
+on a 10 to 50 m path) are 1.5-3x the worst measured on the first four. A controller that
+ignores theta, drives at the wrong speed or reads the slope in the wrong frame breaks all
+three (the first version, with a caster that dragged, was off by 0.35 in end point and 0.44
+in log E_a; with the caster fixed but the filter at 0.1 s instead of 0.3 s, jagged_rrt_m3
+was off by 0.030). The strongly convergent m8 plan has its own test and tolerance.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -54,20 +56,31 @@ def test_physics_agrees_with_the_kinematic_prediction(name: str) -> None:
     # against an edge at 0.25), where a millimetre decides it.
 
 
-def test_strong_contraction_hits_the_physical_resolution_floor() -> None:
-    """T-OPT m8 squeezes the cloud to kinematic log E_a -7.7: a line ~1 m long and well under
-    a millimetre wide. Physics cannot resolve that: position-dependent slope-sensing errors
-    (the heightfield's flat triangles tilt the chassis by up to ~0.3 deg against the smooth
-    surface, differently for robots at different places along the line) and contact noise
-    set a floor, measured here at log E_a -6.3 to -6.5 (settle 1.0 s and 1.37 s).
-    The test pins what does hold: both strongly convergent, the same E_m to 0.05, the same
-    end point to 0.01, and physics above the kinematic figure (a floor, not a bias)."""
+def test_strong_contraction_agrees_within_its_measured_noise() -> None:
+    """T-OPT m8 squeezes the cloud to kinematic log E_a -7.7: a line ~1 m long and a fraction
+    of a millimetre wide, so millimetre effects move log E_a. Measured |d log E_a| 0.087 and
+    0.364 (settle 1.0 s and 1.37 s: at this contraction the run-to-run noise is itself
+    ~0.3), so the tolerance is 0.6. With MuJoCo's default soft contacts it was 1.39 (load
+    transfer tilted the chassis), with a 0.1 s tilt filter 1.62: both fail here."""
     c = compare(read_plan(DATA / "convergent_topt_m8.json"), options=OPTIONS)
     assert c.physics.valid
-    assert c.kinematic.log_E_a < -7 and c.physics.log_E_a < -5
-    assert c.physics.log_E_a > c.kinematic.log_E_a
+    assert c.kinematic.log_E_a < -7
+    assert abs(c.delta_log_E_a) <= 0.6, c.delta_log_E_a
     assert abs(c.delta_log_E_m) <= 0.05
     assert c.nominal_end_difference <= 0.01
+
+
+def test_with_the_exact_slope_locomotion_alone_agrees() -> None:
+    """The diagnostic ``sensing="exact"`` hands the robots the analytic gradient at their
+    true positions: what disagreement remains is locomotion (wheels, contacts, turning).
+    On the m8 plan it measured -0.061 in log E_a (0.15 allowed); a controller that drove
+    the wrong heading or speed fails it whatever the sensing."""
+    c = compare(read_plan(DATA / "convergent_topt_m8.json"),
+                options=replace(OPTIONS, sensing="exact"))
+    assert c.physics.valid
+    assert abs(c.delta_log_E_a) <= 0.15, c.delta_log_E_a
+    assert abs(c.delta_log_E_m) <= 0.05
+    assert c.summary()["sensing"] == "exact"
 
 
 def test_compare_cli_prints_the_documented_json(capsys: pytest.CaptureFixture[str]) -> None:
@@ -96,8 +109,6 @@ def test_bad_plans_are_refused_with_one_line(tmp_path: Path) -> None:
 
     plan = read_plan(DATA / "straight_p2.json")
     # A start at the domain's corner with a circle wider than the terrain's margin.
-    from dataclasses import replace
-
     off = replace(plan, start=(-2.0, 0.0), uncertainty_radius=0.4, waypoints=None)
     write_plan(off, tmp_path / "off.json")
     r = _run("rollout", str(tmp_path / "off.json"))

@@ -17,10 +17,11 @@ from validation.terrain import build_terrain
 def test_static_robots_read_the_gradient_direction() -> None:
     """60 robots at random points and headings settle for 3 s with their wheels held.
     Their slope estimate (accelerometer tilt + heading, nothing else) points along the
-    analytic gradient where they came to rest. Measured over this set: RMS 0.62 deg, max
-    1.54 deg, magnitude within 2.9% (the chassis rests on three contacts ~12 cm apart on a
-    curved surface, and still rocks slightly); tolerances RMS 2 deg, max 4 deg, magnitude
-    10%."""
+    analytic gradient where they came to rest. Measured over this set: RMS 0.19 deg, max
+    0.59 deg, magnitude within 0.9% (the chassis rests on three contacts ~12 cm apart on a
+    curved surface of flat triangles); with MuJoCo's default soft contacts RMS 0.62, max
+    1.54 deg, 2.9%, and with solref 0.01 some robots chattered (max 11 deg). Tolerances
+    RMS 1 deg, max 2 deg, magnitude 5%."""
     terrain = build_terrain(PAPER)
     rng = np.random.default_rng(0)
     n = 60
@@ -39,9 +40,9 @@ def test_static_robots_read_the_gradient_direction() -> None:
     true = PAPER.gradient(terrain.to_plan(rest))
     ang = np.degrees(np.abs(np.angle(np.exp(1j * (np.arctan2(est[:, 1], est[:, 0])
                                                    - np.arctan2(true[:, 1], true[:, 0]))))))
-    assert np.sqrt(np.mean(ang**2)) < 2.0 and ang.max() < 4.0
+    assert np.sqrt(np.mean(ang**2)) < 1.0 and ang.max() < 2.0
     ratio = np.linalg.norm(est, axis=1) / np.linalg.norm(true, axis=1)
-    assert np.all(np.abs(ratio - 1) < 0.1)
+    assert np.all(np.abs(ratio - 1) < 0.05)
     # Upright: nobody tipped over.
     assert all(data.body(r).xmat[8] > 0.8 for r in names)
 

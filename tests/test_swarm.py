@@ -47,6 +47,8 @@ def test_bad_swarm_options_are_refused() -> None:
         SwarmOptions(particles=2)
     with pytest.raises(InvalidParameterError, match="timestep"):
         SwarmOptions(timestep=0.0)
+    with pytest.raises(InvalidParameterError, match="sensing"):
+        SwarmOptions(sensing="gps")
     with pytest.raises(InvalidParameterError, match="tilt"):
         ControllerGains(tilt="gyro")
     with pytest.raises(InvalidParameterError, match="max_turn_rate"):

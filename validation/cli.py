@@ -4,8 +4,10 @@
     python -m validation rollout PLAN.json [--particles N] [--json]
 
 Common options: --settle S (seconds at rest before the plan), --speed V (m/s of the plan's
-fastest segment), --threads T. Exit status: 0 when every robot stayed valid, 1 when some
-tipped, left the terrain or went NaN (they are named), 2 on bad input (one line on stderr).
+fastest segment), --threads T, --sensing exact (a diagnostic: the robots get the analytic
+gradient at their true positions instead of sensing their tilt). Exit status: 0 when every
+robot stayed valid, 1 when some tipped, left the terrain or went NaN (they are named), 2 on
+bad input (one line on stderr).
 """
 
 from __future__ import annotations
@@ -36,6 +38,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--speed", type=float, default=None,
                        help="speed of the plan's fastest segment [m/s] (0.15)")
         p.add_argument("--threads", type=int, default=2, help="stepping threads (2)")
+        p.add_argument("--sensing", choices=("onboard", "exact"), default="onboard",
+                       help="onboard: slope from the robots' tilt (default); exact: "
+                            "diagnostic, the analytic gradient at the true position")
         p.add_argument("--json", action="store_true", help="print one JSON object")
         if name == "compare":
             p.add_argument("--record", default=None, metavar="PATH",
@@ -49,7 +54,8 @@ def _options(args: argparse.Namespace) -> Any:
     from validation.swarm import SwarmOptions
 
     o = SwarmOptions()
-    changes: dict[str, Any] = {"particles": args.particles, "threads": args.threads}
+    changes: dict[str, Any] = {"particles": args.particles, "threads": args.threads,
+                               "sensing": args.sensing}
     if args.settle is not None:
         changes["settle_s"] = args.settle
     if args.speed is not None:
@@ -72,7 +78,8 @@ def _rollout(args: argparse.Namespace) -> int:
         print(json.dumps({"E_a": res.E_a, "E_m": res.E_m, "end": res.end.tolist(),
                           "goal_reached": res.goal_reached,
                           "realtime_factor": res.realtime_factor,
-                          "invalid_robots": res.invalid, "time_scale": res.time_scale}))
+                          "invalid_robots": res.invalid, "time_scale": res.time_scale,
+                          "sensing": options.sensing}))
     else:
         print(f"physics  {args.plan}: {options.particles} robots + nominal, "
               f"time scale {res.time_scale:.3g}, {res.simulated_s:.1f} s simulated at "
@@ -104,7 +111,8 @@ def _compare(args: argparse.Namespace) -> int:
     else:
         k, p = cmp.kinematic, cmp.physics
         print(f"plan {args.plan} ({plan.method or 'unknown method'}, {len(plan.segments)} "
-              f"segments), {args.particles} particles")
+              f"segments), {args.particles} particles"
+              + (", exact slope (diagnostic)" if args.sensing == "exact" else ""))
         print(f"{'':10} {'log E_a':>9} {'log E_m':>9} {'goal':>5}  end")
         for label, r in (("kinematic", k), ("physics", p)):
             print(f"{label:10} {_fmt(r.log_E_a):>9} {_fmt(r.log_E_m):>9} "

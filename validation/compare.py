@@ -60,7 +60,8 @@ class Comparison:
                 "delta_log_E_m": json_number(self.delta_log_E_m),
                 "nominal_end_difference": self.nominal_end_difference,
                 "end_differences": self.end_differences.tolist(),
-                "time_scale": self.physics.time_scale}
+                "time_scale": self.physics.time_scale,
+                "sensing": self.options.sensing}
 
 
 def compare(plan: Plan, hill: Hill | None = None, options: SwarmOptions | None = None,

@@ -141,14 +141,21 @@ class OnboardController:
         return normal_from_imu(accel, yaw_from_quat(quat))
 
     def command(self, quat: ArrayLike, accel: ArrayLike, wheel_angle: ArrayLike,
-                theta: float, p: float, alpha_scaled: float
+                theta: float, p: float, alpha_scaled: float,
+                gradient: ArrayLike | None = None
                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Wheel speed commands (left, right) [rad/s] for one control step."""
+        """Wheel speed commands (left, right) [rad/s] for one control step.
+
+        ``gradient`` (n, 2), plan units, replaces the tilt estimate. It exists only for the
+        diagnostic ``SwarmOptions(sensing="exact")``, which hands the robots the analytic
+        gradient at their true positions to separate slope-sensing error from locomotion
+        error; a real robot has no such input."""
         g = self.g
         self.up += self.beta * (self._up(quat, accel) - self.up)
         up = self.up / np.linalg.norm(self.up, axis=-1, keepdims=True)
         L, S = self.scale.horizontal_m, self.scale.vertical_m
-        grad = gradient_from_up(up, L, S)
+        grad = gradient_from_up(up, L, S) if gradient is None \
+            else np.asarray(gradient, dtype=float)
         yaw = yaw_from_quat(quat)
         direction = np.arctan2(grad[:, 1], grad[:, 0])
         heading = direction + theta

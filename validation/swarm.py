@@ -42,7 +42,11 @@ StepObserver = Callable[[float, NDArray[np.float64]], None]
 @dataclass(frozen=True)
 class SwarmOptions:
     """How a swarm rollout is run. ``settle_s``: time the robots rest, wheels held, before
-    the plan starts. ``record_every``: control steps between stored path samples."""
+    the plan starts. ``record_every``: control steps between stored path samples.
+    ``sensing``: "onboard" (the robots estimate the slope from their own tilt, the only
+    honest mode) or "exact", a diagnostic that gives every robot the analytic gradient at
+    its true chassis position, so that a comparison can tell how much of a disagreement
+    comes from slope sensing on the heightfield and how much from locomotion."""
 
     particles: int = 40
     timestep: float = 0.005
@@ -53,8 +57,12 @@ class SwarmOptions:
     record_every: int = 5
     gains: ControllerGains = field(default_factory=ControllerGains)
     scale: TerrainScale = field(default_factory=TerrainScale)
+    sensing: str = "onboard"
 
     def __post_init__(self) -> None:
+        if self.sensing not in ("onboard", "exact"):
+            raise InvalidParameterError(
+                f"sensing must be 'onboard' or 'exact', got {self.sensing!r}")
         check_integer("particles", self.particles, low=3)
         check_integer("control_every", self.control_every, low=1)
         check_integer("threads", self.threads, low=0)
@@ -208,8 +216,9 @@ def rollout(plan: Plan, hill: Hill | None = None, options: SwarmOptions | None =
         # segment's heading a little early, so that the heading error integrates to ~0.
         klead = min(int(np.searchsorted(ends_real, t + o.gains.heading_lead_s,
                                         side="right")), len(seg) - 1)
+        exact = hill.gradient(xpos[:, body, :2] / L) if o.sensing == "exact" else None
         wl, wr = robot.command(*read(), float(seg.theta[klead]), float(seg.p[kseg]),
-                               float(seg.alpha[kseg]) * k)
+                               float(seg.alpha[kseg]) * k, gradient=exact)
         ctrl[:, 0], ctrl[:, 1] = wl, wr
         advance(o.control_every)
         tipped |= up_from_quat(xquat[:, body])[:, 2] < 0.5
