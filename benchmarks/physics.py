@@ -153,8 +153,8 @@ def main() -> None:
                 f"{a.nominal_end_difference:.4f} | {a.physics.simulated_s:5.0f} s sim "
                 f"{a.physics.realtime_factor:4.1f}x | invalid {len(a.physics.invalid)}")
             print(lines[-1], flush=True)
-        r = np.abs(np.array(rows)[:, :4])
-        kin = np.array(rows)[:, 4]
+        table = np.array(rows)
+        r, kin, exact = np.abs(table[:, :4]), table[:, 4], np.abs(table[:, 5:7])
         noise = np.abs(np.array([x[0] - x[2] for x in rows])), \
             np.abs(np.array([x[1] - x[3] for x in rows]))
         for label, col, nz in (("log E_a", 0, noise[0]), ("log E_m", 1, noise[1])):
@@ -165,7 +165,6 @@ def main() -> None:
                 f"0.15), max {both.max():.3f}; run-to-run |difference| median "
                 f"{np.median(nz):.3f}, max {nz.max():.3f}")
             print(lines[-1], flush=True)
-        exact = np.abs(np.array(rows)[:, 5:7])
         for lo, hi in ((-4.0, math.inf), (-6.0, -4.0), (-math.inf, -6.0)):
             sel = (kin > lo) & (kin <= hi)
             if sel.any():

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from convnav.errors import InvalidParameterError
-from validation.terrain import Terrain
+from validation.terrain import CONTACT, Terrain
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 WHEEL_RADIUS_M = 0.04
@@ -53,7 +53,7 @@ def scene_xml(terrain: Terrain, starts: ArrayLike, yaws: ArrayLike,
         name = robot_name(i)
         quat = f"{math.cos(psi[i] / 2):.9g} 0 0 {math.sin(psi[i] / 2):.9g}"
         bodies.append(body.substitute(name=name, pos=f"{xy[i, 0]:.9g} {xy[i, 1]:.9g} {z[i]:.9g}",
-                                      quat=quat))
+                                      quat=quat, contact=CONTACT))
         text = io.substitute(name=name)
         acts.append(re.search(r"<actuators>(.*)</actuators>", text, re.S).group(1))  # type: ignore[union-attr]
         sens.append(re.search(r"<sensors>(.*)</sensors>", text, re.S).group(1))  # type: ignore[union-attr]

@@ -24,10 +24,10 @@ from numpy.typing import ArrayLike, NDArray
 from convnav.errors import InvalidParameterError, check_number
 from convnav.hill import Hill
 
-# Contact parameters of the terrain, the same as the robots' wheels and caster (MuJoCo
-# averages the pair's): stiff and load-independent, see models/robot_body.xml.
-CONTACT_SOLREF = "0.02 1"
-CONTACT_SOLIMP = "0.99 0.995 0.0001"
+# Contact parameters of the terrain and of the robots' wheels and caster (scene.py writes
+# them into models/robot_body.xml; MuJoCo averages a pair's): stiff and load-independent,
+# see that file.
+CONTACT = 'solref="0.02 1" solimp="0.99 0.995 0.0001"'
 MAX_CELLS = 16_000_000  # 128 MB of float64 heights; MuJoCo stores them again as float32
 
 
@@ -117,7 +117,7 @@ class Terrain:
                  f'size="{rx:.9g} {ry:.9g} {self.z_range_m:.9g} {self.scale.base_m:.9g}"/>')
         geom = (f'<geom name="{name}" type="hfield" hfield="{name}" '
                 f'pos="{cx:.9g} {cy:.9g} {self.z_min_m:.9g}" condim="3" friction="1 0.01 0.001" '
-                f'solref="{CONTACT_SOLREF}" solimp="{CONTACT_SOLIMP}"/>')
+                f'{CONTACT}/>')
         return asset, geom
 
 
