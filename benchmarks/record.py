@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from convnav.plan import read_plan
+from convnav.planfile import read_plan
 from validation.compare import compare
 from validation.record import record_comparison
 

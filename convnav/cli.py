@@ -125,7 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _simulate(args: argparse.Namespace) -> int:
     from convnav.metrics import acceleration_cost
-    from convnav.plan import read_plan
+    from convnav.planfile import read_plan
     from convnav.simulate import simulate
 
     plan = read_plan(args.plan)
@@ -222,7 +222,7 @@ def _figures_line(figs: dict[str, Any]) -> str:
 
 def _plan(args: argparse.Namespace) -> int:
     from convnav.hill import PaperHill
-    from convnav.plan import read_plan, write_plan
+    from convnav.planfile import read_plan, write_plan
     from convnav.planners.shortest import straight_line_plan
 
     hill = PaperHill()
@@ -299,7 +299,7 @@ def _rrt_options(args: argparse.Namespace) -> Any:
 
 
 def _plan_rrt(args: argparse.Namespace, hill: Any) -> int:
-    from convnav.plan import write_plan
+    from convnav.planfile import write_plan
     from convnav.planners.search import plan_rrt
 
     options = _rrt_options(args)

@@ -20,6 +20,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from convnav.errors import InvalidParameterError, check_number
+from convnav.formulas import rotate
 from convnav.hill import Hill
 
 FloatArray = NDArray[np.float64]
@@ -43,8 +45,9 @@ def field_from_gradient(
     )
     c, s = np.cos(t), np.sin(t)
     out = np.empty(np.broadcast_shapes(ga.shape, (*np.shape(scale), 2), (*t.shape, 2)))
-    out[..., 0] = scale * (c * ga[..., 0] - s * ga[..., 1])
-    out[..., 1] = scale * (s * ga[..., 0] + c * ga[..., 1])
+    x, y = rotate(c, s, ga[..., 0], ga[..., 1])
+    out[..., 0] = scale * x
+    out[..., 1] = scale * y
     return out
 
 
@@ -104,3 +107,22 @@ def velocity_from_action(
 ) -> FloatArray:
     """The velocity (..., 2) that (theta, p, alpha) gives at q; the inverse of the above."""
     return power_field(hill, q, theta, p, alpha)
+
+
+def power_bounds(p_min: float, p_max: float, p_fixed: float | None) -> tuple[float, float]:
+    """The bounds (lower, upper) on p that a planner's options ``p_min``, ``p_max`` and
+    ``p_fixed`` stand for: (p_fixed, p_fixed) when p is fixed, else (p_min, p_max).
+    Raises InvalidParameterError naming the field for a non-finite value or p_min > p_max."""
+    if p_fixed is not None:
+        v = check_number("p_fixed", p_fixed)
+        return (v, v)
+    lo, hi = check_number("p_min", p_min), check_number("p_max", p_max)
+    if lo > hi:
+        raise InvalidParameterError(
+            f"`p_min` must be <= `p_max`, got p_min = {p_min}, p_max = {p_max}")
+    return (lo, hi)
+
+
+def clip_power(p: float, bounds: tuple[float, float]) -> float:
+    """p clipped into bounds (lower, upper)."""
+    return min(max(p, bounds[0]), bounds[1])

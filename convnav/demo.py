@@ -16,7 +16,8 @@ from pathlib import Path
 
 from convnav.hill import PaperHill
 from convnav.metrics import acceleration_cost
-from convnav.plan import Plan, write_plan
+from convnav.plan import Plan
+from convnav.planfile import write_plan
 from convnav.planners.presets import rrt_preset
 from convnav.planners.search import plan_rrt
 from convnav.planners.shortest import straight_line_plan

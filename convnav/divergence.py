@@ -40,6 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from convnav.controller import normalized_gradient_jacobian, rotation
+from convnav.formulas import divergences, symmetric_entries
 from convnav.hill import Hill
 
 FloatArray = NDArray[np.float64]
@@ -62,26 +63,22 @@ class Divergence:
 def metrics_from_jacobian(jac: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """(D_a, D_m) of a field whose Jacobian is ``jac`` (..., 2, 2), eqs. (8)-(9)."""
     w = np.asarray(jac, dtype=float)
-    a, b = w[..., 0, 0], w[..., 1, 1]
-    c = 0.5 * (w[..., 0, 1] + w[..., 1, 0])
-    avg = 0.5 * (a + b)
-    return avg, avg + np.hypot(0.5 * (a - b), c)
+    avg, mx = divergences(w[..., 0, 0], w[..., 0, 1], w[..., 1, 0], w[..., 1, 1])
+    return np.asarray(avg, dtype=float), np.asarray(mx, dtype=float)
 
 
 def _metrics_with_gradients(w: FloatArray, dw: FloatArray) -> tuple[FloatArray, ...]:
     """D_a, D_m and gradients from W (..., 2, 2) and dW (..., n, 2, 2)."""
-    a, b = w[..., 0, 0], w[..., 1, 1]
-    c = 0.5 * (w[..., 0, 1] + w[..., 1, 0])
-    da, db = dw[..., 0, 0], dw[..., 1, 1]
-    dc = 0.5 * (dw[..., 0, 1] + dw[..., 1, 0])
+    a, b, c = symmetric_entries(w[..., 0, 0], w[..., 0, 1], w[..., 1, 0], w[..., 1, 1])
+    da, db, dc = symmetric_entries(dw[..., 0, 0], dw[..., 0, 1], dw[..., 1, 0], dw[..., 1, 1])
+    avg, mx = divergences(w[..., 0, 0], w[..., 0, 1], w[..., 1, 0], w[..., 1, 1])
     half = 0.5 * (a - b)
-    r = np.hypot(half, c)
-    avg = 0.5 * (a + b)
+    r = np.hypot(half, c)  # the spread D_m - D_a, for its gradient
     grad_avg = 0.5 * (da + db)
     safe = np.where(r > 0.0, r, 1.0)
     grad_spread = (half[..., None] * 0.5 * (da - db) + c[..., None] * dc) / safe[..., None]
     grad_spread = np.where((r > 0.0)[..., None], grad_spread, 0.0)
-    return avg, avg + r, grad_avg, grad_avg + grad_spread
+    return avg, mx, grad_avg, grad_avg + grad_spread
 
 
 def _cross(g: FloatArray, v: FloatArray) -> FloatArray:
@@ -222,20 +219,6 @@ def divergence_heading(
         return Divergence(avg, mx)
     avg, mx, gavg, gmx = _metrics_with_gradients(w, dw)
     return Divergence(avg, mx, gavg, gmx, HEADING_VARIABLES)
-
-
-def average_divergence(
-    hill: Hill, q: ArrayLike, theta: ArrayLike, p: ArrayLike, alpha: ArrayLike = 1.0
-) -> FloatArray:
-    """D_a of the power controller at q, shape (...)."""
-    return divergence_heading(hill, q, theta, p, alpha).average
-
-
-def max_divergence(
-    hill: Hill, q: ArrayLike, theta: ArrayLike, p: ArrayLike, alpha: ArrayLike = 1.0
-) -> FloatArray:
-    """D_m of the power controller at q, shape (...)."""
-    return divergence_heading(hill, q, theta, p, alpha).maximum
 
 
 def strict_contraction_possible(hill: Hill, q: ArrayLike, p: ArrayLike) -> NDArray[np.bool_]:

@@ -43,11 +43,11 @@ from typing import Any
 
 import numpy as np
 
+from convnav.atomic import atomic_write_text
 from convnav.errors import ConvnavError, InvalidParameterError, check_integer, json_number
 from convnav.hill import PaperHill
 from convnav.methods import DESCRIPTIONS, METHODS, check_method
 from convnav.paper import TABLE1
-from convnav.plan import atomic_write_text
 
 FORMAT = "convnav-experiment/1"
 CSV_COLUMNS = ["method", "trial", "start_x", "start_y", "goal_x", "goal_y", "success",
@@ -177,7 +177,7 @@ def run_unit(unit: Unit) -> dict[str, Any]:
     """Plan and simulate one unit. Never raises for a planner failure: the row says why.
     Returns {"row": ..., "plan": plan JSON text or None}."""
     from convnav.metrics import acceleration_cost
-    from convnav.plan import plan_to_json
+    from convnav.planfile import plan_to_json
     from convnav.simulate import simulate
 
     hill = PaperHill()

@@ -23,7 +23,8 @@ import numpy as np
 
 from convnav.errors import InvalidParameterError
 from convnav.hill import PaperHill
-from convnav.plan import Plan, read_plan
+from convnav.plan import Plan
+from convnav.planfile import read_plan
 from convnav.simulate import simulate
 
 

@@ -244,6 +244,11 @@ class GridHill:
         return self._heights.copy()
 
     @property
+    def degree(self) -> int:
+        """The spline degree per axis: 5 (quintic) or 3 (bicubic)."""
+        return self._degree
+
+    @property
     def shape(self) -> tuple[int, int]:
         """(ny, nx)."""
         return (self._heights.shape[0], self._heights.shape[1])

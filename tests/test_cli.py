@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from convnav.cli import main
-from convnav.plan import read_plan
+from convnav.planfile import read_plan
 
 
 def test_plan_shortest_then_simulate_json(tmp_path: Path, capsys) -> None:

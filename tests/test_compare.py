@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from convnav.plan import read_plan, write_plan
+from convnav.planfile import read_plan, write_plan
 from validation.cli import main
 from validation.compare import compare
 from validation.swarm import SwarmOptions

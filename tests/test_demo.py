@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from convnav.demo import main
-from convnav.plan import read_plan
+from convnav.planfile import read_plan
 
 
 def test_demo_runs_and_writes_readable_plans(tmp_path: Path, capsys) -> None:

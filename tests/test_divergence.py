@@ -13,7 +13,6 @@ from convnav.divergence import (
     contracting_headings,
     divergence_heading,
     divergence_velocity,
-    max_divergence,
     metrics_from_jacobian,
     strict_contraction_possible,
 )
@@ -157,7 +156,7 @@ finite = {"allow_nan": False, "allow_infinity": False}
 def test_lemma1_constant_speed_never_strictly_contracts(x, y, theta, alpha) -> None:
     """Lemma 1: with p = 1, D_m >= 0 at every point and heading."""
     q = np.array([x, y])
-    dm = float(max_divergence(PAPER, q, theta, 1.0, alpha))
+    dm = float(divergence_heading(PAPER, q, theta, 1.0, alpha).maximum)
     scale = np.abs(np.linalg.eigvals(field_jacobian(PAPER, q, theta, 1.0, alpha))).max()
     assert dm >= -1e-12 * (1 + scale)
 
@@ -170,7 +169,7 @@ def test_lemma2_condition_decides_existence_and_interval_matches_sweep() -> None
     q = PAPER.domain.sample(rng, n)
     p = rng.uniform(0.0, 2.0, n)
     thetas = np.linspace(-np.pi, np.pi, 7201)
-    dm = max_divergence(PAPER, q[:, None, :], thetas[None, :], p[:, None], 1.0)
+    dm = divergence_heading(PAPER, q[:, None, :], thetas[None, :], p[:, None], 1.0).maximum
     possible = strict_contraction_possible(PAPER, q, p)
     assert 0.2 < possible.mean() < 0.8  # both cases are well represented
     assert np.all(dm[possible].min(axis=1) < 0.0)

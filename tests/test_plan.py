@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from convnav.errors import PlanFormatError
-from convnav.plan import Plan, Segments, parse_plan, plan_from_dict, read_plan, write_plan
+from convnav.plan import Plan, Segments
+from convnav.planfile import parse_plan, plan_from_dict, read_plan, write_plan
 from convnav.planners.shortest import straight_line_plan
 from tests.problems import PAPER, example_plan_dict, random_plan
 

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from convnav.plan import read_plan
+from convnav.planfile import read_plan
 from validation.compare import compare
 from validation.record import record_comparison
 from validation.swarm import SwarmOptions

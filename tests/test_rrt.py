@@ -12,7 +12,7 @@ from convnav.errors import InvalidParameterError
 from convnav.planners.compiled import CompiledKernels
 from convnav.planners.presets import RRT_METHODS, rrt_preset
 from convnav.planners.propagate import propagate, steer
-from convnav.planners.rrt import RrtOptions, unit_speed_divergence
+from convnav.planners.rrt import Constraint, RrtOptions, unit_speed_divergence
 from convnav.planners.search import plan_rrt
 from convnav.simulate import simulate
 from tests.problems import PAPER
@@ -124,7 +124,7 @@ def test_compiled_kernels_match_numpy_references(kernels: CompiledKernels) -> No
     q = np.array([0.3, 1.2])
     th, p = rng.uniform(-np.pi, np.pi, 16), rng.uniform(0, 2, 16)
     ends, integral, da, dm, score = kernels.candidates(q, th, p, 0.025, np.array([1.0, 1.0]),
-                                                       1.5, (-2, 2, 0, 2.5), 1)
+                                                       1.5, (-2, 2, 0, 2.5), Constraint.DM)
     ref_end, ref_int = propagate(PAPER, np.broadcast_to(q, (16, 2)), th, p[:, None],
                                  np.full(16, 0.025))
     ref_da, ref_dm = unit_speed_divergence(PAPER, q, th, p)

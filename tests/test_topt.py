@@ -12,6 +12,7 @@ from convnav.discretization import Discretization
 from convnav.divergence import divergence_velocity
 from convnav.errors import InvalidParameterError
 from convnav.hill import GridHill
+from convnav.planning import PlanningProblem
 from convnav.topt import Guess, Mode, Status, Topt, ToptOptions, Transcription
 from convnav.topt.assess import assess
 from convnav.topt.presets import topt_preset
@@ -50,7 +51,7 @@ def test_converged_solution_is_feasible_and_locally_optimal(topt: Topt, preset: 
     assert a.success and a.drift < 1e-4
     nlp, _ = topt.nlp(opts)
     prm = nlp.parameters(opts)
-    lbx, ubx = nlp.bounds(PAPER, *PAIR, opts)
+    lbx, ubx = nlp.bounds(PlanningProblem(PAPER, *PAIR), opts)
     w = nlp.pack(PAPER, Guess(res.positions, res.velocities, res.powers, "result"), opts)
     # The slacks are not part of the result; recover them at the optimum (s = max(D_m, -eps)).
     g = np.asarray(nlp.f_g(w, prm)).ravel()
@@ -116,7 +117,7 @@ def test_casadi_divergence_matches_numpy(topt: Topt) -> None:
     opts = topt_preset("m2")
     nlp, _ = topt.nlp(opts)
     rng = np.random.default_rng(1)
-    g = straight_line_guess(*PAIR, opts)
+    g = straight_line_guess(PlanningProblem(PAPER, *PAIR), opts)
     guess = Guess(g.positions + rng.normal(scale=0.05, size=g.positions.shape),
                   g.velocities * rng.uniform(0.5, 2.0, size=g.velocities.shape),
                   rng.uniform(0, 2, g.powers.shape), "random")

@@ -68,7 +68,7 @@ def _fmt(v: float) -> str:
 
 
 def _rollout(args: argparse.Namespace) -> int:
-    from convnav.plan import read_plan
+    from convnav.planfile import read_plan
     from validation.swarm import rollout
 
     plan = read_plan(args.plan)
@@ -92,7 +92,7 @@ def _rollout(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from convnav.plan import read_plan
+    from convnav.planfile import read_plan
     from validation.compare import compare
 
     plan = read_plan(args.plan)

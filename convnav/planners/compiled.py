@@ -5,47 +5,34 @@ reference (and what the tests compare these with); here the same formulas are bu
 per hill as CasADi functions, so one call evaluates all candidates of an iteration without
 Python overhead (``benchmarks/rrt.py`` measures the gain):
 
-* ``candidates(q, theta[C], p[C], a)`` -> ends (2 x C), I = int |g|^(p-1) ds (C),
-  D_a and D_m at unit speed (C);
-* ``steer(q[2 x B], target)`` -> theta (B), arc length (B), residual (B): Newton on
+* ``candidates(q, theta (C,), p (C,), length, sample, bias, box, constraint)`` -> ends
+  (C, 2), I = int |g|^(p-1) ds (C,), D_a and D_m at unit speed (C,), and the selection
+  score (C,);
+* ``branches(nodes (B, 2), theta (B,), length (B,), powers (3,))`` -> D_a, D_m and I of
+  each branch at each of the three powers, (B, 3) each;
+* ``steer(nodes (B, 2), target)`` -> theta (B,), arc length (B,), residual (B,): Newton on
   (theta, length) through the RK4 flow, with CasADi's exact Jacobian.
+
+The formulas (arc-length flow, unit-speed Jacobian, divergences) come from
+``convnav.symbolic`` and ``convnav.formulas``, shared with T-OPT.
 """
 
 from __future__ import annotations
-
-from typing import Any
 
 import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from convnav.formulas import divergences
 from convnav.hill import Hill
 from convnav.planners.propagate import SUBSTEPS
-from convnav.topt.symbolic import HillFunctions, sym_entries
+from convnav.planners.rrt import Constraint
+from convnav.symbolic import HillFunctions, arc_flow, unit_speed_jacobian
 
 NEWTON_STEPS = 6
+# How the compiled candidate function reads the constraint (one number of its input).
+KERNEL_CODES = {Constraint.NONE: 0.0, Constraint.DM: 1.0, Constraint.DA: 2.0}
 STEER_SIZES = (4, 8, 16)  # branches per compiled steering call (inputs are padded)
-
-
-def _rk4_arc(fun: HillFunctions, q: Any, theta: Any, p: Any, length: Any) -> tuple[Any, Any]:
-    c, s = ca.cos(theta), ca.sin(theta)
-
-    def f(z: Any) -> tuple[Any, Any]:
-        g = fun.grad(z)
-        n = ca.sqrt(ca.dot(g, g))
-        u = g / n
-        return ca.vertcat(c * u[0] - s * u[1], s * u[0] + c * u[1]), n ** (p - 1.0)
-
-    h = length / SUBSTEPS
-    z, integral = q, 0.0
-    for _ in range(SUBSTEPS):
-        k1, n1 = f(z)
-        k2, n2 = f(z + 0.5 * h * k1)
-        k3, n3 = f(z + 0.5 * h * k2)
-        k4, n4 = f(z + h * k3)
-        integral = integral + (h / 6.0) * (n1 + 2 * n2 + 2 * n3 + n4)
-        z = z + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
-    return z, integral
 
 
 class _Buffered:
@@ -77,29 +64,24 @@ class CompiledKernels:
         fun = HillFunctions(hill)
         q = ca.SX.sym("q", 2)
         th, p, a = ca.SX.sym("theta"), ca.SX.sym("p"), ca.SX.sym("a")
-        end, integral = _rk4_arc(fun, q, th, p, a)
-        g, hs = fun.grad_hess(q)
-        s2 = ca.dot(g, g)
-        # Unit speed: alpha |g|^(1-p) = 1, so W = R(theta) (I - p g g^T/|g|^2) H / |g|.
-        rot = ca.vertcat(ca.horzcat(ca.cos(th), -ca.sin(th)), ca.horzcat(ca.sin(th), ca.cos(th)))
-        w = rot @ (ca.SX.eye(2) - p * (g @ g.T) / s2) @ hs / ca.sqrt(s2)
-        aa, bb, cc = sym_entries(w)
-        da = 0.5 * (aa + bb)
-        dm = da + ca.sqrt((0.5 * (aa - bb)) ** 2 + cc**2)
+        end, integral = arc_flow(fun, q, th, p, a, SUBSTEPS)
+        w = unit_speed_jacobian(fun, q, th, p)
+        da, dm = divergences(w[0, 0], w[0, 1], w[1, 0], w[1, 1])
         one = ca.Function("cand", [q, th, p, a], [end, integral, da, dm])
         self._one = one
         self._maps: dict[int, _Buffered] = {}
         # Steering: Newton on (theta, length) so that the flow from q ends at the target.
         tgt = ca.SX.sym("t", 2)
         x = ca.SX.sym("x", 2)  # (theta, length)
-        res = _rk4_arc(fun, q, x[0], 1.0, x[1])[0] - tgt
+        res = arc_flow(fun, q, x[0], 1.0, x[1], SUBSTEPS)[0] - tgt
         jac = ca.jacobian(res, x)
         newton = ca.Function("newton", [q, tgt, x], [x - ca.solve(jac, res), res])
+        g = fun.grad(q)
         z = ca.vertcat(ca.atan2(tgt[1] - q[1], tgt[0] - q[0]) - ca.atan2(g[1], g[0]),
                        ca.norm_2(tgt - q))
         for _ in range(NEWTON_STEPS):
             z = newton(q, tgt, z)[0]
-        final = _rk4_arc(fun, q, z[0], 1.0, z[1])[0] - tgt
+        final = arc_flow(fun, q, z[0], 1.0, z[1], SUBSTEPS)[0] - tgt
         self._steer_one = ca.Function("steer", [q, tgt], [z[0], z[1], ca.norm_2(final)])
         self._steer_maps: dict[int, _Buffered] = {}
         self._branch_maps: dict[int, _Buffered] = {}
@@ -107,11 +89,11 @@ class CompiledKernels:
     def candidates(
         self, q: NDArray[np.float64], theta: NDArray[np.float64], p: NDArray[np.float64],
         length: float, sample: NDArray[np.float64], bias: float,
-        box: tuple[float, float, float, float], constraint: int,
+        box: tuple[float, float, float, float], constraint: Constraint,
     ) -> tuple[NDArray[np.float64], ...]:
         """For candidates from one node q (2,): ends (C, 2), I (C,), D_a (C,), D_m (C,) and
         the selection score |end - sample| exp(bias D_a), +inf where the end leaves ``box``
-        (x_min, x_max, y_min, y_max) or the constraint (0 none, 1 D_m < 0, 2 D_a < 0) fails."""
+        (x_min, x_max, y_min, y_max) or the ``constraint`` (D_m < 0 or D_a < 0) fails."""
         c = theta.size
         f = self._maps.get(c)
         if f is None:
@@ -124,7 +106,7 @@ class CompiledKernels:
         buf[3 + 2 * c:5 + 2 * c] = sample
         buf[5 + 2 * c] = bias
         buf[6 + 2 * c:10 + 2 * c] = box
-        buf[10 + 2 * c] = constraint
+        buf[10 + 2 * c] = KERNEL_CODES[constraint]
         out = f.run()
         return (out[: 2 * c].reshape(c, 2), out[2 * c:3 * c], out[3 * c:4 * c],
                 out[4 * c:5 * c], out[5 * c:])
@@ -140,7 +122,8 @@ class CompiledKernels:
         score = dist * ca.exp(bias * da)
         inside = (end[0, :] >= box[0]) * (end[0, :] <= box[1]) * (end[1, :] >= box[2]) \
             * (end[1, :] <= box[3])
-        allowed = ca.if_else(mode == 1, dm < 0, ca.if_else(mode == 2, da < 0, 1))
+        allowed = ca.if_else(mode == KERNEL_CODES[Constraint.DM], dm < 0,
+                             ca.if_else(mode == KERNEL_CODES[Constraint.DA], da < 0, 1))
         score = ca.if_else(inside * allowed, score, np.inf)
         out = ca.vertcat(ca.vec(end), integral.T, da.T, dm.T, score.T)
         return _Buffered(ca.Function("cand_flat", [x], [ca.cse(out)]))

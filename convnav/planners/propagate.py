@@ -22,20 +22,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from convnav.controller import normalized_gradient_jacobian
+from convnav.controller import normalized_gradient_jacobian, rotation
+from convnav.formulas import rk4, rotate
 from convnav.hill import Hill
 
 FloatArray = NDArray[np.float64]
 SUBSTEPS = 2
-
-
-def _direction(hill: Hill, q: FloatArray, c: FloatArray, s: FloatArray) -> tuple[FloatArray,
-                                                                                   FloatArray]:
-    g = hill.gradient(q)
-    n = np.linalg.norm(g, axis=-1)
-    u = g / n[..., None]
-    d = np.stack([c * u[..., 0] - s * u[..., 1], s * u[..., 0] + c * u[..., 1]], -1)
-    return d, n
 
 
 def propagate(
@@ -45,23 +37,18 @@ def propagate(
     """End points (C, 2) of actions (theta, p) of arc length ``length`` from q0 (C, 2),
     and I = int |g|^(p - 1) ds along each (C, P) for every power column of ``powers``
     (shape (C, P)): alpha = I / tau for a segment of duration tau."""
-    q = np.array(q0, dtype=float)
     c, s = np.cos(theta), np.sin(theta)
-    h = np.asarray(length, dtype=float) / substeps
-    pw = np.asarray(powers, dtype=float)
-    integral = np.zeros(pw.shape)
-    for _ in range(substeps):
-        k1, n1 = _direction(hill, q, c, s)
-        k2, n2 = _direction(hill, q + 0.5 * h[..., None] * k1, c, s)
-        k3, n3 = _direction(hill, q + 0.5 * h[..., None] * k2, c, s)
-        k4, n4 = _direction(hill, q + h[..., None] * k3, c, s)
-        e = pw - 1.0
-        integral += (h[..., None] / 6.0) * (
-            n1[..., None] ** e + 2 * n2[..., None] ** e + 2 * n3[..., None] ** e
-            + n4[..., None] ** e
-        )
-        q = q + (h[..., None] / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
-    return q, integral
+    exponent = np.asarray(powers, dtype=float) - 1.0
+
+    def f(q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        g = hill.gradient(q)
+        n = np.linalg.norm(g, axis=-1)
+        x, y = rotate(c, s, g[..., 0] / n, g[..., 1] / n)
+        return np.stack([x, y], -1), n[..., None] ** exponent
+
+    h = np.asarray(length, dtype=float)[..., None] / substeps
+    end, integral = rk4(f, np.array(q0, dtype=float), h, substeps)
+    return end, np.broadcast_to(integral, exponent.shape).copy()
 
 
 @dataclass(frozen=True)
@@ -78,29 +65,22 @@ def _flow_with_sensitivities(
     hill: Hill, q0: FloatArray, theta: FloatArray, length: FloatArray, substeps: int
 ) -> tuple[FloatArray, FloatArray]:
     """q(1) of dq/dsigma = L R(theta) g/|g| and d q(1) / d(theta, L), shape (B, 2, 2)."""
-    def rhs(z: FloatArray) -> FloatArray:
+    def rhs(z: FloatArray) -> tuple[FloatArray, float]:
         q = z[:, 0:2]
         sens = z[:, 2:6].reshape(-1, 2, 2)
         g = hill.gradient(q)
         jg = normalized_gradient_jacobian(g, hill.hessian(q), 1.0)
-        c, s = np.cos(theta), np.sin(theta)
-        rot = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+        rot = rotation(theta)
         u = g / np.linalg.norm(g, axis=-1, keepdims=True)
         ru = np.einsum("bij,bj->bi", rot, u)
         rpu = np.stack([-ru[:, 1], ru[:, 0]], -1)  # R'(theta) u = R(theta + pi/2) u
         a = length[:, None, None] * (rot @ jg)
         forcing = np.stack([length[:, None] * rpu, ru], -1)  # columns: d/dtheta, d/dL
         dsens = a @ sens + forcing
-        return np.concatenate([length[:, None] * ru, dsens.reshape(-1, 4)], axis=1)
+        return np.concatenate([length[:, None] * ru, dsens.reshape(-1, 4)], axis=1), 0.0
 
-    z = np.concatenate([q0, np.zeros((q0.shape[0], 4))], axis=1)
-    h = 1.0 / substeps
-    for _ in range(substeps):
-        k1 = rhs(z)
-        k2 = rhs(z + 0.5 * h * k1)
-        k3 = rhs(z + 0.5 * h * k2)
-        k4 = rhs(z + h * k3)
-        z = z + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+    z0 = np.concatenate([q0, np.zeros((q0.shape[0], 4))], axis=1)
+    z, _ = rk4(rhs, z0, 1.0 / substeps, substeps)
     return z[:, 0:2], z[:, 2:6].reshape(-1, 2, 2)
 
 

@@ -43,10 +43,11 @@ from enum import StrEnum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from convnav.controller import power_bounds
 from convnav.divergence import divergence_heading
 from convnav.errors import InvalidParameterError, check_integer, check_number
 from convnav.hill import Hill
-from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan
+from convnav.plan import Plan
 from convnav.planners.tree import Tree
 
 SECONDS_PER_UNIT = 50.0 / 0.05
@@ -54,6 +55,8 @@ STAR_POWERS = (0.0, 1.0, 2.0)
 
 
 class Constraint(StrEnum):
+    """Which divergence a CR-RRT edge must keep negative: none, D_m (22) or D_a (23)."""
+
     NONE = "none"
     DM = "dm"
     DA = "da"
@@ -61,7 +64,8 @@ class Constraint(StrEnum):
 
 @dataclass(frozen=True)
 class RrtOptions:
-    """Parameters of one RRT-family planner. The defaults are B-RRT's minus the bias."""
+    """Parameters of one RRT-family planner. The defaults are KD-RRT's (no bias, no
+    constraint, no rewiring); the paper's methods are in ``convnav.planners.presets``."""
 
     star: bool = False
     bias: float = 0.0
@@ -77,7 +81,6 @@ class RrtOptions:
     extra_iterations: int = 300
     max_iter: int = 20000
     time_limit: float = 30.0
-    goal_half_width: float = DEFAULT_GOAL_HALF_WIDTH
     seconds_per_unit: float = SECONDS_PER_UNIT
 
     def __post_init__(self) -> None:
@@ -90,13 +93,7 @@ class RrtOptions:
         check_number("bias", self.bias)
         check_number("action_size", self.action_size, low=0.0, strict=True)
         check_number("rewire_radius", self.rewire_radius, low=0.0)
-        check_number("p_min", self.p_min)
-        check_number("p_max", self.p_max)
-        if self.p_fixed is None and self.p_min > self.p_max:
-            raise InvalidParameterError(
-                f"`p_min` must be <= `p_max`, got p_min = {self.p_min}, p_max = {self.p_max}")
-        if self.p_fixed is not None:
-            check_number("p_fixed", self.p_fixed)
+        power_bounds(self.p_min, self.p_max, self.p_fixed)
         for name in ("candidates", "rewire_neighbors", "max_iter"):
             check_integer(name, getattr(self, name), low=1)
         check_integer("extra_iterations", self.extra_iterations, low=0)
@@ -105,14 +102,12 @@ class RrtOptions:
             raise InvalidParameterError(
                 f"`goal_sample_rate` must be in [0, 1), got {self.goal_sample_rate!r}")
         check_number("time_limit", self.time_limit, low=0.0, strict=True)
-        check_number("goal_half_width", self.goal_half_width, low=0.0, strict=True)
         check_number("seconds_per_unit", self.seconds_per_unit, low=0.0, strict=True)
 
     @property
     def p_bounds(self) -> tuple[float, float]:
-        if self.p_fixed is not None:
-            return (float(self.p_fixed), float(self.p_fixed))
-        return (float(self.p_min), float(self.p_max))
+        """(lower, upper) bounds on every edge's p."""
+        return power_bounds(self.p_min, self.p_max, self.p_fixed)
 
 
 @dataclass(frozen=True)
@@ -133,6 +128,7 @@ class RrtResult:
     tree: Tree | None = None
 
     def summary(self) -> dict[str, object]:
+        """The search statistics as a JSON-ready object."""
         return {"found": self.found, "reason": self.reason, "iterations": self.iterations,
                 "tree_size": self.tree_size, "solve_time_s": self.solve_time_s,
                 "best_cost": self.best_cost if math.isfinite(self.best_cost) else None,
@@ -149,8 +145,9 @@ def unit_speed_divergence(
     return d.average, d.maximum
 
 
-def _allowed(constraint: Constraint, da: NDArray[np.float64],
-             dm: NDArray[np.float64]) -> NDArray[np.bool_]:
+def constraint_allows(constraint: Constraint, da: NDArray[np.float64],
+                      dm: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Where edges with divergences D_a ``da`` and D_m ``dm`` meet ``constraint``."""
     if constraint is Constraint.DM:
         return np.asarray(dm < 0.0)
     if constraint is Constraint.DA:

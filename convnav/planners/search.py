@@ -4,23 +4,35 @@ from __future__ import annotations
 
 import math
 import time
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from convnav.errors import InvalidParameterError
 from convnav.hill import Domain, Hill
-from convnav.plan import Plan, Segments
+from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan, Segments
 from convnav.planners.compiled import CompiledKernels
 from convnav.planners.rrt import (
     STAR_POWERS,
     Constraint,
     RrtOptions,
     RrtResult,
-    _allowed,
+    constraint_allows,
 )
-from convnav.planners.shortest import check_endpoints
 from convnav.planners.tree import Tree
+from convnav.planning import PlanningProblem
+
+
+class Edge(NamedTuple):
+    """The edge a new node is added with: heading theta, power p, I = int |g|^(p-1) ds
+    along it, its arc length [plan units] and the branch cost from the start."""
+
+    theta: float
+    p: float
+    integral: float
+    length: float
+    cost: float
 
 
 def _rng(seed: int | np.random.Generator | None) -> np.random.Generator:
@@ -66,73 +78,75 @@ class _Draws:
 def plan_rrt(
     hill: Hill, start: ArrayLike, goal: ArrayLike, options: RrtOptions | None = None, *,
     seed: int | np.random.Generator = 0, method: str | None = None, keep_tree: bool = False,
-    kernels: CompiledKernels | None = None,
+    kernels: CompiledKernels | None = None, goal_half_width: float = DEFAULT_GOAL_HALF_WIDTH,
 ) -> RrtResult:
-    """Grow a tree from ``start`` until a node lies in the goal square (RRT), or k more
-    iterations after that (RRT*), within the iteration and time budgets. ``kernels`` are
-    the compiled inner-loop functions for this hill; pass them to reuse across searches."""
-    o = options or RrtOptions()
-    kern = kernels or CompiledKernels(hill)
+    """Grow a tree from ``start`` until a node lies in the goal square of half width
+    ``goal_half_width`` around ``goal`` (RRT), or k more iterations after that (RRT*),
+    within the iteration and time budgets. ``kernels`` are the compiled inner-loop
+    functions for this hill; pass them to reuse across searches."""
+    options = options or RrtOptions()
+    problem = PlanningProblem(hill, start, goal, goal_half_width)
     rng = _rng(seed)
-    q0, q1 = check_endpoints(hill, start, goal)
+    kern = kernels or CompiledKernels(hill)
+    q0, q1 = problem.start, problem.goal
     dom = hill.domain
-    lo, hi = o.p_bounds
-    eta = o.goal_half_width
+    lo, hi = options.p_bounds
     tree = Tree(q0)
     star_powers = np.array([p for p in STAR_POWERS if lo <= p <= hi] or [lo])
     t0 = time.perf_counter()
-    draws = _Draws(rng, dom, o.candidates, lo, hi)
+    draws = _Draws(rng, dom, options.candidates, lo, hi)
     box = (dom.x_min, dom.x_max, dom.y_min, dom.y_max)
-    mode_code = {Constraint.NONE: 0, Constraint.DM: 1, Constraint.DA: 2}[o.constraint]
     goal_nodes: list[int] = []
     history: list[tuple[int, float]] = []
     first: int | None = None
     reason = "iteration budget exhausted"
     it = 0
-    for it in range(1, o.max_iter + 1):
-        if time.perf_counter() - t0 > o.time_limit:
+    for it in range(1, options.max_iter + 1):
+        if time.perf_counter() - t0 > options.time_limit:
             reason = "time budget exhausted"
             it -= 1
             break
         u, sample, theta, powers = draws.next()
-        if u < o.goal_sample_rate:
+        if u < options.goal_sample_rate:
             sample = q1
         i = tree.nearest(sample)
         qi = tree.pos[i]
         # RRT* extends like KD-RRT (nearest end wins); its bias acts in the rewiring.
-        ends, integral, da, _, score = kern.candidates(qi, theta, powers, o.action_size, sample,
-                                                       0.0 if o.star else o.bias, box,
-                                                       mode_code)
+        extension_bias = 0.0 if options.star else options.bias
+        ends, integral, da, _, score = kern.candidates(qi, theta, powers, options.action_size,
+                                                       sample, extension_bias, box,
+                                                       options.constraint)
         b = int(score.argmin())
         if not math.isfinite(score[b]):
             continue
         new = ends[b]
-        edge = (float(theta[b]), float(powers[b]), float(integral[b]), o.action_size,
-                tree.cost[i] + o.action_size * math.exp(o.bias * da[b]))
+        edge = Edge(float(theta[b]), float(powers[b]), float(integral[b]), options.action_size,
+                    tree.cost[i] + options.action_size * math.exp(options.bias * da[b]))
         parent = i
-        if o.star:
-            parent, edge = _best_parent(hill, kern, tree, o, i, new, edge, star_powers)
-        th, p, integ, length, cost = edge
-        duration = length * o.seconds_per_unit
-        k = tree.add(new, parent, th, p, integ / duration, duration, length, cost)
-        if o.star:
-            _rewire(kern, tree, o, k, star_powers)
-        if abs(new[0] - q1[0]) <= eta and abs(new[1] - q1[1]) <= eta:
+        if options.star:
+            parent, edge = _best_parent(kern, tree, options, i, new, edge, star_powers)
+        duration = edge.length * options.seconds_per_unit
+        k = tree.add(new, parent, edge.theta, edge.p, edge.integral / duration, duration,
+                     edge.length, edge.cost)
+        if options.star:
+            _rewire(kern, tree, options, k, star_powers)
+        if problem.in_goal(new):
             goal_nodes.append(k)
             if first is None:
                 first = it
-            if not o.star:
+            if not options.star:
                 reason = "goal reached"
                 break
         if first is not None:
             history.append((it, float(np.min(tree.cost[goal_nodes]))))
-            if o.star and it >= first + o.extra_iterations:
-                reason = f"goal reached; {o.extra_iterations} more iterations of rewiring done"
+            if options.star and it >= first + options.extra_iterations:
+                reason = (f"goal reached; {options.extra_iterations} more iterations of "
+                          "rewiring done")
                 break
     elapsed = time.perf_counter() - t0
     found = bool(goal_nodes)
     best = min(goal_nodes, key=lambda j: tree.cost[j]) if found else -1
-    plan = _plan_from_tree(hill, tree, best, q0, q1, o, method, elapsed, it) if found else None
+    plan = _plan_from_tree(problem, tree, best, options, method, elapsed, it) if found else None
     if found and reason.endswith("exhausted"):
         reason = f"goal reached; stopped early: {reason}"
     return RrtResult(
@@ -144,17 +158,16 @@ def plan_rrt(
 
 
 def _best_parent(
-    hill: Hill, kern: CompiledKernels, tree: Tree, o: RrtOptions, nearest: int,
-    new: NDArray[np.float64],
-    edge: tuple[float, float, float, float, float], star_powers: NDArray[np.float64],
-) -> tuple[int, tuple[float, float, float, float, float]]:
+    kern: CompiledKernels, tree: Tree, options: RrtOptions, nearest: int,
+    new: NDArray[np.float64], edge: Edge, star_powers: NDArray[np.float64],
+) -> tuple[int, Edge]:
     """RRT*'s choice of parent for the candidate: the cheapest exact branch from a node
     within r."""
-    near = tree.within(new, o.rewire_radius)
+    near = tree.within(new, options.rewire_radius)
     near = near[near != nearest]
-    if near.size > o.rewire_neighbors:
+    if near.size > options.rewire_neighbors:
         d = np.sum((tree.pos[near] - new) ** 2, axis=1)
-        near = near[np.argpartition(d, o.rewire_neighbors)[: o.rewire_neighbors]]
+        near = near[np.argpartition(d, options.rewire_neighbors)[: options.rewire_neighbors]]
     if near.size == 0:
         return nearest, edge
     th, length, residual = kern.steer(tree.pos[near], new)
@@ -162,31 +175,31 @@ def _best_parent(
     near, th, length = near[ok], th[ok], length[ok]
     if near.size == 0:
         return nearest, edge
-    pw3 = np.resize(star_powers, 3)
-    da, dm, integral = kern.branches(tree.pos[near], th, length, pw3)
-    cost = length[:, None] * np.exp(o.bias * da)
-    cost[~_allowed(o.constraint, da, dm)] = np.inf
+    branch_powers = np.resize(star_powers, 3)  # the 3 powers the kernel tries
+    da, dm, integral = kern.branches(tree.pos[near], th, length, branch_powers)
+    cost = length[:, None] * np.exp(options.bias * da)
+    cost[~constraint_allows(options.constraint, da, dm)] = np.inf
     pick = np.argmin(cost, axis=1)
     nb = near.size
     total = tree.cost[near] + cost[np.arange(nb), pick]
     j = int(np.argmin(total))
-    if not math.isfinite(total[j]) or total[j] >= edge[4]:
+    if not math.isfinite(total[j]) or total[j] >= edge.cost:
         return nearest, edge
     k = int(pick[j])
-    return int(near[j]), (float(th[j]), float(pw3[k]), float(integral[j, k]),
-                          float(length[j]), float(total[j]))
+    return int(near[j]), Edge(float(th[j]), float(branch_powers[k]), float(integral[j, k]),
+                              float(length[j]), float(total[j]))
 
 
-def _rewire(kern: CompiledKernels, tree: Tree, o: RrtOptions, k: int,
+def _rewire(kern: CompiledKernels, tree: Tree, options: RrtOptions, k: int,
             star_powers: NDArray[np.float64]) -> None:
     """RRT*'s second half: near nodes that are cheaper to reach through the new node k
     take an exact branch from it (same branch cost and constraint as above)."""
     new = tree.pos[k]
-    near = tree.within(new, o.rewire_radius)
+    near = tree.within(new, options.rewire_radius)
     near = near[(near != k) & (near != tree.parent[k])]
-    if near.size > o.rewire_neighbors:
+    if near.size > options.rewire_neighbors:
         d = np.sum((tree.pos[near] - new) ** 2, axis=1)
-        near = near[np.argpartition(d, o.rewire_neighbors)[: o.rewire_neighbors]]
+        near = near[np.argpartition(d, options.rewire_neighbors)[: options.rewire_neighbors]]
     if near.size == 0:
         return
     th, length, residual = kern.steer(np.broadcast_to(new, (near.size, 2)).copy(),
@@ -195,37 +208,38 @@ def _rewire(kern: CompiledKernels, tree: Tree, o: RrtOptions, k: int,
     near, th, length = near[ok], th[ok], length[ok]
     if near.size == 0:
         return
-    pw3 = np.resize(star_powers, 3)
+    branch_powers = np.resize(star_powers, 3)  # the 3 powers the kernel tries
     da, dm, integral = kern.branches(np.broadcast_to(new, (near.size, 2)).copy(), th, length,
-                                     pw3)
-    cost = length[:, None] * np.exp(o.bias * da)
-    cost[~_allowed(o.constraint, da, dm)] = np.inf
+                                     branch_powers)
+    cost = length[:, None] * np.exp(options.bias * da)
+    cost[~constraint_allows(options.constraint, da, dm)] = np.inf
     pick = np.argmin(cost, axis=1)
     through = tree.cost[k] + cost[np.arange(near.size), pick]
     for j in np.flatnonzero(through < tree.cost[near] - 1e-12):
         m, c = int(near[j]), int(pick[j])
-        duration = float(length[j]) * o.seconds_per_unit
-        tree.reparent(m, k, float(th[j]), float(pw3[c]), float(integral[j, c]) / duration,
+        duration = float(length[j]) * options.seconds_per_unit
+        tree.reparent(m, k, float(th[j]), float(branch_powers[c]), float(integral[j, c]) / duration,
                       duration, float(length[j]), float(through[j]))
 
 
 def _plan_from_tree(
-    hill: Hill, tree: Tree, node: int, q0: NDArray[np.float64], q1: NDArray[np.float64],
-    o: RrtOptions, method: str | None, elapsed: float, iterations: int,
+    problem: PlanningProblem, tree: Tree, node: int, options: RrtOptions, method: str | None,
+    elapsed: float, iterations: int,
 ) -> Plan:
     path = tree.path_to(node)[1:]
     seg = Segments(theta=tree.theta[path], p=tree.p[path], alpha=tree.alpha[path],
                    duration=tree.duration[path])
-    waypoints = np.vstack([q0, tree.pos[path]])
-    name = ("cr-" if o.constraint is not Constraint.NONE else ("b-" if o.bias else "kd-"))
-    name += "rrt-star" if o.star else "rrt"
-    meta = {"planner": name, "bias": o.bias, "constraint": o.constraint.value,
-            "action_size": o.action_size, "rewire_radius": o.rewire_radius,
-            "candidates": o.candidates, "p_bounds": list(o.p_bounds), "star": o.star,
-            "extra_iterations": o.extra_iterations, "seconds_per_unit": o.seconds_per_unit,
+    waypoints = np.vstack([problem.start, tree.pos[path]])
+    name = ("cr-" if options.constraint is not Constraint.NONE
+            else ("b-" if options.bias else "kd-"))
+    name += "rrt-star" if options.star else "rrt"
+    meta = {"planner": name, "bias": options.bias, "constraint": options.constraint.value,
+            "action_size": options.action_size, "rewire_radius": options.rewire_radius,
+            "candidates": options.candidates, "p_bounds": list(options.p_bounds),
+            "star": options.star, "extra_iterations": options.extra_iterations,
+            "seconds_per_unit": options.seconds_per_unit,
             "tree_size": tree.size, "iterations": iterations, "solve_time_s": elapsed,
             "cost": float(tree.cost[node])}
-    return Plan(hill=hill.spec(), start=(float(q0[0]), float(q0[1])),
-                goal=(float(q1[0]), float(q1[1])), segments=seg,
-                goal_half_width=o.goal_half_width, waypoints=waypoints,
+    return Plan(hill=problem.hill.spec(), start=problem.start_point, goal=problem.goal_point,
+                segments=seg, goal_half_width=problem.goal_half_width, waypoints=waypoints,
                 method=method or name, meta=meta)

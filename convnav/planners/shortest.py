@@ -14,26 +14,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from convnav.discretization import Discretization
-from convnav.errors import InvalidParameterError
 from convnav.hill import Hill
-from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan, segments_from_waypoints
-
-
-def check_endpoints(hill: Hill, start: ArrayLike, goal: ArrayLike) -> tuple[np.ndarray, ...]:
-    """Start and goal as finite (2,) arrays inside the hill's domain, or a clear error."""
-    out = []
-    for name, pt in (("start", start), ("goal", goal)):
-        a = np.asarray(pt, dtype=float)
-        if a.shape != (2,) or not np.all(np.isfinite(a)):
-            raise InvalidParameterError(f"`{name}` must be two finite numbers, got {pt!r}")
-        if not hill.domain.contains(a):
-            d = hill.domain
-            raise InvalidParameterError(
-                f"`{name}` {a.tolist()} lies outside the map "
-                f"[{d.x_min}, {d.x_max}] x [{d.y_min}, {d.y_max}]"
-            )
-        out.append(a)
-    return tuple(out)
+from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan
+from convnav.planning import PlanningProblem
+from convnav.waypoints import segments_from_waypoints, straight_line_waypoints
 
 
 def straight_line_plan(
@@ -46,17 +30,15 @@ def straight_line_plan(
 ) -> Plan:
     """The straight line to the goal centre at constant velocity, p = 1, on ``grid``."""
     grid = grid or Discretization()
-    q0, q1 = check_endpoints(hill, start, goal)
-    s = np.linspace(0.0, 1.0, grid.n)[:, None]
-    pos = q0 + s * (q1 - q0)
-    vel = np.broadcast_to((q1 - q0) / grid.horizon, pos.shape)
+    problem = PlanningProblem(hill, start, goal, goal_half_width)
+    pos, vel = straight_line_waypoints(problem.start, problem.goal, grid)
     segments = segments_from_waypoints(hill, pos, vel, np.ones(grid.n), grid.dt)
     return Plan(
         hill=hill.spec(),
-        start=(float(q0[0]), float(q0[1])),
-        goal=(float(q1[0]), float(q1[1])),
+        start=problem.start_point,
+        goal=problem.goal_point,
         segments=segments,
-        goal_half_width=goal_half_width,
+        goal_half_width=problem.goal_half_width,
         waypoints=pos,
         method="shortest",
         meta={"planner": "straight_line", "n": grid.n, "dt": grid.dt, "p": 1.0},

@@ -6,18 +6,16 @@ by the ``Topt`` instance; start, goal, bounds and weights change per call withou
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from convnav.topt.backend import BackendOutput, SolverCache
+from convnav.topt.nlp import ToptNlp
+from convnav.topt.problem import ToptOptions
 from convnav.topt.result import Status
-
-if TYPE_CHECKING:
-    from convnav.topt.nlp import ToptNlp
-    from convnav.topt.problem import ToptOptions
-    from convnav.topt.solve import BackendOutput, Topt
 
 _STATUS = {
     "Solve_Succeeded": Status.CONVERGED,
@@ -52,14 +50,13 @@ def ipopt_options(o: ToptOptions) -> dict[str, Any]:
 
 
 def solve_ipopt(
-    topt: Topt, nlp: ToptNlp, o: ToptOptions, w0: NDArray[np.float64],
+    cache: SolverCache, nlp: ToptNlp, o: ToptOptions, w0: NDArray[np.float64],
     lbx: NDArray[np.float64],
     ubx: NDArray[np.float64], prm: NDArray[np.float64],
 ) -> BackendOutput:
-    from convnav.topt.solve import BackendOutput
 
     key = ("ipopt", *o.shape_key, o.max_iter, o.time_limit)
-    solver, build_time = topt.cached_solver(
+    solver, build_time = cache.cached_solver(
         key, lambda: ca.nlpsol("topt", "ipopt", nlp.nlp, ipopt_options(o))
     )
     sol = solver(x0=w0, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg, p=prm)

@@ -28,8 +28,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from convnav.divergence import divergence_velocity
 from convnav.hill import Hill
+from convnav.planning import PlanningProblem
+from convnav.symbolic import HillFunctions, segment_flow, sym_entries, velocity_jacobian
 from convnav.topt.problem import Guess, Mode, Objective, ToptOptions, Transcription
-from convnav.topt.symbolic import HillFunctions, segment_flow, sym_entries, velocity_jacobian
 
 NZ = 5
 SPEED_FLOOR = 1e-9  # plan units / s; keeps |v| smooth at v = 0
@@ -175,20 +176,21 @@ class ToptNlp:
         return np.array([wt.sigma, wt.nu, wt.gamma, wt.rho, options.margin])
 
     def bounds(
-        self, hill: Hill, start: ArrayLike, goal: ArrayLike, options: ToptOptions
+        self, problem: PlanningProblem, options: ToptOptions
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Variable bounds (21) for this start, goal and options (p bounds, eta, epsilon)."""
+        """Variable bounds (21) for this problem (start, goal, eta) and options (p bounds,
+        epsilon)."""
         o = options
         n = self.n
-        d = hill.domain
+        d = problem.hill.domain
         # Velocities are stored times the horizon T; each component of the displacement
         # per segment, v dt, is bounded by max_step so that the RK4 shooting stays exact.
         u_max = o.max_step * (n - 1)
         lo = np.tile([d.x_min, d.y_min, -u_max, -u_max, o.p_bounds[0]], n)
         hi = np.tile([d.x_max, d.y_max, u_max, u_max, o.p_bounds[1]], n)
-        st, gl = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+        st, gl = problem.start, problem.goal
         lo[0:2] = hi[0:2] = st
-        half = o.goal_half_width - o.goal_tolerance
+        half = problem.goal_half_width - o.goal_tolerance
         last = NZ * (n - 1)
         lo[last:last + 2] = np.maximum(gl - half, [d.x_min, d.y_min])
         hi[last:last + 2] = np.minimum(gl + half, [d.x_max, d.y_max])

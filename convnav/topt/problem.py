@@ -34,11 +34,13 @@ from enum import StrEnum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from convnav.controller import power_field
+from convnav.controller import clip_power, power_bounds, power_field
 from convnav.discretization import Discretization
 from convnav.errors import InvalidParameterError, check_integer, check_number
 from convnav.hill import Hill
-from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan
+from convnav.plan import Plan
+from convnav.planning import PlanningProblem
+from convnav.waypoints import straight_line_waypoints
 
 
 class Mode(StrEnum):
@@ -90,7 +92,8 @@ class ToptOptions:
 
     ``p_fixed`` (when not None) fixes every p_i and overrides [p_min, p_max].
     ``margin`` [1/s]: the strict constraints (22)/(23) are enforced as <= -margin.
-    ``goal_tolerance`` [plan units]: the last waypoint is kept this far inside the square.
+    ``goal_tolerance`` [plan units]: the last waypoint is kept this far inside the goal
+    square (it must be smaller than the problem's goal half width, checked at solve time).
     ``max_step`` [plan units]: bound on each component of a segment's displacement v dt,
     which keeps the RK4 shooting accurate (segments are ~0.05 long at the optimum).
     ``max_iter`` and ``time_limit`` [s] bound the solver.
@@ -107,7 +110,6 @@ class ToptOptions:
     rk4_substeps: int = 2
     margin: float = DEFAULT_MARGIN
     max_step: float = DEFAULT_MAX_STEP
-    goal_half_width: float = DEFAULT_GOAL_HALF_WIDTH
     goal_tolerance: float = DEFAULT_GOAL_TOLERANCE
     max_iter: int = 1000
     time_limit: float = 60.0
@@ -123,14 +125,7 @@ class ToptOptions:
                 raise InvalidParameterError(
                     f"`{name}` must be one of {allowed}, got {value!r}"
                 ) from None
-        for name in ("p_min", "p_max"):
-            check_number(name, getattr(self, name))
-        if self.p_fixed is None and self.p_min > self.p_max:
-            raise InvalidParameterError(
-                f"`p_min` must be <= `p_max`, got p_min = {self.p_min}, p_max = {self.p_max}"
-            )
-        if self.p_fixed is not None:
-            check_number("p_fixed", self.p_fixed)
+        power_bounds(self.p_min, self.p_max, self.p_fixed)
         if not isinstance(self.weights, Weights):
             raise InvalidParameterError("`weights` must be a Weights object")
         if not isinstance(self.grid, Discretization):
@@ -142,15 +137,7 @@ class ToptOptions:
         check_number("max_step", self.max_step)
         if self.max_step <= 0:
             raise InvalidParameterError(f"`max_step` must be > 0, got {self.max_step!r}")
-        check_number("goal_half_width", self.goal_half_width)
-        if self.goal_half_width <= 0:
-            raise InvalidParameterError(
-                f"`goal_half_width` must be > 0, got {self.goal_half_width!r}")
-        check_number("goal_tolerance", self.goal_tolerance)
-        if not 0 <= self.goal_tolerance < self.goal_half_width:
-            raise InvalidParameterError(
-                f"`goal_tolerance` must be in [0, goal_half_width), got {self.goal_tolerance!r}"
-            )
+        check_number("goal_tolerance", self.goal_tolerance, low=0.0)
         check_integer("max_iter", self.max_iter, low=1)
         check_number("time_limit", self.time_limit)
         if self.time_limit <= 0:
@@ -159,9 +146,7 @@ class ToptOptions:
     @property
     def p_bounds(self) -> tuple[float, float]:
         """(lower, upper) bounds on every p_i."""
-        if self.p_fixed is not None:
-            return (float(self.p_fixed), float(self.p_fixed))
-        return (float(self.p_min), float(self.p_max))
+        return power_bounds(self.p_min, self.p_max, self.p_fixed)
 
     @property
     def shape_key(self) -> tuple[object, ...]:
@@ -180,18 +165,12 @@ class Guess:
     source: str
 
 
-def straight_line_guess(
-    start: ArrayLike, goal: ArrayLike, options: ToptOptions
-) -> Guess:
+def straight_line_guess(problem: PlanningProblem, options: ToptOptions) -> Guess:
     """The paper's initial guess: the straight line to the goal centre at constant velocity,
     with p = 1 clipped into the power bounds."""
-    grid = options.grid
-    q0, q1 = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
-    s = np.linspace(0.0, 1.0, grid.n)[:, None]
-    pos = q0 + s * (q1 - q0)
-    vel = np.tile((q1 - q0) / grid.horizon, (grid.n, 1))
-    lo, hi = options.p_bounds
-    return Guess(pos, vel, np.full(grid.n, min(max(1.0, lo), hi)), "straight_line")
+    pos, vel = straight_line_waypoints(problem.start, problem.goal, options.grid)
+    return Guess(pos, vel, np.full(options.grid.n, clip_power(1.0, options.p_bounds)),
+                 "straight_line")
 
 
 def contraction_seeking_powers(hill: Hill, positions: ArrayLike, options: ToptOptions) -> NDArray:
@@ -201,7 +180,7 @@ def contraction_seeking_powers(hill: Hill, positions: ArrayLike, options: ToptOp
 
     lo, hi = options.p_bounds
     sign = curvature_sign(hill, positions)
-    return np.where(sign > 0, lo, np.where(sign < 0, hi, min(max(1.0, lo), hi)))
+    return np.where(sign > 0, lo, np.where(sign < 0, hi, clip_power(1.0, options.p_bounds)))
 
 
 def guess_from_plan(plan: Plan, hill: Hill, options: ToptOptions) -> Guess:

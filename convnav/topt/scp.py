@@ -20,19 +20,17 @@ from __future__ import annotations
 
 import time
 import warnings
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from convnav.topt.backend import BackendOutput, SolverCache
+from convnav.topt.nlp import ToptNlp
+from convnav.topt.problem import ToptOptions
 from convnav.topt.result import Status
-
-if TYPE_CHECKING:
-    from convnav.topt.nlp import ToptNlp
-    from convnav.topt.problem import ToptOptions
-    from convnav.topt.solve import BackendOutput, Topt
 
 BIG = 1e6  # stands in for an infinite bound inside the QP
 TOL_STEP = 1e-9
@@ -103,13 +101,12 @@ def _correct(
 
 
 def solve_scp(
-    topt: Topt, nlp: ToptNlp, o: ToptOptions, w0: NDArray[np.float64],
+    cache: SolverCache, nlp: ToptNlp, o: ToptOptions, w0: NDArray[np.float64],
     lbx: NDArray[np.float64],
     ubx: NDArray[np.float64], prm: NDArray[np.float64],
 ) -> BackendOutput:
-    from convnav.topt.solve import BackendOutput
 
-    sub, build_time = topt.cached_solver(("scp", *o.shape_key), lambda: _Subproblem(nlp))
+    sub, build_time = cache.cached_solver(("scp", *o.shape_key), lambda: _Subproblem(nlp))
     lbg, ubg = nlp.lbg, nlp.ubg
     scale = np.maximum(1.0, np.abs(np.where(np.isfinite(ubx - lbx), ubx - lbx, 1.0)))
 

@@ -8,18 +8,16 @@ fmincon's SQP does.
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize
 
+from convnav.topt.backend import BackendOutput, SolverCache
+from convnav.topt.nlp import ToptNlp
+from convnav.topt.problem import ToptOptions
 from convnav.topt.result import Status
-
-if TYPE_CHECKING:
-    from convnav.topt.nlp import ToptNlp
-    from convnav.topt.problem import ToptOptions
-    from convnav.topt.solve import BackendOutput, Topt
 
 # scipy's SLSQP exit modes -> Status.
 _MODES = {0: Status.CONVERGED, 9: Status.ITERATION_LIMIT, 4: Status.INFEASIBLE,
@@ -35,11 +33,10 @@ class _TimeUp(Exception):
 
 
 def solve_slsqp(
-    topt: Topt, nlp: ToptNlp, o: ToptOptions, w0: NDArray[np.float64],
+    cache: SolverCache, nlp: ToptNlp, o: ToptOptions, w0: NDArray[np.float64],
     lbx: NDArray[np.float64],
     ubx: NDArray[np.float64], prm: NDArray[np.float64],
 ) -> BackendOutput:
-    from convnav.topt.solve import BackendOutput
 
     eq = nlp.lbg == nlp.ubg
     lo = ~eq & np.isfinite(nlp.lbg)

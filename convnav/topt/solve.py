@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -20,8 +20,11 @@ from numpy.typing import ArrayLike, NDArray
 from convnav.divergence import strict_contraction_possible
 from convnav.errors import InvalidParameterError
 from convnav.hill import Hill
-from convnav.plan import Plan, segments_from_waypoints
-from convnav.planners.shortest import check_endpoints
+from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan
+from convnav.planning import PlanningProblem
+from convnav.symbolic import HillFunctions
+from convnav.topt.backend import Backend, BackendOutput
+from convnav.topt.backends import REGISTRY
 from convnav.topt.nlp import TERM_NAMES, ToptNlp
 from convnav.topt.problem import (
     Guess,
@@ -33,25 +36,9 @@ from convnav.topt.problem import (
     straight_line_guess,
 )
 from convnav.topt.result import Status, ToptResult, solve_summary
-from convnav.topt.symbolic import HillFunctions
+from convnav.waypoints import segments_from_waypoints
 
-BACKENDS = ("ipopt", "scp", "slsqp")
-
-
-@dataclass(frozen=True)
-class BackendOutput:
-    """What a backend hands back: the final iterate and its own account of the solve."""
-
-    w: NDArray[np.float64]
-    status: Status
-    solver_status: str
-    iterations: int
-    stats: dict[str, Any]
-    build_time_s: float = 0.0
-
-
-Backend = Callable[["Topt", ToptNlp, ToptOptions, NDArray[np.float64], NDArray[np.float64],
-                    NDArray[np.float64], NDArray[np.float64]], BackendOutput]
+BACKENDS = tuple(REGISTRY)
 
 
 class Topt:
@@ -95,16 +82,23 @@ class Topt:
         backend: str = "ipopt",
         init: Plan | Guess | None = None,
         method: str | None = None,
+        goal_half_width: float = DEFAULT_GOAL_HALF_WIDTH,
     ) -> ToptResult:
-        """Solve one T-OPT problem. Never raises for an infeasible problem: the result's
-        status says what happened. Raises InvalidParameterError for bad input."""
+        """Solve one T-OPT problem from ``start`` to the goal square of half width
+        ``goal_half_width`` around ``goal``. Never raises for an infeasible problem: the
+        result's status says what happened. Raises InvalidParameterError for bad input."""
         options = options or ToptOptions()
         if backend not in BACKENDS:
             raise InvalidParameterError(f"`backend` must be one of {list(BACKENDS)}, "
                                         f"got {backend!r}")
-        q0, q1 = check_endpoints(self.hill, start, goal)
+        problem = PlanningProblem(self.hill, start, goal, goal_half_width)
+        if not options.goal_tolerance < problem.goal_half_width:
+            raise InvalidParameterError(
+                f"`goal_tolerance` must be < the goal half width {problem.goal_half_width}, "
+                f"got {options.goal_tolerance!r}")
+        q0 = problem.start
         if init is None:
-            guess = straight_line_guess(q0, q1, options)
+            guess = straight_line_guess(problem, options)
         elif isinstance(init, Plan):
             guess = guess_from_plan(init, self.hill, options)
         elif isinstance(init, Guess):
@@ -119,12 +113,12 @@ class Topt:
                       guess.source)
         reason = self._impossible(q0, options)
         if reason is not None:
-            return self._solve_once(q0, q1, options, backend, guess, method,
+            return self._solve_once(problem, options, backend, guess, method,
                                     skip=(Status.INFEASIBLE, reason))
         if (init is None and options.mode is Mode.DM
                 and options.objective is Objective.CONVERGENT):
-            return self._solve_dm_two_phase(q0, q1, options, backend, guess, method)
-        return self._solve_once(q0, q1, options, backend, guess, method)
+            return self._solve_dm_two_phase(problem, options, backend, guess, method)
+        return self._solve_once(problem, options, backend, guess, method)
 
     def _impossible(self, q0: NDArray[np.float64], options: ToptOptions) -> str | None:
         """A proof of infeasibility that needs no solve, or None.
@@ -144,8 +138,8 @@ class Topt:
         return None
 
     def _solve_dm_two_phase(
-        self, q0: NDArray[np.float64], q1: NDArray[np.float64], options: ToptOptions,
-        backend: str, guess: Guess, method: str | None,
+        self, problem: PlanningProblem, options: ToptOptions, backend: str, guess: Guess,
+        method: str | None,
     ) -> ToptResult:
         """D_m < 0 from the straight line: first find a feasible path (the path term alone
         under the same constraints, p at the contraction-seeking side of 1), then minimize
@@ -154,7 +148,7 @@ class Topt:
         guess = Guess(guess.positions, guess.velocities,
                       contraction_seeking_powers(self.hill, guess.positions, options),
                       "straight_line_dm_powers")
-        first = self._solve_once(q0, q1, replace(options, objective=Objective.SHORTEST),
+        first = self._solve_once(problem, replace(options, objective=Objective.SHORTEST),
                                  backend, guess, method)
         found = Guess(first.positions, first.velocities, first.powers, "dm_feasibility_phase")
         skip = None
@@ -163,28 +157,26 @@ class Topt:
             status = Status.FAILED if first.status.converged else first.status
             skip = (status, f"feasibility phase ended {first.status.value}: "
                             f"{first.solver_status}")
-        return self._solve_once(q0, q1, options, backend, found, method, skip=skip,
+        return self._solve_once(problem, options, backend, found, method, skip=skip,
                                 phase1=first)
 
     def _solve_once(
-        self, q0: NDArray[np.float64], q1: NDArray[np.float64], options: ToptOptions,
-        backend: str, guess: Guess, method: str | None, *,
+        self, problem: PlanningProblem, options: ToptOptions, backend: str, guess: Guess,
+        method: str | None, *,
         skip: tuple[Status, str] | None = None, phase1: ToptResult | None = None,
     ) -> ToptResult:
         """One backend run from ``guess``. ``skip`` = (status, reason) reports the guess
         with that status instead of running; ``phase1`` adds a feasibility phase's effort."""
         nlp, build_time = self.nlp(options)
-        lbx, ubx = nlp.bounds(self.hill, q0, q1, options)
+        lbx, ubx = nlp.bounds(problem, options)
         w0 = np.clip(nlp.pack(self.hill, guess, options), lbx, ubx)
         prm = nlp.parameters(options)
-        from convnav.topt import backends
-
         solve_time = 0.0
         if skip is not None:
             out = BackendOutput(w=w0, status=skip[0], solver_status=skip[1], iterations=0,
                                 stats={})
         else:
-            run: Backend = backends.REGISTRY[backend]
+            run: Backend = REGISTRY[backend]
             t = time.perf_counter()
             out = run(self, nlp, options, w0, lbx, ubx, prm)
             solve_time = time.perf_counter() - t - out.build_time_s
@@ -197,12 +189,12 @@ class Topt:
                           stats={**out.stats, "phase1": digest})
             solve_time += phase1.solve_time_s
             build_time += phase1.build_time_s
-        return self._result(nlp, out, q0, q1, lbx, ubx, prm, w0, guess, options, backend,
+        return self._result(nlp, out, problem, lbx, ubx, prm, w0, guess, options, backend,
                             solve_time, build_time, method)
 
     def _result(
-        self, nlp: ToptNlp, out: BackendOutput, q0: NDArray[np.float64],
-        q1: NDArray[np.float64], lbx: NDArray[np.float64], ubx: NDArray[np.float64],
+        self, nlp: ToptNlp, out: BackendOutput, problem: PlanningProblem,
+        lbx: NDArray[np.float64], ubx: NDArray[np.float64],
         prm: NDArray[np.float64], w0: NDArray[np.float64], guess: Guess,
         options: ToptOptions, backend: str, solve_time: float, build_time: float,
         method: str | None,
@@ -222,9 +214,8 @@ class Topt:
         meta = {"planner": "topt", "options": options_summary(options), "init": guess.source,
                 "solve": summary}
         plan = Plan(
-            hill=self.hill.spec(), start=(float(q0[0]), float(q0[1])),
-            goal=(float(q1[0]), float(q1[1])), segments=seg,
-            goal_half_width=options.goal_half_width, waypoints=pos,
+            hill=self.hill.spec(), start=problem.start_point, goal=problem.goal_point,
+            segments=seg, goal_half_width=problem.goal_half_width, waypoints=pos,
             method=method or f"topt-{options.mode.value}", meta=meta,
         )
         return ToptResult(

@@ -23,8 +23,10 @@ import numpy as np
 from convnav.discretization import Discretization
 from convnav.hill import PaperHill
 from convnav.methods import plan_method
-from convnav.plan import Plan, segments_from_waypoints, write_plan
+from convnav.plan import Plan
+from convnav.planfile import write_plan
 from convnav.planners.shortest import straight_line_plan
+from convnav.waypoints import segments_from_waypoints
 
 HERE = Path(__file__).resolve().parent
 

@@ -1,8 +1,10 @@
-"""CasADi expressions for T-OPT: the hill, the controller, RK4 shooting, divergence.
+"""CasADi forms of the hill and the power controller, shared by T-OPT and the RRT kernels.
 
-One symbolic definition serves all three backends: IPOPT differentiates it itself; SLSQP
-and SCP call the CasADi functions built here for exact gradients and Jacobians. Nothing is
-differentiated numerically.
+One symbolic definition serves every compiled path: T-OPT's NLP (IPOPT differentiates it;
+SLSQP and SCP call CasADi functions built from it) and the RRT inner loop
+(``convnav.planners.compiled``). Nothing is differentiated numerically. The formulas that
+numpy evaluates too (the divergences from a Jacobian, the rotation, RK4) come from
+``convnav.formulas``, so the two paths share one definition each.
 
 Velocity form (see ``convnav.divergence``): at waypoint i with g_i = grad h(q_i),
 
@@ -24,6 +26,7 @@ import casadi as ca
 import numpy as np
 
 from convnav.errors import InvalidParameterError
+from convnav.formulas import rk4, rotate, symmetric_entries
 from convnav.hill import GridHill, Hill, PaperHill
 
 Sym = Any  # casadi.SX
@@ -38,7 +41,7 @@ def symbolic_height(hill: Hill) -> Callable[[Sym], Sym]:
         ny, nx = hill.shape
         xs = np.linspace(d.x_min, d.x_max, nx)
         ys = np.linspace(d.y_min, d.y_max, ny)
-        deg = hill._degree
+        deg = hill.degree
         f = ca.interpolant("h", "bspline", [xs, ys], hill.heights.T.ravel(order="F"),
                            {"degree": [deg, deg]})
         return lambda q: f(q)
@@ -46,13 +49,13 @@ def symbolic_height(hill: Hill) -> Callable[[Sym], Sym]:
     if callable(custom):
         return lambda q: custom(q)
     raise InvalidParameterError(
-        f"T-OPT needs a hill it can differentiate symbolically (paper, grid, or one with a "
-        f"`casadi_height(q)` method); got {type(hill).__name__}"
+        f"T-OPT and the RRT kernels need a hill they can differentiate symbolically (paper, "
+        f"grid, or one with a `casadi_height(q)` method); got {type(hill).__name__}"
     )
 
 
 class HillFunctions:
-    """CasADi functions of one hill: gradient and Hessian at a point."""
+    """CasADi functions of one hill: ``grad(q)`` -> g (2,), ``grad_hess(q)`` -> (g, H)."""
 
     def __init__(self, hill: Hill) -> None:
         q = ca.SX.sym("q", 2)
@@ -61,6 +64,12 @@ class HillFunctions:
         hs = ca.jacobian(g, q)
         self.grad = ca.Function("grad_h", [q], [g])
         self.grad_hess = ca.Function("grad_hess_h", [q], [g, hs])
+
+
+def rotation_matrix(theta: Sym) -> Sym:
+    """R(theta) as a 2 x 2 CasADi matrix."""
+    c, s = ca.cos(theta), ca.sin(theta)
+    return ca.vertcat(ca.horzcat(c, -s), ca.horzcat(s, c))
 
 
 def m_matrix(v: Sym, g: Sym) -> Sym:
@@ -78,9 +87,17 @@ def velocity_jacobian(fun: HillFunctions, q: Sym, v: Sym, p: Sym) -> Sym:
     return m_matrix(v, g) @ n @ hs
 
 
+def unit_speed_jacobian(fun: HillFunctions, q: Sym, theta: Sym, p: Sym) -> Sym:
+    """W of the action (theta, p) at unit speed, alpha |g|^(1-p) = 1:
+    W = R(theta) (I - p g g^T / |g|^2) H / |g| [1 / plan unit]."""
+    g, hs = fun.grad_hess(q)
+    s2 = ca.dot(g, g)
+    return rotation_matrix(theta) @ (ca.SX.eye(2) - p * (g @ g.T) / s2) @ hs / ca.sqrt(s2)
+
+
 def sym_entries(w: Sym) -> tuple[Sym, Sym, Sym]:
     """(a, b, c) of F = (W + W^T) / 2."""
-    return w[0, 0], w[1, 1], 0.5 * (w[0, 1] + w[1, 0])
+    return symmetric_entries(w[0, 0], w[0, 1], w[1, 0], w[1, 1])
 
 
 def segment_flow(
@@ -90,16 +107,24 @@ def segment_flow(
     g0 = fun.grad(q)
     m = m_matrix(v, g0) / ca.dot(g0, g0) ** (1.0 - 0.5 * p)
 
-    def f(z: Sym) -> Sym:
+    def f(z: Sym) -> tuple[Sym, float]:
         g = fun.grad(z)
-        return m @ g * ca.dot(g, g) ** (-0.5 * p)
+        return m @ g * ca.dot(g, g) ** (-0.5 * p), 0.0
 
-    h = dt / substeps
-    z = q
-    for _ in range(substeps):
-        k1 = f(z)
-        k2 = f(z + 0.5 * h * k1)
-        k3 = f(z + 0.5 * h * k2)
-        k4 = f(z + h * k3)
-        z = z + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return z
+    return rk4(f, q, dt / substeps, substeps)[0]
+
+
+def arc_flow(fun: HillFunctions, q: Sym, theta: Sym, p: Sym, length: Sym,
+             substeps: int) -> tuple[Sym, Sym]:
+    """The action (theta, p) from q by arc length: dq/ds = R(theta) g / |g| for ``length``
+    plan units (RK4, ``substeps`` steps), and I = int |g|^(p - 1) ds on the way
+    (``convnav.planners.propagate`` is the numpy form)."""
+    c, s = ca.cos(theta), ca.sin(theta)
+
+    def f(z: Sym) -> tuple[Sym, Sym]:
+        g = fun.grad(z)
+        n = ca.sqrt(ca.dot(g, g))
+        x, y = rotate(c, s, g[0] / n, g[1] / n)
+        return ca.vertcat(x, y), n ** (p - 1.0)
+
+    return rk4(f, q, length / substeps, substeps)

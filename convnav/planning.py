@@ -1,0 +1,71 @@
+"""A planning problem: a hill, a start, a goal square. Every planner takes one.
+
+    problem = PlanningProblem(hill, start=(x0, y0), goal=(x1, y1), goal_half_width=0.05)
+
+The goal is the square |x - gx| <= eta, |y - gy| <= eta with eta = ``goal_half_width``
+(plan units), as in PLAN_FORMAT.md. Construction checks that start and goal are finite
+points inside the hill's domain and that eta > 0, so no planner repeats those checks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from convnav.errors import InvalidParameterError, check_number
+from convnav.hill import Hill
+from convnav.plan import DEFAULT_GOAL_HALF_WIDTH
+
+FloatArray = NDArray[np.float64]
+
+
+def _endpoint(hill: Hill, name: str, point: ArrayLike) -> FloatArray:
+    try:
+        a = np.array(point, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"`{name}` must be two finite numbers, got {point!r}") \
+            from None
+    if a.shape != (2,) or not np.all(np.isfinite(a)):
+        raise InvalidParameterError(f"`{name}` must be two finite numbers, got {point!r}")
+    if not hill.domain.contains(a):
+        d = hill.domain
+        raise InvalidParameterError(
+            f"`{name}` {a.tolist()} lies outside the map "
+            f"[{d.x_min}, {d.x_max}] x [{d.y_min}, {d.y_max}]"
+        )
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class PlanningProblem:
+    """Start q_0 and goal centre (each (2,), read-only, plan units) on ``hill``, and the goal
+    square's half width eta."""
+
+    hill: Hill
+    start: FloatArray
+    goal: FloatArray
+    goal_half_width: float = DEFAULT_GOAL_HALF_WIDTH
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "start", _endpoint(self.hill, "start", self.start))
+        object.__setattr__(self, "goal", _endpoint(self.hill, "goal", self.goal))
+        check_number("goal_half_width", self.goal_half_width, low=0.0, strict=True)
+        object.__setattr__(self, "goal_half_width", float(self.goal_half_width))
+
+    def in_goal(self, q: ArrayLike) -> bool:
+        """True when the point q (2,) lies in the goal square."""
+        eta = self.goal_half_width
+        return bool(abs(q[0] - self.goal[0]) <= eta and abs(q[1] - self.goal[1]) <= eta)
+
+    @property
+    def start_point(self) -> tuple[float, float]:
+        """The start as a plan's (x, y) tuple."""
+        return (float(self.start[0]), float(self.start[1]))
+
+    @property
+    def goal_point(self) -> tuple[float, float]:
+        """The goal centre as a plan's (x, y) tuple."""
+        return (float(self.goal[0]), float(self.goal[1]))
