@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m convnav.demo
+	$(PY) -m validation.demo
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

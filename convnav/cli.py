@@ -1,68 +1,56 @@
 """The ``convnav`` command line: thin argument parsing over the library.
 
-    convnav simulate PLAN.json [--particles N] [--rtol R] [--json] [--record PATH.rrd]
+    convnav simulate PLAN.json [--particles N] [--rtol R] [--json]
     convnav plan --method shortest|topt|m1|m2|m5|m8|m9 --start X Y --goal X Y --out PLAN.json
                  [--mode none|dm|da] [--p-min P --p-max P | --p-fixed P]
                  [--backend ipopt|scp|slsqp] [--transcription exact|euler] [--init PLAN.json]
                  [--n N] [--dt DT] [--json]
+    convnav plan --method kd-rrt|b-rrt|cr-rrt|b-rrt-star|cr-rrt-star|m3|m4|m6|m7|m10|m11
+                 --start X Y --goal X Y --out PLAN.json [--constraint dm|da] [--bias B]
+                 [--action-size A] [--rewire-radius R] [--candidates C] [--seed S]
+                 [--max-iter N] [--time-limit T] [--p-min P --p-max P | --p-fixed P] [--json]
     convnav experiment --trials 200 --seed 0 --methods m1,...|all --jobs J --out DIR
                  [--executor process|dask --scheduler ADDRESS] [--no-extras] [--no-figures]
     convnav figures DIR
 
 Exit status: 0 on success, 1 when a planner ends without a feasible plan (its status is
-printed and nothing is written), 2 on bad input (one line on stderr, no traceback).
+printed and nothing is written), 2 on bad input (one line on stderr, no traceback). A
+rerun recording of a simulation is the testbed's: ``python -m validation record``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from collections.abc import Sequence
-from typing import Any, NoReturn
+from typing import Any
 
+from convnav.console import (
+    EXIT_BAD_INPUT,
+    EXIT_INTERRUPTED,
+    EXIT_NOT_FOUND,
+    EXIT_OK,
+    Parser,
+    Progress,
+    UsageError,
+)
+from convnav.console import finite_number as _finite
 from convnav.errors import ConvnavError, json_number
-
-EXIT_OK = 0
-EXIT_NOT_FOUND = 1
-EXIT_BAD_INPUT = 2
-
-
-class UsageError(ConvnavError):
-    """Bad command-line usage."""
-
-
-class _Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors are one line, raised rather than printed."""
-
-    def error(self, message: str) -> NoReturn:
-        raise UsageError(f"{self.prog}: {message}")
-
-
-def _finite(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
-    return v
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="convnav", description=__doc__.split("\n\n")[0] if __doc__ else None)
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    """The ``convnav`` argument parser (subcommands simulate, plan, experiment, figures)."""
+    parser = Parser(prog="convnav", description=__doc__.split("\n\n")[0] if __doc__ else None)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
 
     sim = sub.add_parser("simulate", help="kinematic particle simulation of a plan")
     sim.add_argument("plan", help="a convnav-plan/1 file")
     sim.add_argument("--particles", type=int, default=40, help="particles on the circle (40)")
     sim.add_argument("--rtol", type=_finite, default=1e-8, help="integrator rtol (1e-8)")
     sim.add_argument("--json", action="store_true", help="print one JSON object")
-    sim.add_argument("--record", default=None, metavar="PATH",
-                     help="write a rerun recording (.rrd) of the simulation")
 
-    from convnav.planners.presets import RRT_DESCRIPTIONS, RRT_METHODS
+    from convnav.planners.presets import RRT_DESCRIPTIONS, RRT_PLANNERS
     from convnav.topt.presets import TOPT_DESCRIPTIONS
 
     described = {**TOPT_DESCRIPTIONS, **RRT_DESCRIPTIONS}
@@ -75,7 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "b-rrt-star, cr-rrt-star (the RRT family), and the paper's presets "
                     f"{presets}.")
     plan.add_argument("--method", required=True,
-                      choices=["shortest", "topt", *RRT_METHODS, *sorted(
+                      choices=["shortest", "topt", *RRT_PLANNERS, *sorted(
                           described, key=lambda k: int(k[1:]))],
                       help="planner or paper preset")
     plan.add_argument("--start", nargs=2, type=_finite, required=True, metavar=("X", "Y"))
@@ -130,16 +118,7 @@ def _simulate(args: argparse.Namespace) -> int:
 
     plan = read_plan(args.plan)
     hill = plan.build_hill()
-    if args.record is not None:
-        from validation.record import check_record_path
-
-        check_record_path(args.record)
-    res = simulate(plan, hill, particles=args.particles, rtol=args.rtol,
-                   keep_trajectories=args.record is not None)
-    if args.record is not None:
-        from validation.record import record
-
-        record(args.record, plan, hill, res)
+    res = simulate(plan, hill, particles=args.particles, rtol=args.rtol)
     j_accel = acceleration_cost(plan, res.boundaries, hill)
     if args.json:
         out: dict[str, Any] = {
@@ -165,8 +144,6 @@ def _simulate(args: argparse.Namespace) -> int:
         print(f"path length  {res.path_length:.6g}")
         print(f"goal_reached {res.goal_reached}")
         print(f"end          [{res.end[0]:.6f}, {res.end[1]:.6f}]")
-        if args.record is not None:
-            print(f"recording    {args.record} (open with: rerun {args.record})")
     return EXIT_OK
 
 
@@ -195,7 +172,7 @@ def _topt_options(args: argparse.Namespace) -> Any:
         changes["transcription"] = args.transcription
     if args.p_fixed is not None:
         if args.p_min is not None or args.p_max is not None:
-            raise UsageError("convnav plan: --p-fixed cannot be combined with --p-min/--p-max")
+            raise UsageError("--p-fixed cannot be combined with --p-min/--p-max")
         changes["p_fixed"] = args.p_fixed
     elif args.p_min is not None or args.p_max is not None:
         changes["p_fixed"] = None
@@ -206,7 +183,8 @@ def _topt_options(args: argparse.Namespace) -> Any:
     return replace(base, **changes)
 
 
-def _figures(plan: Any, hill: Any) -> dict[str, Any]:
+def _plan_metrics(plan: Any, hill: Any) -> dict[str, Any]:
+    """The kinematic figures printed after planning (40 particles)."""
     from convnav.simulate import simulate
 
     res = simulate(plan, hill)
@@ -215,7 +193,7 @@ def _figures(plan: Any, hill: Any) -> dict[str, Any]:
             "end": res.end.tolist()}
 
 
-def _figures_line(figs: dict[str, Any]) -> str:
+def _metrics_line(figs: dict[str, Any]) -> str:
     return (f"E_a {figs['E_a']:.4g}, E_m {figs['E_m']:.4g}, path length "
             f"{figs['path_length']:.4g}, goal reached {figs['goal_reached']}")
 
@@ -229,7 +207,7 @@ def _plan(args: argparse.Namespace) -> int:
     if args.method == "shortest":
         plan = straight_line_plan(hill, args.start, args.goal, _grid(args))
         write_plan(plan, args.out)
-        figs = _figures(plan, hill)
+        figs = _plan_metrics(plan, hill)
         if args.json:
             print(json.dumps({"status": "written", "objective": None, "solve_time_s": 0.0,
                               **{k: figs[k] for k in ("path_length", "E_a", "E_m",
@@ -240,9 +218,9 @@ def _plan(args: argparse.Namespace) -> int:
                   f"goal reached {figs['goal_reached']}")
         return EXIT_OK
 
-    from convnav.planners.presets import RRT_METHODS, RRT_PRESETS
+    from convnav.planners.presets import RRT_PLANNERS, RRT_PRESETS
 
-    if args.method in RRT_METHODS or args.method in RRT_PRESETS:
+    if args.method in RRT_PLANNERS or args.method in RRT_PRESETS:
         return _plan_rrt(args, hill)
 
     from convnav.topt import Topt
@@ -251,7 +229,7 @@ def _plan(args: argparse.Namespace) -> int:
     init = read_plan(args.init) if args.init is not None else None
     result = Topt(hill).solve(args.start, args.goal, options, backend=args.backend, init=init,
                               method=args.method)
-    figs = _figures(result.plan, hill)
+    figs = _plan_metrics(result.plan, hill)
     out = {"status": result.status.value, "objective": result.objective,
            "solve_time_s": result.solve_time_s,
            **{k: figs[k] for k in ("path_length", "E_a", "E_m", "goal_reached")},
@@ -265,7 +243,7 @@ def _plan(args: argparse.Namespace) -> int:
         print(f"wrote {args.out}: {args.method} ({options.mode.value}, {args.backend}), "
               f"status {result.status.value}, objective {result.objective:.6g}, "
               f"{result.iterations} iterations, {result.solve_time_s:.3f} s")
-        print(_figures_line(figs))
+        print(_metrics_line(figs))
     else:
         print(f"no feasible plan: status {result.status.value} ({result.solver_status}), "
               f"max violation {result.max_violation:.3g}, {result.iterations} iterations, "
@@ -276,9 +254,9 @@ def _plan(args: argparse.Namespace) -> int:
 def _rrt_options(args: argparse.Namespace) -> Any:
     from dataclasses import replace
 
-    from convnav.planners.presets import RRT_METHODS, rrt_preset
+    from convnav.planners.presets import RRT_PLANNERS, rrt_preset
 
-    base = RRT_METHODS[args.method] if args.method in RRT_METHODS else rrt_preset(args.method)
+    base = RRT_PLANNERS[args.method] if args.method in RRT_PLANNERS else rrt_preset(args.method)
     changes: dict[str, Any] = {}
     if args.constraint is not None:
         changes["constraint"] = args.constraint
@@ -310,7 +288,7 @@ def _plan_rrt(args: argparse.Namespace, hill: Any) -> int:
                            "goal_reached": False, "reason": res.reason}
     if res.plan is not None:
         write_plan(res.plan, args.out)
-        figs = _figures(res.plan, hill)
+        figs = _plan_metrics(res.plan, hill)
         out.update({k: figs[k] for k in ("path_length", "E_a", "E_m", "goal_reached")})
     if args.json:
         print(json.dumps(out))
@@ -318,7 +296,7 @@ def _plan_rrt(args: argparse.Namespace, hill: Any) -> int:
         print(f"wrote {args.out}: {args.method}, {len(res.plan.segments) if res.plan else 0} "
               f"segments, {res.iterations} iterations, tree {res.tree_size}, "
               f"{res.solve_time_s:.3f} s")
-        print(_figures_line(out))
+        print(_metrics_line(out))
     else:
         print(f"no path found: {res.reason} after {res.iterations} iterations, tree "
               f"{res.tree_size}, {res.solve_time_s:.3f} s; nothing written to {args.out}")
@@ -326,12 +304,25 @@ def _plan_rrt(args: argparse.Namespace, hill: Any) -> int:
 
 
 def _experiment(args: argparse.Namespace) -> int:
-    from convnav.experiment import ExperimentConfig, parse_methods, run_experiment
+    from convnav.experiment import (
+        ExperimentConfig,
+        experiment_units,
+        parse_methods,
+        progress_group,
+        run_experiment,
+    )
 
     config = ExperimentConfig(trials=args.trials, seed=args.seed,
                               methods=parse_methods(args.methods), extras=not args.no_extras)
+    totals: dict[str, int] = {}
+    for unit in experiment_units(config):
+        totals[progress_group(unit)] = totals.get(progress_group(unit), 0) + 1
+    bar = Progress(totals)
     summary = run_experiment(config, args.out, jobs=args.jobs, executor=args.executor,
-                             scheduler=args.scheduler)
+                             scheduler=args.scheduler,
+                             on_unit=lambda u, row, fresh: bar.update(
+                                 progress_group(u), bool(row["success"]), fresh))
+    bar.close()
     if not args.no_figures:
         from convnav.figures import draw_all
 
@@ -357,6 +348,7 @@ def _figures_cmd(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status."""
     parser = build_parser()
+    args: argparse.Namespace | None = None
     try:
         args = parser.parse_args(argv)
         handler = {"simulate": _simulate, "plan": _plan, "experiment": _experiment,
@@ -366,9 +358,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"convnav: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print("convnav: interrupted; finished work is kept (an experiment resumes when run "
-              "again with the same arguments)", file=sys.stderr)
-        return 130
+        note = (" (an experiment resumes when run again with the same arguments)"
+                if getattr(args, "command", None) == "experiment" else "")
+        print(f"convnav: interrupted; finished work is kept{note}", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""The paper's Table 1 (cleaned, as in ../shared/paper/), for printing beside our figures.
+"""The paper's Tables 1 and 2 (cleaned, as in ../shared/paper/), printed beside our figures.
 
 Each row: success S [%], log E_a (mean, sd), log E_m (mean, sd), J_accel (mean, sd) and
 planning time T [s] (mean, sd), measured by the authors in MATLAB.
@@ -14,6 +14,8 @@ import numpy as np
 
 @dataclass(frozen=True)
 class PaperRow:
+    """One row of the paper's Table 1: (mean, sd) pairs where the paper gives both."""
+
     method: str
     p: str
     success: float
@@ -46,6 +48,20 @@ TABLE1: dict[str, PaperRow] = {
                     (96.6, 151)),
     "m11": PaperRow("CR-RRT* Da<0", "[0,2]", 83.5, (-3.01, 1.5), (0.028, 0.278), (9.2, 2.27),
                     (708, 939)),
+}
+
+
+# The paper's Table 2: share of trials in which the row method's E_a is smaller than the
+# column method's, rows and columns in this order.
+TABLE2_ORDER = ("m8", "m2", "m4", "m9", "m11", "m10", "m3")  # the paper's Table 2 rows
+PAPER_TABLE2 = {
+    "m8": (0, 0.66, 0.67, 0.9, 0.73, 0.67, 0.72),
+    "m2": (0.34, 0, 0.6, 0.72, 0.63, 0.6, 0.63),
+    "m4": (0.33, 0.4, 0, 0.5, 0.66, 0.64, 0.64),
+    "m9": (0.099, 0.28, 0.5, 0, 0.59, 0.57, 0.57),
+    "m11": (0.27, 0.37, 0.34, 0.41, 0, 0.51, 0.53),
+    "m10": (0.33, 0.4, 0.36, 0.43, 0.49, 0, 0.57),
+    "m3": (0.28, 0.37, 0.36, 0.42, 0.47, 0.43, 0),
 }
 
 

@@ -9,8 +9,6 @@ points inside the hill's domain and that eta > 0, so no planner repeats those ch
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -39,23 +37,21 @@ def _endpoint(hill: Hill, name: str, point: ArrayLike) -> FloatArray:
     return a
 
 
-@dataclass(frozen=True, eq=False)
 class PlanningProblem:
     """Start q_0 and goal centre (each (2,), read-only, plan units) on ``hill``, and the goal
-    square's half width eta."""
+    square's half width eta. Built once, never changed."""
 
-    hill: Hill
-    start: FloatArray
-    goal: FloatArray
-    goal_half_width: float = DEFAULT_GOAL_HALF_WIDTH
+    __slots__ = ("goal", "goal_half_width", "hill", "start")
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "start", _endpoint(self.hill, "start", self.start))
-        object.__setattr__(self, "goal", _endpoint(self.hill, "goal", self.goal))
-        check_number("goal_half_width", self.goal_half_width, low=0.0, strict=True)
-        object.__setattr__(self, "goal_half_width", float(self.goal_half_width))
+    def __init__(self, hill: Hill, start: ArrayLike, goal: ArrayLike,
+                 goal_half_width: float = DEFAULT_GOAL_HALF_WIDTH) -> None:
+        self.hill = hill
+        self.start = _endpoint(hill, "start", start)
+        self.goal = _endpoint(hill, "goal", goal)
+        self.goal_half_width = check_number("goal_half_width", goal_half_width, low=0.0,
+                                            strict=True)
 
-    def in_goal(self, q: ArrayLike) -> bool:
+    def in_goal(self, q: FloatArray) -> bool:
         """True when the point q (2,) lies in the goal square."""
         eta = self.goal_half_width
         return bool(abs(q[0] - self.goal[0]) <= eta and abs(q[1] - self.goal[1]) <= eta)

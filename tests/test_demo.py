@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from convnav.demo import main
 from convnav.planfile import read_plan
+from validation.demo import main
 
 
 def test_demo_runs_and_writes_readable_plans(tmp_path: Path, capsys) -> None:

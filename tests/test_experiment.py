@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+import convnav.experiment.run
 import convnav.methods
 from convnav.cli import main
 from convnav.experiment import (
@@ -44,7 +45,7 @@ def _summary_without_time(path: Path) -> dict[str, Any]:
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("exp") / "ref"
-    run_experiment(SMALL, out, jobs=1, progress=False)
+    run_experiment(SMALL, out, jobs=1)
     return out
 
 
@@ -88,17 +89,17 @@ def test_an_interrupted_run_resumes_to_the_same_files(tmp_path: Path, reference:
     out = tmp_path / "resumed"
     seen: list[str] = []
 
-    def stop_after_two(unit: Any) -> None:
+    def stop_after_two(unit: Any, row: dict[str, Any], fresh: bool) -> None:
         seen.append(unit.key)
         if len(seen) == 2:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run_experiment(SMALL, out, jobs=1, progress=False, on_unit=stop_after_two)
+        run_experiment(SMALL, out, jobs=1, on_unit=stop_after_two)
     assert len(list((out / "rows").rglob("*.json"))) == 2
     assert not (out / "trials.csv").exists()
     redone: list[str] = []
-    run_experiment(SMALL, out, jobs=1, progress=False, on_unit=lambda u: redone.append(u.key))
+    run_experiment(SMALL, out, jobs=1, on_unit=lambda u, row, fresh: fresh and redone.append(u.key))
     assert len(redone) == 4 and not set(redone) & set(seen)  # only what was missing
     assert _rows_without_time(out / "trials.csv") == _rows_without_time(
         reference / "trials.csv")
@@ -114,7 +115,7 @@ def test_a_mismatched_rerun_is_refused(tmp_path: Path, reference: Path,
     for other in (ExperimentConfig(trials=2, seed=4, methods=SMALL.methods, extras=False),
                   ExperimentConfig(trials=2, seed=3, methods=("m1",), extras=False)):
         with pytest.raises(ExperimentError, match="different"):
-            run_experiment(other, reference, progress=False)
+            run_experiment(other, reference)
     assert (reference / "trials.csv").read_text() == before
     rc = main(["experiment", "--trials", "2", "--seed", "5", "--methods", "m1",
                "--out", str(reference), "--no-figures", "--no-extras"])
@@ -133,9 +134,9 @@ def test_a_planner_failure_is_a_row_with_its_reason(tmp_path: Path,
             raise RuntimeError("solver exploded")
         return real(name, hill, start, goal, **kw)
 
-    monkeypatch.setattr(convnav.methods, "plan_method", flaky)
+    monkeypatch.setattr(convnav.experiment.run, "plan_method", flaky)
     cfg = ExperimentConfig(trials=2, seed=3, methods=("m1", "m9"), extras=False)
-    run_experiment(cfg, tmp_path / "e", progress=False)
+    run_experiment(cfg, tmp_path / "e")
     rows = read_trials_csv(tmp_path / "e" / "trials.csv")
     bad = [r for r in rows if r["method"] == "m9"]
     assert len(bad) == 2 and not any(r["success"] for r in bad)
@@ -146,11 +147,11 @@ def test_a_planner_failure_is_a_row_with_its_reason(tmp_path: Path,
 def test_the_dask_executor_gives_the_process_pool_rows(tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed")
     cfg = ExperimentConfig(trials=2, seed=3, methods=("m1", "m3"), extras=False)
-    run_experiment(cfg, tmp_path / "pool", jobs=2, progress=False)
+    run_experiment(cfg, tmp_path / "pool", jobs=2)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster:
         run_experiment(cfg, tmp_path / "dask", executor="dask",
-                       scheduler=cluster.scheduler_address, progress=False)
+                       scheduler=cluster.scheduler_address)
     assert _rows_without_time(tmp_path / "dask" / "trials.csv") == _rows_without_time(
         tmp_path / "pool" / "trials.csv")
 
@@ -186,7 +187,7 @@ def test_a_killed_run_resumes_to_the_same_rows(tmp_path: Path, reference: Path) 
 def test_the_progress_line_shows_counts_successes_and_an_eta() -> None:
     import io
 
-    from convnav.experiment import Progress
+    from convnav.console import Progress
 
     out = io.StringIO()
     bar = Progress({"m1": 2, "m3": 1}, stream=out)

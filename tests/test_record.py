@@ -88,24 +88,25 @@ def test_everything_else_works_without_rerun(monkeypatch: pytest.MonkeyPatch,
                                              tmp_path: Path,
                                              capsys: pytest.CaptureFixture[str]) -> None:
     from convnav.cli import main as convnav_main
+    from validation.cli import main as validation_main
 
     monkeypatch.setitem(sys.modules, "rerun", None)  # import rerun now raises ImportError
     plan = str(DATA / "straight_p2.json")
     assert convnav_main(["simulate", plan, "--particles", "6", "--json"]) == 0
-    assert convnav_main(["simulate", plan, "--record", str(tmp_path / "k.rrd")]) == 2
+    assert validation_main(["record", plan, "--out", str(tmp_path / "k.rrd")]) == 2
     assert "rerun-sdk is not installed" in capsys.readouterr().err
     assert not (tmp_path / "k.rrd").exists()
 
 
-def test_kinematic_recordings_from_convnav_simulate(tmp_path: Path) -> None:
+def test_kinematic_recordings_from_validation_record(tmp_path: Path) -> None:
     from rerun.chunk import RrdReader
 
-    from convnav.cli import main as convnav_main
+    from validation.cli import main as validation_main
 
     out = tmp_path / "logs" / "k.rrd"
-    assert convnav_main(["simulate", str(DATA / "jagged_rrt_m3.json"), "--record",
-                         str(out)]) == 0
+    assert validation_main(["record", str(DATA / "jagged_rrt_m3.json"), "--out",
+                            str(out)]) == 0
     names = {c.entity_path for c in RrdReader(str(out)).stream().to_chunks()}
     assert "/world/kinematic/particles" in names and "/world/physics/particles" not in names
-    assert convnav_main(["simulate", str(DATA / "jagged_rrt_m3.json"), "--record",
-                         str(tmp_path / "k.txt")]) == 2
+    assert validation_main(["record", str(DATA / "jagged_rrt_m3.json"), "--out",
+                            str(tmp_path / "k.txt")]) == 2

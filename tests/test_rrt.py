@@ -10,7 +10,7 @@ import pytest
 
 from convnav.errors import InvalidParameterError
 from convnav.planners.compiled import CompiledKernels
-from convnav.planners.presets import RRT_METHODS, rrt_preset
+from convnav.planners.presets import RRT_PLANNERS, rrt_preset
 from convnav.planners.propagate import propagate, steer
 from convnav.planners.rrt import Constraint, RrtOptions, unit_speed_divergence
 from convnav.planners.search import plan_rrt
@@ -147,5 +147,5 @@ def test_compiled_kernels_match_numpy_references(kernels: CompiledKernels) -> No
 
 
 def test_every_cli_method_name_has_options() -> None:
-    assert set(RRT_METHODS) == {"kd-rrt", "b-rrt", "cr-rrt", "b-rrt-star", "cr-rrt-star"}
-    assert RRT_METHODS["kd-rrt"].bias == 0.0 and RRT_METHODS["b-rrt"].bias == 1.5
+    assert set(RRT_PLANNERS) == {"kd-rrt", "b-rrt", "cr-rrt", "b-rrt-star", "cr-rrt-star"}
+    assert RRT_PLANNERS["kd-rrt"].bias == 0.0 and RRT_PLANNERS["b-rrt"].bias == 1.5

@@ -2,12 +2,14 @@
 
     python -m validation compare PLAN.json [--particles N] [--record logs/NAME.rrd] [--json]
     python -m validation rollout PLAN.json [--particles N] [--json]
+    python -m validation record PLAN.json --out logs/NAME.rrd [--particles N] [--rtol R]
 
 Common options: --settle S (seconds at rest before the plan), --speed V (m/s of the plan's
 fastest segment), --threads T, --sensing exact (a diagnostic: the robots get the analytic
-gradient at their true positions instead of sensing their tilt). Exit status: 0 when every
-robot stayed valid, 1 when some tipped, left the terrain or went NaN (they are named), 2 on
-bad input (one line on stderr).
+gradient at their true positions instead of sensing their tilt). ``record`` writes a rerun
+recording of the kinematic simulation alone (no physics). Exit status: 0 when every robot
+stayed valid, 1 when some tipped, left the terrain or went NaN (they are named), 2 on bad
+input (one line on stderr).
 """
 
 from __future__ import annotations
@@ -21,14 +23,22 @@ from typing import Any
 
 import numpy as np
 
-from convnav.cli import EXIT_BAD_INPUT, EXIT_NOT_FOUND, EXIT_OK, _Parser
+from convnav.console import (
+    EXIT_BAD_INPUT,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_ROBOTS_INVALID,
+    Parser,
+    finite_number,
+)
 from convnav.errors import ConvnavError
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="python -m validation",
-                     description="MuJoCo physics validation of convnav plans")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    """The ``python -m validation`` argument parser (compare, rollout, record)."""
+    parser = Parser(prog="python -m validation",
+                    description="MuJoCo physics validation of convnav plans")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     for name, text in (("compare", "kinematic and physics figures side by side"),
                        ("rollout", "the physics swarm alone")):
         p = sub.add_parser(name, help=text)
@@ -45,6 +55,11 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "compare":
             p.add_argument("--record", default=None, metavar="PATH",
                            help="write a rerun recording (.rrd) of the comparison")
+    rec = sub.add_parser("record", help="a rerun recording of the kinematic simulation")
+    rec.add_argument("plan", help="a convnav-plan/1 file")
+    rec.add_argument("--out", required=True, metavar="PATH", help="the recording (.rrd)")
+    rec.add_argument("--particles", type=int, default=40, help="particles on the circle (40)")
+    rec.add_argument("--rtol", type=finite_number, default=1e-8, help="integrator rtol (1e-8)")
     return parser
 
 
@@ -88,7 +103,7 @@ def _rollout(args: argparse.Namespace) -> int:
               f"{res.goal_reached}  end [{res.end[0]:.5f}, {res.end[1]:.5f}]")
         for line in res.invalid:
             print(f"invalid robot {line}")
-    return EXIT_OK if res.valid else EXIT_NOT_FOUND
+    return EXIT_OK if res.valid else EXIT_ROBOTS_INVALID
 
 
 def _compare(args: argparse.Namespace) -> int:
@@ -125,17 +140,37 @@ def _compare(args: argparse.Namespace) -> int:
               f"{p.time_scale:.3g}); invalid robots: {', '.join(p.invalid) or 'none'}")
         if args.record is not None:
             print(f"recording written to {args.record} (open with: rerun {args.record})")
-    return EXIT_OK if cmp.physics.valid else EXIT_NOT_FOUND
+    return EXIT_OK if cmp.physics.valid else EXIT_ROBOTS_INVALID
+
+
+def _record(args: argparse.Namespace) -> int:
+    from convnav.planfile import read_plan
+    from convnav.simulate import simulate
+    from validation.record import check_record_path, record
+
+    plan = read_plan(args.plan)
+    hill = plan.build_hill()
+    check_record_path(args.out)
+    res = simulate(plan, hill, particles=args.particles, rtol=args.rtol,
+                   keep_trajectories=True)
+    record(args.out, plan, hill, res)
+    print(f"recording {args.out} of {args.plan}: log E_a {_fmt(res.log_E_a)}, log E_m "
+          f"{_fmt(res.log_E_m)} (open with: rerun {args.out})")
+    return EXIT_OK
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit status."""
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        return {"compare": _compare, "rollout": _rollout}[args.command](args)
+        return {"compare": _compare, "rollout": _rollout, "record": _record}[args.command](args)
     except ConvnavError as exc:
         print(f"python -m validation: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("python -m validation: interrupted; nothing was written", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

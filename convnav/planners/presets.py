@@ -47,7 +47,7 @@ RRT_DESCRIPTIONS = {
 }
 
 # The planner names of the CLI, each a base configuration that flags then adjust.
-RRT_METHODS: dict[str, RrtOptions] = {
+RRT_PLANNERS: dict[str, RrtOptions] = {
     "kd-rrt": RrtOptions(),
     "b-rrt": _RRT,
     "cr-rrt": replace(_RRT, constraint=Constraint.DA),

@@ -37,18 +37,19 @@ def solve_slsqp(
     lbx: NDArray[np.float64],
     ubx: NDArray[np.float64], prm: NDArray[np.float64],
 ) -> BackendOutput:
-
+    """Minimize ``nlp`` with SciPy's SLSQP from w0 (exact CasADi gradients and Jacobians);
+    SLSQP keeps no compiled object, so ``cache`` is not used."""
     eq = nlp.lbg == nlp.ubg
     lo = ~eq & np.isfinite(nlp.lbg)
     hi = ~eq & np.isfinite(nlp.ubg)
-    cache: dict[str, Any] = {}
+    memo: dict[str, Any] = {}  # the last point's constraints, shared by both callbacks
 
     def g_and_jac(w: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         key = w.tobytes()
-        if cache.get("key") != key:
+        if memo.get("key") != key:
             g, jac = nlp.f_jac_g(w, prm)
-            cache.update(key=key, g=np.asarray(g).ravel(), jac=np.asarray(jac.full()))
-        return cache["g"], cache["jac"]
+            memo.update(key=key, g=np.asarray(g).ravel(), jac=np.asarray(jac.full()))
+        return memo["g"], memo["jac"]
 
     # SLSQP stops on an absolute change of the objective; T-OPT objectives are ~1e-2, so
     # the objective is scaled by OBJECTIVE_SCALE inside this backend (and only here).

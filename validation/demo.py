@@ -24,6 +24,8 @@ from convnav.planners.shortest import straight_line_plan
 from convnav.simulate import simulate
 from convnav.topt import Topt
 from convnav.topt.presets import topt_preset
+from validation.compare import compare
+from validation.record import record_comparison
 
 START = (-1.5, 0.3)
 GOAL = (1.2, 2.0)
@@ -35,6 +37,7 @@ def _f(v: float) -> str:
 
 
 def main(out_dir: str = "logs") -> int:
+    """Plan, simulate, check in physics and record; returns the exit status."""
     hill = PaperHill()
     topt = Topt(hill)
     plans: list[tuple[str, Plan | None, float]] = [
@@ -60,9 +63,6 @@ def main(out_dir: str = "logs") -> int:
               f"{j:>9.3g} {res.path_length:>7.3f} {res.goal_reached!s:>5} {seconds:>7.3f}")
         write_plan(plan, out / f"demo_{label.split()[-1]}.json")
     print(f"plans written to {out_dir}/demo_*.json")
-
-    from validation.compare import compare
-    from validation.record import record_comparison
 
     print("\nphysics (MuJoCo, 41 robots) against kinematic:")
     print(f"{'method':<10} {'kin log E_a':>11} {'phys log E_a':>12} {'kin log E_m':>11} "

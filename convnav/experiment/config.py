@@ -1,0 +1,93 @@
+"""An experiment's configuration: what runs, with which seeds, recorded in config.json."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, is_dataclass
+from typing import Any
+
+import numpy as np
+
+from convnav.errors import ConvnavError, InvalidParameterError, check_integer
+from convnav.hill import PaperHill
+from convnav.methods import METHODS, check_method
+from convnav.planners.presets import RRT_PRESETS
+from convnav.topt.presets import TOPT_PRESETS
+
+FORMAT = "convnav-experiment/1"
+CSV_COLUMNS = ["method", "trial", "start_x", "start_y", "goal_x", "goal_y", "success",
+               "log_Ea", "log_Em", "J_accel", "time_s", "path_length", "goal_reached",
+               "reason"]
+PARETO_RHO = (1e2, 3e2, 1e3, 3e3, 1e4, 3e4, 1e5)
+PARETO_TRIALS = 20
+FIGURE_RRT_SEEDS = 5  # B-RRT runs on trial 0 for Fig. 2 (seeds 1..5)
+
+
+class ExperimentError(ConvnavError):
+    """An experiment cannot be run as asked (e.g. DIR holds a different experiment)."""
+
+
+def _jsonable(x: Any) -> Any:
+    if is_dataclass(x) and not isinstance(x, type):
+        return {k: _jsonable(v) for k, v in asdict(x).items()}
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    if hasattr(x, "value"):
+        return x.value
+    return x
+
+
+def preset_parameters(method: str) -> dict[str, Any]:
+    """The preset's options of ``method`` as a JSON-ready object ({} for the straight line)."""
+    opts = TOPT_PRESETS.get(method) or RRT_PRESETS.get(method)
+    return dict(_jsonable(opts)) if opts is not None else {}
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """What an experiment runs: trials, seed, methods, particles, radius, extras."""
+
+    trials: int = 200
+    seed: int = 0
+    methods: tuple[str, ...] = METHODS
+    particles: int = 40
+    radius: float = 0.05
+    extras: bool = True  # the Pareto sweep and Fig. 2's extra B-RRT runs
+
+    def __post_init__(self) -> None:
+        check_integer("trials", self.trials, low=1)
+        check_integer("seed", self.seed, low=0)
+        check_integer("particles", self.particles, low=3)
+        if not self.methods:
+            raise InvalidParameterError("methods: at least one method is needed")
+        for m in self.methods:
+            check_method(m)
+        if len(set(self.methods)) != len(self.methods):
+            raise InvalidParameterError(f"methods: repeated in {','.join(self.methods)}")
+
+    def to_json(self) -> dict[str, Any]:
+        """The config.json object that identifies this experiment in its folder."""
+        return {"format": FORMAT, "trials": self.trials, "seed": self.seed,
+                "methods": list(self.methods), "particles": self.particles,
+                "radius": self.radius, "extras": self.extras,
+                "hill": PaperHill().spec(),
+                "pareto_rho": list(PARETO_RHO) if self.extras else [],
+                "pareto_trials": PARETO_TRIALS, "figure_rrt_seeds": FIGURE_RRT_SEEDS,
+                "parameters": {m: preset_parameters(m) for m in self.methods}}
+
+
+def parse_methods(text: str) -> tuple[str, ...]:
+    """``m1,m3,...`` or ``all`` (the paper's 11) as a tuple of checked method names."""
+    if text.strip() == "all":
+        return METHODS
+    names = tuple(t.strip() for t in text.split(",") if t.strip())
+    for n in names:
+        check_method(n)
+    return names
+
+
+def unit_seed(seed: int, trial: int, method: str) -> int:
+    index = (*METHODS, "straight").index(method)
+    """The RRT seed of one (trial, method) cell, derived from the experiment's seed."""
+    return int(np.random.SeedSequence([seed, trial, index]).generate_state(1)[0])

@@ -1,0 +1,229 @@
+"""Running an experiment: its units, one unit's work, and the executors.
+
+A unit is one (method, trial) cell, an extra B-RRT seed of Fig. 2, or one T-OPT solve of the
+path-weight sweep. ``run_unit`` plans and simulates one and never raises for a planner
+failure; ``run_experiment`` runs what is missing in a folder, in this process, a process
+pool or on a Dask cluster, and rebuilds the derived files. Progress goes to an optional
+observer (the CLI draws it), so the library prints nothing.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, replace
+from enum import StrEnum
+from pathlib import Path
+from typing import Any
+
+from convnav.errors import InvalidParameterError, check_integer, json_number
+from convnav.experiment.config import (
+    FIGURE_RRT_SEEDS,
+    PARETO_RHO,
+    PARETO_TRIALS,
+    ExperimentConfig,
+    unit_seed,
+)
+from convnav.experiment.store import ExperimentStore
+from convnav.hill import PaperHill
+from convnav.methods import plan_method
+from convnav.metrics import acceleration_cost
+from convnav.planfile import plan_to_json
+from convnav.simulate import simulate
+from convnav.topt import Topt
+from convnav.topt.presets import TOPT_PRESETS
+from convnav.trials import random_pairs
+
+# One Topt per process, so that each worker compiles the NLPs once.
+_TOPT: dict[str, Any] = {}
+
+
+def _topt() -> Any:
+    if "topt" not in _TOPT:
+        _TOPT["topt"] = Topt(PaperHill())
+    return _TOPT["topt"]
+
+
+class UnitKind(StrEnum):
+    """A (method, trial) cell, an extra B-RRT seed of Fig. 2, or a path-weight solve."""
+
+    TRIAL = "trial"
+    FIGURE = "figure"
+    PARETO = "pareto"
+
+
+@dataclass(frozen=True)
+class Unit:
+    """One piece of work: a (method, trial) cell, a Fig. 2 seed or a Pareto (rho, trial)
+    solve."""
+
+    kind: UnitKind
+    method: str
+    trial: int
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    seed: int
+    particles: int
+    radius: float
+    rho: float | None = None
+
+    @property
+    def plan_name(self) -> str | None:
+        """Where the unit's plan is kept, relative to DIR (None: not kept)."""
+        if self.kind is UnitKind.TRIAL:
+            return f"plans/{self.method}_{self.trial:04d}.json"
+        if self.kind is UnitKind.FIGURE:
+            return f"{self.key}.plan.json"
+        return None
+
+    @property
+    def key(self) -> str:
+        """Where the unit's row lives in DIR, without the .json suffix."""
+        if self.kind == "figure":
+            return f"figure/{self.method}_{self.trial:04d}_seed{self.seed}"
+        if self.kind == "pareto":
+            return f"pareto/{self.rho:g}/{self.trial:04d}"
+        return f"rows/{self.method}/{self.trial:04d}"
+
+
+def run_unit(unit: Unit) -> dict[str, Any]:
+    """Plan and simulate one unit. Never raises for a planner failure: the row says why.
+    Returns {"row": ..., "plan": plan JSON text or None}."""
+    hill = PaperHill()
+    row: dict[str, Any] = {"method": unit.method, "trial": unit.trial,
+                           "start_x": unit.start[0], "start_y": unit.start[1],
+                           "goal_x": unit.goal[0], "goal_y": unit.goal[1], "success": False,
+                           "log_Ea": None, "log_Em": None, "J_accel": None, "time_s": None,
+                           "path_length": None, "goal_reached": False, "reason": ""}
+    if unit.kind == "pareto":
+        row["rho"] = unit.rho
+    plan_text = None
+    try:
+        if unit.kind == "pareto":
+            opts = TOPT_PRESETS["m2"]
+            opts = replace(opts, weights=replace(opts.weights, rho=float(unit.rho or 0.0)))
+            t0 = time.perf_counter()
+            res = _topt().solve(unit.start, unit.goal, opts, method=f"m2 rho={unit.rho:g}")
+            plan = res.plan if res.feasible else None
+            status, seconds = res.status.value, res.solve_time_s or time.perf_counter() - t0
+        else:
+            out = plan_method(unit.method, hill, unit.start, unit.goal, seed=unit.seed,
+                              topt=_topt() if unit.method in TOPT_PRESETS else None)
+            plan, status, seconds = out.plan, out.status, out.time_s
+        row["time_s"] = seconds
+        if plan is None:
+            row["reason"] = f"no plan: {status}"
+        else:
+            plan_text = plan_to_json(plan)
+            sim = simulate(plan, hill, particles=unit.particles, radius=unit.radius)
+            row.update(log_Ea=json_number(sim.log_E_a), log_Em=json_number(sim.log_E_m),
+                       J_accel=json_number(acceleration_cost(plan, sim.boundaries, hill)),
+                       path_length=sim.path_length, goal_reached=bool(sim.goal_reached),
+                       success=bool(sim.goal_reached))
+            row["reason"] = "" if sim.goal_reached else "plan does not end in the goal square"
+    except Exception as exc:  # a planner crash is a failed trial, not a failed run
+        last = traceback.extract_tb(exc.__traceback__)[-1]
+        row["reason"] = (f"error: {type(exc).__name__}: {exc} "
+                         f"({Path(last.filename).name}:{last.lineno})")
+        row["success"] = False
+    return {"row": row, "plan": plan_text}
+
+
+def experiment_units(c: ExperimentConfig) -> list[Unit]:
+    """Every unit of the experiment, in order: the trials of each method, then the extras."""
+    pairs = random_pairs(PaperHill(), c.trials, c.seed)
+    out = []
+    for m in c.methods:
+        for t in range(c.trials):
+            s, g = pairs[t]
+            out.append(Unit(UnitKind.TRIAL, m, t, (float(s[0]), float(s[1])),
+                            (float(g[0]), float(g[1])), unit_seed(c.seed, t, m),
+                            c.particles, c.radius))
+    if c.extras and "m3" in c.methods:
+        s, g = pairs[0]
+        for k in range(1, FIGURE_RRT_SEEDS + 1):
+            out.append(Unit(UnitKind.FIGURE, "m3", 0, (float(s[0]), float(s[1])),
+                            (float(g[0]), float(g[1])), k, c.particles, c.radius))
+    if c.extras:
+        for rho in PARETO_RHO:
+            for t in range(min(PARETO_TRIALS, c.trials)):
+                s, g = pairs[t]
+                out.append(Unit(UnitKind.PARETO, "m2", t, (float(s[0]), float(s[1])),
+                                (float(g[0]), float(g[1])), 0, c.particles, c.radius,
+                                rho))
+    return out
+
+
+
+def _pool_map(units: list[Unit], jobs: int) -> Iterable[tuple[Unit, dict[str, Any]]]:
+    if jobs == 1:
+        for u in units:
+            yield u, run_unit(u)
+        return
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    ctx = mp.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        futures = {pool.submit(run_unit, u): u for u in units}
+        for fut in as_completed(futures):
+            yield futures[fut], fut.result()
+
+
+def _dask_map(units: list[Unit], scheduler: str) -> Iterable[tuple[Unit, dict[str, Any]]]:
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise InvalidParameterError(
+            "executor: dask is not installed (pip install 'convnav[cluster]')") from None
+    try:
+        client = Client(scheduler, timeout=30)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise InvalidParameterError(f"scheduler: cannot connect to {scheduler}: {exc}") from None
+    try:
+        futures = {client.submit(run_unit, u, pure=False, key=f"convnav-{u.key}"): u
+                   for u in units}
+        for fut in as_completed(list(futures)):
+            yield futures[fut], fut.result()
+    finally:
+        client.close()
+
+
+Observer = Callable[[Unit, dict[str, Any], bool], None]
+
+
+def run_experiment(config: ExperimentConfig, out: str | Path, *, jobs: int = 1,
+                   executor: str = "process", scheduler: str | None = None,
+                   on_unit: Observer | None = None) -> dict[str, Any]:
+    """Run (or resume) the experiment into the folder ``out``; returns the summary.
+
+    ``on_unit(unit, row, fresh)``, if given, is called for every unit: first for those
+    found done in ``out`` (fresh False), then for each as it finishes (fresh True), after
+    its row is stored. ``jobs`` worker processes, or a Dask cluster at ``scheduler`` with
+    ``executor="dask"``."""
+    check_integer("jobs", jobs, low=1)
+    if executor not in ("process", "dask"):
+        raise InvalidParameterError(f"executor: must be 'process' or 'dask', got {executor!r}")
+    if executor == "dask" and not scheduler:
+        raise InvalidParameterError("scheduler: --executor dask needs --scheduler ADDRESS")
+    store = ExperimentStore(config, out)
+    store.prepare()
+    units = experiment_units(config)
+    todo = [u for u in units if not store.done(u.key)]
+    if on_unit is not None:
+        for u in units:
+            if store.done(u.key):
+                on_unit(u, store.row(u.key), False)
+    t0 = time.perf_counter()
+    stream = _dask_map(todo, scheduler or "") if executor == "dask" else _pool_map(todo, jobs)
+    for unit, result in stream:
+        store.store(unit.key, result["row"], result["plan"], plan_name=unit.plan_name)
+        if on_unit is not None:
+            on_unit(unit, result["row"], True)
+    return store.write_tables(time.perf_counter() - t0)
+
+
+def progress_group(unit: Unit) -> str:
+    """The progress display's group of a unit: its method for a trial, else its kind."""
+    return unit.method if unit.kind is UnitKind.TRIAL else str(unit.kind)

@@ -1,0 +1,159 @@
+"""An experiment's folder: config.json, one atomic row file per unit, and derived files.
+
+Layout of DIR:
+
+| path | what |
+|---|---|
+| config.json | what was run: trials, seed, methods, particles, radius, the presets' parameters |
+| rows/<method>/<trial>.json | one finished trial, written atomically as it ends |
+| plans/<method>_<trial>.json | its plan (convnav-plan/1), written before the row |
+| figure/m3_<trial>_seed<k>.json | an extra B-RRT seed of Fig. 2 (and its .plan.json) |
+| pareto/<rho>/<trial>.json | the path-weight sweep for the price-of-convergence figure |
+| trials.csv, table1.md, table2.md, significance.md, summary.json | derived from rows/ only |
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from convnav.atomic import atomic_write_text
+from convnav.experiment.config import (
+    CSV_COLUMNS,
+    PARETO_RHO,
+    PARETO_TRIALS,
+    ExperimentConfig,
+    ExperimentError,
+)
+from convnav.experiment.tables import significance_md, summarize, table1_md, table2_md
+
+
+class ExperimentStore:
+    """An experiment's folder: its config, what is done, the rows and the derived files."""
+
+    def __init__(self, config: ExperimentConfig, out: str | Path):
+        self.config, self.dir = config, Path(out)
+
+    # -- setup -------------------------------------------------------------------------------
+    def prepare(self) -> None:
+        """Create DIR, or check that it holds this very experiment."""
+        want = self.config.to_json()
+        cfg = self.dir / "config.json"
+        if cfg.exists():
+            try:
+                have = json.loads(cfg.read_text(encoding="utf-8"))
+            except (OSError, ValueError) as exc:
+                raise ExperimentError(f"out: {cfg} is unreadable ({exc})") from None
+            if have != want:
+                diff = [k for k in want if have.get(k) != want[k]] or ["format"]
+                raise ExperimentError(
+                    f"out: {self.dir} holds an experiment with different "
+                    f"{', '.join(diff)}; use a new folder (nothing was changed)")
+        elif self.dir.exists() and any(self.dir.iterdir()):
+            raise ExperimentError(f"out: {self.dir} exists, is not empty and holds no "
+                                  "config.json; use a new folder")
+        else:
+            atomic_write_text(cfg, json.dumps(want, indent=2, sort_keys=True) + "\n")
+
+    def done(self, key: str) -> bool:
+        """True when the unit with this key has its row in DIR."""
+        return (self.dir / f"{key}.json").exists()
+
+    def row(self, key: str) -> dict[str, Any]:
+        """The stored row of a unit."""
+        row: dict[str, Any] = json.loads((self.dir / f"{key}.json").read_text(encoding="utf-8"))
+        return row
+
+    def store(self, key: str, row: dict[str, Any], plan_text: str | None, *,
+              plan_name: str | None) -> None:
+        """Keep one finished unit: its plan (when it has one and ``plan_name`` says where),
+        then its row, each written atomically, so a row never exists without its plan."""
+        if plan_text is not None and plan_name is not None:
+            atomic_write_text(self.dir / plan_name, plan_text)
+        atomic_write_text(self.dir / f"{key}.json", json.dumps(row, sort_keys=True) + "\n")
+
+    # -- results -------------------------------------------------------------------------------
+    def rows(self) -> list[dict[str, Any]]:
+        """The stored (method, trial) rows, in method and trial order."""
+        out = []
+        for m in self.config.methods:
+            for t in range(self.config.trials):
+                p = self.dir / "rows" / m / f"{t:04d}.json"
+                if p.exists():
+                    out.append(json.loads(p.read_text(encoding="utf-8")))
+        return out
+
+    def pareto_rows(self) -> list[dict[str, Any]]:
+        """The stored rows of the path-weight sweep."""
+        out = []
+        for rho in PARETO_RHO if self.config.extras else ():
+            for t in range(min(PARETO_TRIALS, self.config.trials)):
+                p = self.dir / "pareto" / f"{rho:g}" / f"{t:04d}.json"
+                if p.exists():
+                    out.append(json.loads(p.read_text(encoding="utf-8")))
+        return out
+
+    def write_tables(self, wall_s: float | None = None) -> dict[str, Any]:
+        """Rebuild trials.csv, the tables and summary.json from the rows; returns the
+        summary. ``wall_s`` is this run's wall time, added to the folder's total."""
+        rows = self.rows()
+        atomic_write_text(self.dir / "trials.csv", trials_csv(rows))
+        summary = summarize(rows, self.config.methods, self.pareto_rows())
+        if wall_s is not None:
+            prev = self.dir / "summary.json"
+            summary["wall_s_last_run"] = wall_s
+            if prev.exists():
+                old = json.loads(prev.read_text(encoding="utf-8"))
+                summary["wall_s_total"] = old.get("wall_s_total", 0.0) + wall_s
+            else:
+                summary["wall_s_total"] = wall_s
+        atomic_write_text(self.dir / "table1.md", table1_md(summary))
+        atomic_write_text(self.dir / "table2.md", table2_md(summary))
+        atomic_write_text(self.dir / "significance.md", significance_md(summary))
+        atomic_write_text(self.dir / "summary.json", json.dumps(summary, indent=2) + "\n")
+        return summary
+
+
+def _csv_value(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "1" if v else "0"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def trials_csv(rows: Sequence[dict[str, Any]]) -> str:
+    """The rows as trials.csv text (CSV_COLUMNS, one row per (method, trial))."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(CSV_COLUMNS)
+    for r in rows:
+        w.writerow([_csv_value(r.get(c)) for c in CSV_COLUMNS])
+    return buf.getvalue()
+
+
+def read_trials_csv(path: str | Path) -> list[dict[str, Any]]:
+    """trials.csv back into rows (numbers as floats, flags as bools, blanks as None)."""
+    out = []
+    with open(path, encoding="utf-8", newline="") as f:
+        for rec in csv.DictReader(f):
+            row: dict[str, Any] = {}
+            for k, v in rec.items():
+                if k in ("method", "reason"):
+                    row[k] = v
+                elif k == "trial":
+                    row[k] = int(v)
+                elif k in ("success", "goal_reached"):
+                    row[k] = v == "1"
+                else:
+                    row[k] = float(v) if v != "" else None
+            out.append(row)
+    return out
+
+
