@@ -38,7 +38,13 @@ from convnav.trials import random_pairs
 from validation.compare import compare
 from validation.robot import OnboardController
 from validation.scene import build_scene, robot_name
-from validation.swarm import SwarmOptions, default_time_scale, rollout, swarm_starts
+from validation.swarm import (
+    Sensing,
+    SwarmOptions,
+    default_time_scale,
+    rollout,
+    swarm_starts,
+)
 from validation.terrain import build_terrain
 
 METHODS = ("straight", "m2", "m8", "m9", "m3", "m10")
@@ -141,7 +147,7 @@ def main() -> None:
                         terrain)
             x = math.nan, math.nan
             if not args.no_exact:
-                e = compare(plan, hill, SwarmOptions(threads=args.threads, sensing="exact"),
+                e = compare(plan, hill, SwarmOptions(threads=args.threads, sensing=Sensing.EXACT),
                             terrain)
                 x = e.delta_log_E_a, e.delta_log_E_m
             rows.append((a.delta_log_E_a, a.delta_log_E_m, b.delta_log_E_a, b.delta_log_E_m,

@@ -66,7 +66,9 @@ class Hill(Protocol):
     """A C2 (or smoother) height function on a rectangular domain, vectorized over points."""
 
     @property
-    def domain(self) -> Domain: ...
+    def domain(self) -> Domain:
+        """The map: the rectangle where the hill is defined."""
+        ...
 
     def height(self, q: ArrayLike) -> FloatArray:
         """h(q); q shape (..., 2) -> (...)."""
@@ -129,14 +131,17 @@ class PaperHill:
 
     @property
     def domain(self) -> Domain:
+        """The paper's map [-2, 2] x [0, 2.5]."""
         return PAPER_DOMAIN
 
     def height(self, q: ArrayLike) -> FloatArray:
+        """h(q), shape (...)."""
         a = _as_points(q)
         x, y = a[..., 0], a[..., 1]
         return np.asarray(3.0 * y + np.sin(x + x * y), dtype=float)
 
     def gradient(self, q: ArrayLike) -> FloatArray:
+        """grad h(q), shape (..., 2)."""
         a = _as_points(q)
         x, y = a[..., 0], a[..., 1]
         c = np.cos(x * (1.0 + y))
@@ -146,6 +151,7 @@ class PaperHill:
         return out
 
     def hessian(self, q: ArrayLike) -> FloatArray:
+        """The Hessian of h at q, shape (..., 2, 2)."""
         a = _as_points(q)
         x, y = a[..., 0], a[..., 1]
         u = x * (1.0 + y)
@@ -153,6 +159,7 @@ class PaperHill:
         return _sym2(-s * (1.0 + y) ** 2, -s * x * (1.0 + y) + c, -s * x**2)
 
     def third_derivatives(self, q: ArrayLike) -> FloatArray:
+        """d^3 h / dq_i dq_j dq_k at q, shape (..., 2, 2, 2)."""
         a = _as_points(q)
         x, y = a[..., 0], a[..., 1]
         u = x * (1.0 + y)
@@ -166,6 +173,7 @@ class PaperHill:
         )
 
     def spec(self) -> dict[str, Any]:
+        """The plan file's hill object: {"kind": "paper"}."""
         return {"kind": "paper"}
 
 
@@ -236,6 +244,7 @@ class GridHill:
 
     @property
     def domain(self) -> Domain:
+        """The rectangle the grid spans."""
         return self._domain
 
     @property
@@ -260,18 +269,23 @@ class GridHill:
         return np.asarray(v, dtype=float).reshape(a.shape[:-1])
 
     def height(self, q: ArrayLike) -> FloatArray:
+        """h(q) from the spline, shape (...)."""
         return self._ev(q, 0, 0)
 
     def gradient(self, q: ArrayLike) -> FloatArray:
+        """grad h(q) from the spline, shape (..., 2)."""
         return np.stack([self._ev(q, 1, 0), self._ev(q, 0, 1)], axis=-1)
 
     def hessian(self, q: ArrayLike) -> FloatArray:
+        """The spline's Hessian at q, shape (..., 2, 2)."""
         return _sym2(self._ev(q, 2, 0), self._ev(q, 1, 1), self._ev(q, 0, 2))
 
     def third_derivatives(self, q: ArrayLike) -> FloatArray:
+        """The spline's third derivatives at q, shape (..., 2, 2, 2)."""
         return _sym3(self._ev(q, 3, 0), self._ev(q, 2, 1), self._ev(q, 1, 2), self._ev(q, 0, 3))
 
     def spec(self) -> dict[str, Any]:
+        """The plan file's hill object (heights inline unless loaded from a file)."""
         d = self._domain
         out: dict[str, Any] = {"kind": "grid"}
         if self._source is not None:

@@ -54,6 +54,7 @@ class MethodOutcome:
 
 
 def check_method(name: str) -> str:
+    """``name`` if it is a known method, else InvalidParameterError listing them."""
     if name not in DESCRIPTIONS:
         raise InvalidParameterError(
             f"method: unknown {name!r}; known: {', '.join([*METHODS, 'straight'])}")

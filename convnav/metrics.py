@@ -1,4 +1,4 @@
-"""Plan-level figures that every method is compared by: J_accel and path length.
+"""J_accel, the plan-level smoothness figure that every method is compared by.
 
 J_accel (Table 1) is the paper's acceleration cost, eq. (19) with gamma = 1e5, computed
 from a plan alone and identically for every planner:
@@ -10,7 +10,8 @@ from a plan alone and identically for every planner:
    waypoint velocity for T-OPT plans, and it does not depend on segment durations;
 3. J_accel = gamma * mean_{k=0..K-2} |v_{k+1} - v_k|^2 (0 for a single segment).
 
-Path length is that of the executed nominal path, sampled at the integrator's steps.
+(Path length, the other plan-level figure, is ``SimulationResult.path_length``: the
+nominal's arc length, integrated exactly as one more state of the simulation.)
 """
 
 from __future__ import annotations

@@ -32,6 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
 from convnav.errors import ConvnavError, InvalidParameterError
+from convnav.formulas import rotate
 from convnav.geometry import convex_hull_area
 from convnav.hill import Hill
 from convnav.plan import Plan
@@ -75,8 +76,30 @@ class Trajectories:
     phi: FloatArray
 
 
+def log_ratio(value: float) -> float:
+    """log of a convergence ratio; -inf for 0 (a cloud collapsed to a point)."""
+    return math.log(value) if value > 0.0 else -math.inf
+
+
+class ConvergenceLogs:
+    """log E_a and log E_m of a result that has E_a and E_m (kinematic or physics)."""
+
+    E_a: float
+    E_m: float
+
+    @property
+    def log_E_a(self) -> float:
+        """log E_a (-inf when E_a = 0)."""
+        return log_ratio(self.E_a)
+
+    @property
+    def log_E_m(self) -> float:
+        """log E_m (-inf when E_m = 0)."""
+        return log_ratio(self.E_m)
+
+
 @dataclass(frozen=True)
-class SimulationResult:
+class SimulationResult(ConvergenceLogs):
     """Outcome of :func:`simulate`. Positions in plan units."""
 
     E_a: float
@@ -92,13 +115,6 @@ class SimulationResult:
     n_evaluations: int
     trajectories: Trajectories | None = None
 
-    @property
-    def log_E_a(self) -> float:
-        return math.log(self.E_a) if self.E_a > 0.0 else -math.inf
-
-    @property
-    def log_E_m(self) -> float:
-        return math.log(self.E_m) if self.E_m > 0.0 else -math.inf
 
 
 def circle_particles(center: NDArray[np.float64], radius: float, n: int) -> FloatArray:
@@ -138,8 +154,7 @@ def _segment_rhs(
         gx, gy = g[:, 0], g[:, 1]
         sc = alpha * (gx * gx + gy * gy) ** half_p
         out = np.empty(npos + 5)
-        out[0:npos:2] = sc * (c * gx - s * gy)
-        out[1:npos:2] = sc * (s * gx + c * gy)
+        out[0:npos:2], out[1:npos:2] = rotate(c, s, sc * gx, sc * gy)
         hs = hill.hessian(z[:2])
         g0x, g0y = float(gx[0]), float(gy[0])
         nn = g0x * g0x + g0y * g0y
@@ -150,8 +165,8 @@ def _segment_rhs(
         a00, a01 = p00 * h00 + p01 * h01, p00 * h01 + p01 * h11
         a10, a11 = p01 * h00 + p11 * h01, p01 * h01 + p11 * h11
         sc0 = float(sc[0])
-        j00, j01 = sc0 * (c * a00 - s * a10), sc0 * (c * a01 - s * a11)
-        j10, j11 = sc0 * (s * a00 + c * a10), sc0 * (s * a01 + c * a11)
+        j00, j10 = rotate(c, s, sc0 * a00, sc0 * a10)
+        j01, j11 = rotate(c, s, sc0 * a01, sc0 * a11)
         f00, f01, f10, f11 = z[npos], z[npos + 1], z[npos + 2], z[npos + 3]
         out[npos] = j00 * f00 + j01 * f10
         out[npos + 1] = j00 * f01 + j01 * f11

@@ -75,3 +75,43 @@ def test_console_script_runs_without_traceback(tmp_path: Path) -> None:
                           capture_output=True, text=True, check=False)
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and proc.stderr.count("\n") == 1
+
+
+def test_plan_topt_writes_a_converged_plan(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "m2.json"
+    assert main(["plan", "--method", "m2", "--start", "-1.5", "0.3", "--goal", "1.2", "2.0",
+                 "--out", str(out), "--json"]) == 0
+    obj = json.loads(capsys.readouterr().out)
+    assert obj["status"] == "converged" and obj["feasible"] is True
+    assert obj["goal_reached"] is True and obj["E_a"] < 1.0
+    plan = read_plan(out)
+    assert plan.method == "m2" and len(plan.segments) == 49
+    assert plan.meta["solve"]["backend"] == "ipopt"
+
+
+def test_plan_rrt_writes_a_found_plan(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "b.json"
+    assert main(["plan", "--method", "b-rrt", "--start", "-1.5", "0.3", "--goal", "-1.2",
+                 "0.6", "--seed", "1", "--out", str(out), "--json"]) == 0
+    obj = json.loads(capsys.readouterr().out)
+    assert obj["found"] is True and obj["goal_reached"] is True and obj["tree_size"] > 1
+    assert read_plan(out).meta["planner"] == "b-rrt"
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        # D_m < 0 with p = 1 is impossible (Lemma 1): T-OPT reports it without a solve.
+        ["plan", "--method", "topt", "--mode", "dm", "--p-fixed", "1"],
+        # One iteration cannot reach a goal 1.7 away.
+        ["plan", "--method", "b-rrt", "--max-iter", "1"],
+    ],
+)
+def test_no_plan_found_exits_1_and_writes_nothing(argv: list[str], tmp_path: Path,
+                                                  capsys) -> None:
+    out = tmp_path / "none.json"
+    assert main([*argv, "--start", "-1.5", "0.3", "--goal", "1.2", "1.0",
+                 "--out", str(out)]) == 1
+    text = capsys.readouterr().out
+    assert ("no feasible plan" in text or "no path found" in text)
+    assert "nothing written" in text and not out.exists()

@@ -16,7 +16,6 @@ from convnav.divergence import (
     metrics_from_jacobian,
     strict_contraction_possible,
 )
-from convnav.hill import curvature_sign
 from tests.problems import PAPER
 
 
@@ -204,7 +203,8 @@ def test_eq17_curvature_sign_and_power() -> None:
     """(17): positive curvature needs p < 1, negative curvature needs p > 1."""
     rng = np.random.default_rng(6)
     q = PAPER.domain.sample(rng, 500)
-    sign = curvature_sign(PAPER, q)
+    u = q[:, 0] * (1 + q[:, 1])
+    sign = np.sign(np.cos(u) * (2 * u * np.sin(u) - np.cos(u)))  # det Hess h by hand
     for p, expect_sign in ((0.5, 1), (1.5, -1)):
         np.testing.assert_array_equal(strict_contraction_possible(PAPER, q, p), sign == expect_sign)
     assert not strict_contraction_possible(PAPER, q, 1.0).any()

@@ -162,11 +162,15 @@ def test_gaussian_curvature_of_a_sphere_cap() -> None:
     np.testing.assert_array_equal(curvature_sign(Cap(), q), [-1 * -1] * 3)
 
 
-def test_curvature_sign_matches_hessian_determinant_on_paper_hill() -> None:
+def test_curvature_of_the_paper_hill_matches_its_closed_form() -> None:
+    """On h = 3y + sin u, u = x (1 + y): det Hess h = cos u (2 u sin u - cos u) and
+    grad h = (cos u (1 + y), 3 + x cos u), worked out by hand; K = det / (1 + |g|^2)^2."""
     rng = np.random.default_rng(3)
     q = PAPER.domain.sample(rng, 300)
-    hs = PAPER.hessian(q)
-    np.testing.assert_array_equal(curvature_sign(PAPER, q), np.sign(np.linalg.det(hs)))
-    k = gaussian_curvature(PAPER, q)
-    g = PAPER.gradient(q)
-    np.testing.assert_allclose(k, np.linalg.det(hs) / (1 + np.sum(g * g, -1)) ** 2, rtol=1e-12)
+    x, y = q[:, 0], q[:, 1]
+    u = x * (1 + y)
+    det = np.cos(u) * (2 * u * np.sin(u) - np.cos(u))
+    slope2 = (np.cos(u) * (1 + y)) ** 2 + (3 + x * np.cos(u)) ** 2
+    np.testing.assert_array_equal(curvature_sign(PAPER, q), np.sign(det))
+    np.testing.assert_allclose(gaussian_curvature(PAPER, q), det / (1 + slope2) ** 2,
+                               rtol=1e-10, atol=1e-14)

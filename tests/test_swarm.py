@@ -9,6 +9,7 @@ import pytest
 from convnav.errors import InvalidParameterError
 from convnav.plan import Plan, Segments
 from convnav.planners.shortest import straight_line_plan
+from convnav.simulate import convergence_ratios, simulate
 from tests.problems import PAPER
 from validation.robot import ControllerGains
 from validation.swarm import SwarmOptions, rollout
@@ -26,7 +27,16 @@ def test_rollout_reports_paths_and_figures() -> None:
     np.testing.assert_allclose(res.paths[0, 1:], res.paths[0, 0]
                                + 0.05 * np.c_[np.cos(np.arange(6) * np.pi / 3),
                                               np.sin(np.arange(6) * np.pi / 3)], atol=2e-3)
-    assert res.E_a > 0 and res.E_m > 0 and res.realtime_factor > 0
+    assert res.realtime_factor > 0
+    # The figures are those of the reported ends, and they track the kinematic prediction
+    # of this short, gently divergent plan (measured: d log E_a -0.028, d log E_m -0.025,
+    # nominal end 0.013 plan units apart).
+    e_a, e_m = convergence_ratios(res.end, res.particle_ends, plan.radius)
+    assert (res.E_a, res.E_m) == pytest.approx((e_a, e_m), rel=1e-12)
+    kin = simulate(plan, PAPER, particles=6)
+    assert abs(res.log_E_a - kin.log_E_a) < 0.1 and abs(res.log_E_m - kin.log_E_m) < 0.1
+    assert float(np.linalg.norm(res.end - kin.end)) < 0.03
+    assert res.goal_reached == kin.goal_reached
 
 
 def test_robots_that_fail_are_named_not_dropped() -> None:

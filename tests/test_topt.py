@@ -187,3 +187,31 @@ def test_topt_on_a_grid_hill(topt: Topt) -> None:
 def test_bad_input_is_refused(topt: Topt, call, needle: str) -> None:
     with pytest.raises(InvalidParameterError, match=needle):
         call(topt)
+
+
+def test_cost_terms_recomputed_independently_from_the_waypoints(topt: Topt) -> None:
+    """Cost (18)-(19) from a result's waypoints with numpy and the paper's weights:
+    J_Da = sigma mean D_a, J_Dm = nu mean max(D_m, -epsilon), J_accel = gamma mean
+    |v_{i+1} - v_i|^2, J_path = rho mean |v_i|^2, each over the N - 1 segments."""
+    opts = topt_preset("m2")
+    res = topt.solve(*PAIR, opts)
+    assert res.feasible
+    pos, vel, pw = res.positions, res.velocities, res.powers
+    k = pos.shape[0] - 1
+    d = divergence_velocity(PAPER, pos[:-1], vel[:-1], pw[:-1])
+    sigma, nu, gamma, rho, eps = 30.0, 2.0, 1e5, 1e4, 1.0  # the paper's (sec. 2.4)
+    expect = {
+        "J_Da": sigma * float(np.sum(d.average)) / k,
+        "J_Dm": nu * float(np.sum(np.maximum(d.maximum, -eps))) / k,
+        "J_accel": gamma * float(np.sum((vel[1:] - vel[:-1]) ** 2)) / k,
+        "J_path": rho * float(np.sum(vel[:-1] ** 2)) / k,
+    }
+    scale = sum(abs(v) for v in expect.values())
+    for name, value in expect.items():
+        # The epigraph slack meets max(D_m, -eps) at the optimum to the solver's tolerance.
+        assert abs(res.terms[name] - value) < 1e-6 * scale, (name, res.terms[name], value)
+    assert abs(res.objective - sum(expect.values())) < 1e-6 * scale
+    # Both divergence terms are active and differ, so swapping sigma and nu shows.
+    swapped = nu * float(np.sum(d.average)) / k + sigma * float(
+        np.sum(np.maximum(d.maximum, -eps))) / k
+    assert abs(swapped - expect["J_Da"] - expect["J_Dm"]) > 1e-3 * scale

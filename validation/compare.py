@@ -23,6 +23,7 @@ from validation.terrain import Terrain, build_terrain
 
 @dataclass(frozen=True)
 class Comparison:
+    """Kinematic and physics figures of one plan side by side."""
     plan: Plan
     kinematic: SimulationResult
     physics: SwarmResult
@@ -41,10 +42,12 @@ class Comparison:
 
     @property
     def delta_log_E_a(self) -> float:
+        """physics log E_a - kinematic log E_a."""
         return self.physics.log_E_a - self.kinematic.log_E_a
 
     @property
     def delta_log_E_m(self) -> float:
+        """physics log E_m - kinematic log E_m."""
         return self.physics.log_E_m - self.kinematic.log_E_m
 
     def summary(self) -> dict[str, Any]:

@@ -22,10 +22,13 @@ The robot never uses its position.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from convnav.errors import InvalidParameterError, check_number
 
 
 def yaw_from_quat(quat: ArrayLike) -> NDArray[np.float64]:
@@ -74,6 +77,13 @@ def gradient_from_up(up: ArrayLike, horizontal_m: float,
         * (horizontal_m / vertical_m)
 
 
+class Tilt(StrEnum):
+    """Which sensor gives the chassis tilt: the orientation (attitude) or the accelerometer."""
+
+    ATTITUDE = "attitude"
+    ACCELEROMETER = "accelerometer"
+
+
 @dataclass(frozen=True)
 class ControllerGains:
     """The onboard controller's settings.
@@ -87,7 +97,7 @@ class ControllerGains:
     feeds back the horizontal distance the wheels say the robot is behind its plan clock.
     """
 
-    tilt: str = "attitude"
+    tilt: Tilt = Tilt.ATTITUDE
     filter_tau_s: float = 0.3
     heading_kp: float = 8.0
     heading_ki: float = 4.0
@@ -100,11 +110,11 @@ class ControllerGains:
     wheel_radius_m: float = 0.04
 
     def __post_init__(self) -> None:
-        from convnav.errors import InvalidParameterError, check_number
-
-        if self.tilt not in ("attitude", "accelerometer"):
+        try:
+            object.__setattr__(self, "tilt", Tilt(self.tilt))
+        except ValueError:
             raise InvalidParameterError(
-                f"tilt must be 'attitude' or 'accelerometer', got {self.tilt!r}")
+                f"tilt must be 'attitude' or 'accelerometer', got {self.tilt!r}") from None
         for name in ("filter_tau_s", "max_turn_rate", "max_speed_mps", "half_track_m",
                      "wheel_radius_m"):
             check_number(name, getattr(self, name), low=0.0, strict=True)
@@ -136,7 +146,7 @@ class OnboardController:
         self.last_dir: NDArray[np.float64] | None = None
 
     def _up(self, quat: ArrayLike, accel: ArrayLike) -> NDArray[np.float64]:
-        if self.g.tilt == "attitude":
+        if self.g.tilt is Tilt.ATTITUDE:
             return up_from_quat(quat)
         return normal_from_imu(accel, yaw_from_quat(quat))
 

@@ -28,6 +28,7 @@ def _template(name: str) -> Template:
 
 
 def robot_name(i: int) -> str:
+    """The MJCF name prefix of robot i (0 is the nominal)."""
     return "nominal" if i == 0 else f"r{i:03d}"
 
 

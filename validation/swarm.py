@@ -22,6 +22,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
@@ -30,13 +31,20 @@ from numpy.typing import NDArray
 from convnav.errors import InvalidParameterError, check_integer, check_number
 from convnav.hill import Hill
 from convnav.plan import Plan
-from convnav.simulate import circle_particles, convergence_ratios
+from convnav.simulate import ConvergenceLogs, circle_particles, convergence_ratios
 from validation.robot import ControllerGains, OnboardController, up_from_quat
 from validation.scene import DROP_M, WHEEL_RADIUS_M, build_scene, robot_name
 from validation.terrain import Terrain, TerrainScale, build_terrain
 
 # Called after every control step with (time [s], positions (n, 2) in plan units).
 StepObserver = Callable[[float, NDArray[np.float64]], None]
+
+
+class Sensing(StrEnum):
+    """Where the robots' slope comes from: their own tilt, or (a diagnostic) the truth."""
+
+    ONBOARD = "onboard"
+    EXACT = "exact"
 
 
 @dataclass(frozen=True)
@@ -57,12 +65,14 @@ class SwarmOptions:
     record_every: int = 5
     gains: ControllerGains = field(default_factory=ControllerGains)
     scale: TerrainScale = field(default_factory=TerrainScale)
-    sensing: str = "onboard"
+    sensing: Sensing = Sensing.ONBOARD
 
     def __post_init__(self) -> None:
-        if self.sensing not in ("onboard", "exact"):
+        try:
+            object.__setattr__(self, "sensing", Sensing(self.sensing))
+        except ValueError:
             raise InvalidParameterError(
-                f"sensing must be 'onboard' or 'exact', got {self.sensing!r}")
+                f"sensing must be 'onboard' or 'exact', got {self.sensing!r}") from None
         check_integer("particles", self.particles, low=3)
         check_integer("control_every", self.control_every, low=1)
         check_integer("threads", self.threads, low=0)
@@ -73,10 +83,10 @@ class SwarmOptions:
 
 
 @dataclass(frozen=True)
-class SwarmResult:
+class SwarmResult(ConvergenceLogs):
     """Physics figures in plan units. ``paths`` (T, n + 1, 2) every ``record_every`` control
-    steps, the last sample at the plan's end; robot 0 is the nominal. ``yaws`` (T, n + 1)
-    and ``quats`` (T, n + 1, 4) give the bodies' orientation at the same samples, ``heights_m``
+    steps, the last sample at the plan's end; robot 0 is the nominal. ``quats``
+    (T, n + 1, 4) give the bodies' orientation at the same samples, ``heights_m``
     (T, n + 1) their chassis height. ``invalid`` names robots that tipped, left the terrain
     or went NaN, with the reason; a rollout with any is not valid."""
 
@@ -97,6 +107,7 @@ class SwarmResult:
 
     @property
     def valid(self) -> bool:
+        """True when no robot tipped, left the terrain or went NaN."""
         return not self.invalid
 
     @property
@@ -104,13 +115,6 @@ class SwarmResult:
         """Simulated seconds (settling included) per wall-clock second."""
         return self.simulated_s / self.wall_s if self.wall_s > 0 else math.inf
 
-    @property
-    def log_E_a(self) -> float:
-        return math.log(self.E_a) if self.E_a > 0 else -math.inf
-
-    @property
-    def log_E_m(self) -> float:
-        return math.log(self.E_m) if self.E_m > 0 else -math.inf
 
 
 def default_time_scale(plan: Plan, hill: Hill, options: SwarmOptions) -> float:
@@ -216,7 +220,7 @@ def rollout(plan: Plan, hill: Hill | None = None, options: SwarmOptions | None =
         # segment's heading a little early, so that the heading error integrates to ~0.
         klead = min(int(np.searchsorted(ends_real, t + o.gains.heading_lead_s,
                                         side="right")), len(seg) - 1)
-        exact = hill.gradient(xpos[:, body, :2] / L) if o.sensing == "exact" else None
+        exact = hill.gradient(xpos[:, body, :2] / L) if o.sensing is Sensing.EXACT else None
         wl, wr = robot.command(*read(), float(seg.theta[klead]), float(seg.p[kseg]),
                                float(seg.alpha[kseg]) * k, gradient=exact)
         ctrl[:, 0], ctrl[:, 1] = wl, wr

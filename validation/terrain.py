@@ -64,24 +64,29 @@ class Terrain:
 
     @property
     def shape(self) -> tuple[int, int]:
+        """(rows, columns) of the heightfield: rows along y, columns along x."""
         return (self.heights_m.shape[0], self.heights_m.shape[1])
 
     @property
     def z_min_m(self) -> float:
+        """The lowest terrain height [m]."""
         return float(self.heights_m.min())
 
     @property
     def z_range_m(self) -> float:
+        """Highest minus lowest terrain height [m]."""
         return max(float(self.heights_m.max() - self.heights_m.min()), 1e-9)
 
     @property
     def center_m(self) -> tuple[float, float]:
+        """The map centre in the world frame [m]."""
         s = self.scale.horizontal_m
         return (0.5 * s * (self.x_range[0] + self.x_range[1]),
                 0.5 * s * (self.y_range[0] + self.y_range[1]))
 
     @property
     def half_size_m(self) -> tuple[float, float]:
+        """Half the map's size along x and y [m]."""
         s = self.scale.horizontal_m
         return (0.5 * s * (self.x_range[1] - self.x_range[0]),
                 0.5 * s * (self.y_range[1] - self.y_range[0]))

@@ -88,6 +88,6 @@ def parse_methods(text: str) -> tuple[str, ...]:
 
 
 def unit_seed(seed: int, trial: int, method: str) -> int:
+    """The RRT seed of one (trial, method) cell, derived from the experiment seed."""
     index = (*METHODS, "straight").index(method)
-    """The RRT seed of one (trial, method) cell, derived from the experiment's seed."""
     return int(np.random.SeedSequence([seed, trial, index]).generate_state(1)[0])

@@ -57,6 +57,7 @@ RRT_PLANNERS: dict[str, RrtOptions] = {
 
 
 def rrt_preset(name: str) -> RrtOptions:
+    """The options of the paper's RRT method ``name`` (m3, m4, m6, m7, m10, m11)."""
     try:
         return RRT_PRESETS[name]
     except KeyError:

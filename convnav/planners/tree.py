@@ -41,6 +41,8 @@ class Tree:
 
     def add(self, pos: NDArray[np.float64], parent: int, theta: float, p: float, alpha: float,
             duration: float, length: float, cost: float) -> int:
+        """Append a node reached from ``parent`` by the edge (theta, p, alpha, duration,
+        length) at total cost ``cost``; returns its index."""
         if self.size == self.pos.shape[0]:
             self._alloc(2 * self.size)
         i = self.size
@@ -72,6 +74,7 @@ class Tree:
 
     @property
     def positions(self) -> NDArray[np.float64]:
+        """The nodes' positions, shape (size, 2) (a view)."""
         return self.pos[: self.size]
 
     def _index(self) -> tuple[cKDTree | None, int]:

@@ -1,6 +1,6 @@
 """Whether a T-OPT result is a success, judged independently of the solver.
 
-Success (issue 3) means three things together:
+Success means three things together:
 1. the solve converged and every constraint and bound holds to tolerance (``feasible``);
 2. the mode's divergence constraint holds at every segment start, recomputed here with
    ``convnav.divergence`` (numpy, not the CasADi model the solver used);
@@ -22,6 +22,7 @@ from convnav.topt.result import ToptResult
 
 @dataclass(frozen=True)
 class Assessment:
+    """The verdict on one T-OPT result, with the figures behind it."""
     success: bool
     feasible: bool
     constraints_hold: bool
@@ -41,6 +42,7 @@ def constraints_hold(result: ToptResult, hill: Hill, mode: Mode) -> bool:
 
 
 def assess(result: ToptResult, hill: Hill, mode: Mode) -> Assessment:
+    """Judge ``result`` independently of the solver (see the module docstring)."""
     sim = simulate(result.plan, hill)
     held = constraints_hold(result, hill, mode)
     drift = float(np.linalg.norm(sim.end - result.positions[-1]))

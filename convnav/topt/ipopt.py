@@ -33,6 +33,7 @@ OBJECTIVE_SCALE = 100.0
 
 
 def ipopt_options(o: ToptOptions) -> dict[str, Any]:
+    """IPOPT's options for these T-OPT options (limits, tolerances, printing off)."""
     return {
         "print_time": False,
         "error_on_fail": False,
@@ -54,6 +55,7 @@ def solve_ipopt(
     lbx: NDArray[np.float64],
     ubx: NDArray[np.float64], prm: NDArray[np.float64],
 ) -> BackendOutput:
+    """Minimize ``nlp`` with IPOPT from w0; the nlpsol object is cached per shape and limits."""
 
     key = ("ipopt", *o.shape_key, o.max_iter, o.time_limit)
     solver, build_time = cache.cached_solver(

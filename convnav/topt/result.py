@@ -24,6 +24,7 @@ class Status(StrEnum):
 
     @property
     def converged(self) -> bool:
+        """True for the statuses that mean the solver met its optimality test."""
         return self in (Status.CONVERGED, Status.ACCEPTABLE)
 
 
@@ -57,20 +58,13 @@ class ToptResult:
 
     @property
     def converged(self) -> bool:
+        """The solver reported convergence."""
         return self.status.converged
 
     @property
     def feasible(self) -> bool:
         """Converged, with every constraint and bound met to FEASIBILITY_TOL."""
         return self.converged and self.max_violation <= FEASIBILITY_TOL
-
-    def summary(self) -> dict[str, Any]:
-        """A JSON-ready digest (what goes into the plan's ``meta``)."""
-        return solve_summary(
-            self.status, self.solver_status, self.backend, self.objective, self.terms,
-            self.violations, self.iterations, self.solve_time_s, self.build_time_s,
-            self.initial_objective, self.initial_violation, self.stats,
-        )
 
 
 def solve_summary(

@@ -105,6 +105,7 @@ def solve_scp(
     lbx: NDArray[np.float64],
     ubx: NDArray[np.float64], prm: NDArray[np.float64],
 ) -> BackendOutput:
+    """Minimize ``nlp`` by sequential convex programming (cvxpy subproblems)."""
 
     sub, build_time = cache.cached_solver(("scp", *o.shape_key), lambda: _Subproblem(nlp))
     lbg, ubg = nlp.lbg, nlp.ubg
