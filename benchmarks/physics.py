@@ -42,6 +42,7 @@ from validation.swarm import (
     Sensing,
     SwarmOptions,
     default_time_scale,
+    raw_stepping_realtime,
     rollout,
     swarm_starts,
 )
@@ -99,20 +100,32 @@ def single_model_realtime(plan: Plan, hill: PaperHill, seconds: float) -> float:
 
 
 def speed(hill: PaperHill, threads: int, lines: list[str]) -> None:
+    """Rollout against raw stepping of the same scene (the limit) and one MjModel stepped
+    by mj_step (the old baseline), side by side, median of 3."""
     from convnav.planners.shortest import straight_line_plan
 
     plan = straight_line_plan(hill, (-1.5, 0.3), (-0.5, 1.0))
     o = SwarmOptions(threads=threads, settle_s=0.5)
     k = default_time_scale(plan, hill, o)
-    batch_rt, base_rt = [], []
+    terrain = build_terrain(hill, o.scale)
+    batch_rt, raw_rt, base_rt, roll_us, raw_us = [], [], [], [], []
     for _ in range(3):
-        res = rollout(plan, hill, o, time_scale=k)
+        res = rollout(plan, hill, o, terrain=terrain, time_scale=k)
         batch_rt.append(res.realtime_factor)
+        steps = res.simulated_s / o.timestep
+        roll_us.append(1e6 * res.wall_s / (steps * (o.particles + 1)))
+        rt, us = raw_stepping_realtime(plan, hill, o, res.simulated_s - o.settle_s, terrain)
+        raw_rt.append(rt)
+        raw_us.append(us)
         base_rt.append(single_model_realtime(plan, hill, 10.0))
-    b, s = float(np.median(batch_rt)), float(np.median(base_rt))
-    lines.append(f"speed, 41 robots, median of 3: Batch ({threads} threads) {b:.1f}x real time "
-                 f"({res.simulated_s:.0f} s simulated); one model + mj_step {s:.1f}x; "
-                 f"ratio {b / s:.2f}")
+    b, r, s = (float(np.median(v)) for v in (batch_rt, raw_rt, base_rt))
+    lines.append(f"speed, 41 robots, median of 3: rollout (Batch, {threads} threads, control "
+                 f"every {o.control_every} steps) {b:.1f}x real time, "
+                 f"{float(np.median(roll_us)):.1f} us per robot-step; raw stepping of the "
+                 f"same scene (one Batch.step call, no controller) {r:.1f}x, "
+                 f"{float(np.median(raw_us)):.1f} us per robot-step; rollout / raw "
+                 f"{b / r:.2f} (target >= 0.8); one model + mj_step {s:.1f}x "
+                 f"(rollout / mj_step {b / s:.2f}); {res.simulated_s:.0f} s simulated")
     print(lines[-1], flush=True)
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 import time
 from dataclasses import dataclass, field
@@ -26,15 +27,24 @@ EXIT_INTERRUPTED = 130
 
 
 class UsageError(ConvnavError):
-    """Bad command-line usage."""
+    """Bad command-line usage; ``prog`` is the (sub)command that saw it, if known."""
+
+    def __init__(self, message: str, prog: str | None = None) -> None:
+        super().__init__(message)
+        self.prog = prog
 
 
 class Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors are one line, raised as UsageError, not printed."""
+    """An ArgumentParser whose errors are one line, raised as UsageError, not printed, and
+    that reads ``-2e-1`` as a number rather than as a flag."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
 
     def error(self, message: str) -> NoReturn:
-        """Raise UsageError(``prog: message``) instead of printing usage and exiting."""
-        raise UsageError(f"{self.prog}: {message}")
+        """Raise UsageError(message) for ``prog`` instead of printing usage and exiting."""
+        raise UsageError(message, self.prog)
 
 
 def finite_number(text: str) -> float:

@@ -14,6 +14,8 @@ from convnav.errors import InvalidParameterError
 
 DEFAULT_WAYPOINTS = 50
 DEFAULT_DT = 50.0
+MAX_WAYPOINTS = 2000  # a real grid has tens to hundreds; the NLP grows with N
+MAX_DT = 1e6  # seconds; plans run at ~1e-3 plan units / s, so a step is ~50 s
 
 
 @dataclass(frozen=True)
@@ -24,10 +26,14 @@ class Discretization:
     dt: float = DEFAULT_DT
 
     def __post_init__(self) -> None:
-        if isinstance(self.n, bool) or not isinstance(self.n, int) or self.n < 2:
-            raise InvalidParameterError(f"`n` (waypoints) must be an integer >= 2, got {self.n!r}")
-        if not (isinstance(self.dt, int | float) and math.isfinite(self.dt) and self.dt > 0.0):
-            raise InvalidParameterError(f"`dt` must be a finite number > 0, got {self.dt!r}")
+        if isinstance(self.n, bool) or not isinstance(self.n, int) or not (
+                2 <= self.n <= MAX_WAYPOINTS):
+            raise InvalidParameterError(
+                f"`n` (waypoints) must be an integer in [2, {MAX_WAYPOINTS}], got {self.n!r}")
+        if not (isinstance(self.dt, int | float) and math.isfinite(self.dt)
+                and 0.0 < self.dt <= MAX_DT):
+            raise InvalidParameterError(
+                f"`dt` must be a finite number in (0, {MAX_DT:g}] s, got {self.dt!r}")
 
     @property
     def segments(self) -> int:

@@ -30,8 +30,6 @@ def check_number(name: str, value: object, *, low: float | None = None,
                  strict: bool = False) -> float:
     """``value`` as a float, or InvalidParameterError naming ``name`` when it is not a finite
     real number, or is below ``low`` (or equal to it, with ``strict``)."""
-    import math
-
     if isinstance(value, bool) or not isinstance(value, int | float) or \
             not math.isfinite(value):
         raise InvalidParameterError(f"`{name}` must be a finite number, got {value!r}")
@@ -41,11 +39,13 @@ def check_number(name: str, value: object, *, low: float | None = None,
     return float(value)
 
 
-def check_integer(name: str, value: object, *, low: int) -> int:
+def check_integer(name: str, value: object, *, low: int, high: int | None = None) -> int:
     """``value`` as an int, or InvalidParameterError naming ``name`` when it is not an
-    integer >= ``low``."""
+    integer >= ``low`` (and <= ``high``, when given)."""
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
         raise InvalidParameterError(f"`{name}` must be an integer >= {low}, got {value!r}")
+    if high is not None and value > high:
+        raise InvalidParameterError(f"`{name}` must be <= {high}, got {value!r}")
     return value
 
 

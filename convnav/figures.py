@@ -21,7 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from convnav.errors import InvalidParameterError
+from convnav.atomic import check_output_folder
+from convnav.errors import InvalidParameterError, PlanFormatError
 from convnav.hill import PaperHill
 from convnav.plan import Plan
 from convnav.planfile import read_plan
@@ -42,13 +43,28 @@ def _load(dir_: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
         raise InvalidParameterError(f"dir: {dir_} holds no experiment (no summary.json)")
     from convnav.experiment import read_trials_csv
 
-    summary = json.loads((dir_ / "summary.json").read_text(encoding="utf-8"))
-    return summary, read_trials_csv(dir_ / "trials.csv")
+    try:
+        summary = json.loads((dir_ / "summary.json").read_text(encoding="utf-8"))
+        rows = read_trials_csv(dir_ / "trials.csv")
+    except (OSError, ValueError, KeyError) as exc:
+        raise InvalidParameterError(
+            f"dir: {dir_}'s summary.json or trials.csv is damaged ({exc}); run the experiment "
+            "again with the same arguments to rebuild them") from None
+    if not isinstance(summary, dict):
+        raise InvalidParameterError(f"dir: {dir_ / 'summary.json'} is not a summary object")
+    return summary, rows
 
 
 def _plan(dir_: Path, method: str, trial: int) -> Plan | None:
+    """A stored plan, None when absent; a damaged one is an error naming the file."""
     p = dir_ / "plans" / f"{method}_{trial:04d}.json"
-    return read_plan(p) if p.exists() else None
+    if not p.exists():
+        return None
+    try:
+        return read_plan(p)
+    except PlanFormatError as exc:
+        raise InvalidParameterError(f"dir: plan {p} is damaged ({exc}); run the experiment "
+                                    "again with the same arguments to redo it") from None
 
 
 def _terrain(ax: Any, hill: PaperHill, arrows: bool = False) -> None:
@@ -92,7 +108,7 @@ def draw_all(dir_: str | Path) -> list[Path]:
     summary, rows = _load(d)
     plt = _plt()
     hill = PaperHill()
-    out = d / "figures"
+    out = check_output_folder(d / "figures", "figures")
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
 
@@ -201,11 +217,13 @@ def draw_all(dir_: str | Path) -> list[Path]:
             if sub:
                 x = float(np.mean([r["log_Ea"] for r in sub]))
                 y = float(np.mean([r["path_length"] for r in sub]))
-                ax.scatter(x, y, marker="s", s=18)
+                ax.scatter(x, y, marker="s", s=18, color="0.3",
+                           label="methods (first trials)" if m == methods[0] else None)
                 ax.annotate(m, (x, y), fontsize=7)
         ax.set_xlabel("mean log E_a")
         ax.set_ylabel("mean path length [plan units]")
         ax.set_title("the price of convergence")
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
         save(fig, "price_of_convergence.png")
     return written

@@ -91,16 +91,18 @@ class Hill(Protocol):
         ...
 
 
-def _as_points(q: ArrayLike) -> FloatArray:
+def as_points(q: ArrayLike) -> FloatArray:
+    """q as a float array of points (..., 2); HillError for another shape."""
     a = np.asarray(q, dtype=float)
     if a.ndim == 0 or a.shape[-1] != 2:
         raise HillError(f"points must have shape (..., 2), got {a.shape}")
     return a
 
 
-def _sym3(
+def sym3(
     fxxx: FloatArray, fxxy: FloatArray, fxyy: FloatArray, fyyy: FloatArray
 ) -> FloatArray:
+    """The symmetric third-derivative tensor (..., 2, 2, 2) from its four entries."""
     t = np.empty((*fxxx.shape, 2, 2, 2))
     t[..., 0, 0, 0] = fxxx
     t[..., 0, 0, 1] = t[..., 0, 1, 0] = t[..., 1, 0, 0] = fxxy
@@ -109,7 +111,8 @@ def _sym3(
     return t
 
 
-def _sym2(fxx: FloatArray, fxy: FloatArray, fyy: FloatArray) -> FloatArray:
+def sym2(fxx: FloatArray, fxy: FloatArray, fyy: FloatArray) -> FloatArray:
+    """The symmetric Hessian (..., 2, 2) from its three entries."""
     h = np.empty((*fxx.shape, 2, 2))
     h[..., 0, 0] = fxx
     h[..., 0, 1] = h[..., 1, 0] = fxy
@@ -136,13 +139,13 @@ class PaperHill:
 
     def height(self, q: ArrayLike) -> FloatArray:
         """h(q), shape (...)."""
-        a = _as_points(q)
+        a = as_points(q)
         x, y = a[..., 0], a[..., 1]
         return np.asarray(3.0 * y + np.sin(x + x * y), dtype=float)
 
     def gradient(self, q: ArrayLike) -> FloatArray:
         """grad h(q), shape (..., 2)."""
-        a = _as_points(q)
+        a = as_points(q)
         x, y = a[..., 0], a[..., 1]
         c = np.cos(x * (1.0 + y))
         out = np.empty(a.shape)
@@ -152,20 +155,20 @@ class PaperHill:
 
     def hessian(self, q: ArrayLike) -> FloatArray:
         """The Hessian of h at q, shape (..., 2, 2)."""
-        a = _as_points(q)
+        a = as_points(q)
         x, y = a[..., 0], a[..., 1]
         u = x * (1.0 + y)
         s, c = np.sin(u), np.cos(u)
-        return _sym2(-s * (1.0 + y) ** 2, -s * x * (1.0 + y) + c, -s * x**2)
+        return sym2(-s * (1.0 + y) ** 2, -s * x * (1.0 + y) + c, -s * x**2)
 
     def third_derivatives(self, q: ArrayLike) -> FloatArray:
         """d^3 h / dq_i dq_j dq_k at q, shape (..., 2, 2, 2)."""
-        a = _as_points(q)
+        a = as_points(q)
         x, y = a[..., 0], a[..., 1]
         u = x * (1.0 + y)
         s, c = np.sin(u), np.cos(u)
         yp = 1.0 + y
-        return _sym3(
+        return sym3(
             -c * yp**3,
             -c * x * yp**2 - 2.0 * s * yp,
             -c * x**2 * yp - 2.0 * s * x,
@@ -175,128 +178,6 @@ class PaperHill:
     def spec(self) -> dict[str, Any]:
         """The plan file's hill object: {"kind": "paper"}."""
         return {"kind": "paper"}
-
-
-class GridHill:
-    """A hill interpolated from a regular grid of heights (a DEM or heightmap).
-
-    ``heights`` has shape (ny, nx): rows run along y and columns along x, the same
-    convention as a MuJoCo heightfield and as ``numpy.meshgrid(x, y)``. The surface is an
-    interpolating tensor-product spline of degree ``degree`` (5 by default: quintic, so the
-    Hessian and the third derivatives that the divergence gradients need are continuous;
-    3 gives a bicubic spline, C2). Heights are in plan units, the same units as x and y.
-
-    Outside the grid the spline's boundary pieces are extended; the domain says where the
-    data is.
-    """
-
-    def __init__(
-        self,
-        heights: ArrayLike,
-        x_range: tuple[float, float],
-        y_range: tuple[float, float],
-        *,
-        degree: int = 5,
-        source: str | None = None,
-    ) -> None:
-        from scipy.interpolate import RectBivariateSpline
-
-        z = np.asarray(heights, dtype=float)
-        if z.ndim != 2:
-            raise HillError(f"grid hill `heights` must be 2-D (ny, nx), got shape {z.shape}")
-        if degree not in (3, 5):
-            raise HillError(f"grid hill `degree` must be 3 or 5, got {degree!r}")
-        ny, nx = z.shape
-        if nx <= degree or ny <= degree:
-            raise HillError(
-                f"grid hill `heights` needs more than {degree} points per axis for degree "
-                f"{degree}, got shape {z.shape}"
-            )
-        if not np.all(np.isfinite(z)):
-            raise HillError("grid hill `heights` must all be finite (found NaN or infinity)")
-        self._domain = Domain(float(x_range[0]), float(x_range[1]),
-                              float(y_range[0]), float(y_range[1]))
-        self._x = np.linspace(self._domain.x_min, self._domain.x_max, nx)
-        self._y = np.linspace(self._domain.y_min, self._domain.y_max, ny)
-        self._heights = z
-        self._degree = degree
-        self._source = source
-        self._spline = RectBivariateSpline(self._x, self._y, z.T, kx=degree, ky=degree, s=0)
-
-    @classmethod
-    def from_npy(
-        cls,
-        path: str | Path,
-        x_range: tuple[float, float],
-        y_range: tuple[float, float],
-        *,
-        degree: int = 5,
-    ) -> GridHill:
-        """Load heights of shape (ny, nx) from a .npy file."""
-        p = Path(path)
-        try:
-            z = np.load(p, allow_pickle=False)
-        except FileNotFoundError:
-            raise HillError(f"grid hill file not found: {p}") from None
-        except (OSError, ValueError) as exc:
-            raise HillError(f"grid hill file {p} is not a readable .npy array: {exc}") from None
-        return cls(z, x_range, y_range, degree=degree, source=str(path))
-
-    @property
-    def domain(self) -> Domain:
-        """The rectangle the grid spans."""
-        return self._domain
-
-    @property
-    def heights(self) -> FloatArray:
-        """The grid of heights, shape (ny, nx) (a copy)."""
-        return self._heights.copy()
-
-    @property
-    def degree(self) -> int:
-        """The spline degree per axis: 5 (quintic) or 3 (bicubic)."""
-        return self._degree
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        """(ny, nx)."""
-        return (self._heights.shape[0], self._heights.shape[1])
-
-    def _ev(self, q: ArrayLike, dx: int, dy: int) -> FloatArray:
-        a = _as_points(q)
-        flat = a.reshape(-1, 2)
-        v = self._spline.ev(flat[:, 0], flat[:, 1], dx=dx, dy=dy)
-        return np.asarray(v, dtype=float).reshape(a.shape[:-1])
-
-    def height(self, q: ArrayLike) -> FloatArray:
-        """h(q) from the spline, shape (...)."""
-        return self._ev(q, 0, 0)
-
-    def gradient(self, q: ArrayLike) -> FloatArray:
-        """grad h(q) from the spline, shape (..., 2)."""
-        return np.stack([self._ev(q, 1, 0), self._ev(q, 0, 1)], axis=-1)
-
-    def hessian(self, q: ArrayLike) -> FloatArray:
-        """The spline's Hessian at q, shape (..., 2, 2)."""
-        return _sym2(self._ev(q, 2, 0), self._ev(q, 1, 1), self._ev(q, 0, 2))
-
-    def third_derivatives(self, q: ArrayLike) -> FloatArray:
-        """The spline's third derivatives at q, shape (..., 2, 2, 2)."""
-        return _sym3(self._ev(q, 3, 0), self._ev(q, 2, 1), self._ev(q, 1, 2), self._ev(q, 0, 3))
-
-    def spec(self) -> dict[str, Any]:
-        """The plan file's hill object (heights inline unless loaded from a file)."""
-        d = self._domain
-        out: dict[str, Any] = {"kind": "grid"}
-        if self._source is not None:
-            out["path"] = self._source
-        else:
-            out["heights"] = self._heights.tolist()
-        out["x"] = [d.x_min, d.x_max]
-        out["y"] = [d.y_min, d.y_max]
-        if self._degree != 5:
-            out["degree"] = self._degree
-        return out
 
 
 def gaussian_curvature(hill: Hill, q: ArrayLike) -> FloatArray:
@@ -336,6 +217,8 @@ def hill_from_spec(spec: dict[str, Any], base_dir: str | Path | None = None) -> 
             raise HillError(f"`hill.{extra[0]}` is not a field of the paper hill")
         return PaperHill()
     if kind == "grid":
+        from convnav.grid_hill import GridHill
+
         allowed = {"kind", "path", "heights", "x", "y", "degree"}
         extra = sorted(set(spec) - allowed)
         if extra:
@@ -355,8 +238,8 @@ def hill_from_spec(spec: dict[str, Any], base_dir: str | Path | None = None) -> 
                 raise HillError(f"`hill.{key}` must be finite with min < max, got {r!r}")
             ranges[key] = (float(r[0]), float(r[1]))
         degree = spec.get("degree", 5)
-        if degree not in (3, 5) or isinstance(degree, bool):
-            raise HillError(f"`hill.degree` must be 3 or 5, got {degree!r}")
+        if isinstance(degree, bool) or not isinstance(degree, int) or degree not in (3, 5):
+            raise HillError(f"`hill.degree` must be the integer 3 or 5, got {degree!r}")
         has_path, has_heights = "path" in spec, "heights" in spec
         if has_path == has_heights:
             raise HillError("a grid hill needs exactly one of `hill.path` and `hill.heights`")
@@ -368,7 +251,7 @@ def hill_from_spec(spec: dict[str, Any], base_dir: str | Path | None = None) -> 
             if not p.is_absolute() and base_dir is not None:
                 p = Path(base_dir) / p
             hill = GridHill.from_npy(p, ranges["x"], ranges["y"], degree=degree)
-            hill._source = raw
+            hill.source = raw
             return hill
         try:
             z = np.asarray(spec["heights"], dtype=float)

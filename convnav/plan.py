@@ -25,6 +25,7 @@ from convnav.hill import Hill, hill_from_spec
 
 FORMAT = "convnav-plan/1"
 DEFAULT_GOAL_HALF_WIDTH = 0.05
+MAX_SEGMENTS = 100_000
 SEGMENT_FIELDS = ("theta", "p", "alpha", "duration")
 TOP_FIELDS = (
     "format", "hill", "start", "goal", "goal_half_width", "uncertainty_radius",
@@ -63,6 +64,9 @@ class Segments:
                 )
         if k < 1:
             raise PlanFormatError("`segments` must hold at least one segment (K >= 1)")
+        if k > MAX_SEGMENTS:
+            raise PlanFormatError(f"`segments` holds {k} segments, more than the {MAX_SEGMENTS} "
+                                  "convnav reads (real plans have tens to thousands)")
         bad = np.flatnonzero(arrays["duration"] <= 0.0)
         if bad.size:
             raise PlanFormatError(

@@ -10,6 +10,7 @@ whether as JSON extensions or as values. Writing is atomic (``convnav.atomic``).
 from __future__ import annotations
 
 import json
+import stat
 from pathlib import Path
 from typing import Any
 
@@ -91,8 +92,19 @@ def plan_from_dict(obj: Any, base_dir: str | None = None) -> Plan:
     )
 
 
+MAX_FILE_BYTES = 256 * 2**20  # a plan of 100 000 segments is ~10 MB
+MAX_INTEGER_DIGITS = 300  # beyond ~308 digits an integer has no float
+
+
 def _no_constants(name: str) -> Any:
     raise PlanFormatError(f"plan JSON contains {name}, which is not a finite number")
+
+
+def _integer(text: str) -> int:
+    if len(text.lstrip("-")) > MAX_INTEGER_DIGITS:
+        raise PlanFormatError(f"plan JSON contains an integer literal of {len(text)} digits, "
+                              "beyond any finite number of the format")
+    return int(text)
 
 
 def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
@@ -104,25 +116,55 @@ def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def parse_json(text: str, what: str = "plan") -> Any:
+    """JSON text as Python objects, with the format's rules on numbers (no NaN, infinity or
+    unbounded integers, no repeated keys); PlanFormatError naming ``what`` otherwise."""
+    try:
+        return json.loads(text, parse_constant=_no_constants, parse_int=_integer,
+                          object_pairs_hook=_no_duplicates)
+    except json.JSONDecodeError as exc:
+        raise PlanFormatError(f"{what}: not valid JSON: {exc.msg} at line {exc.lineno}") \
+            from None
+    except RecursionError:
+        raise PlanFormatError(f"{what}: JSON nested too deeply") from None
+
+
 def parse_plan(text: str, base_dir: str | None = None) -> Plan:
     """Parse and validate a convnav-plan/1 document from a string."""
+    return plan_from_dict(parse_json(text), base_dir)
+
+
+def read_text_file(path: str | Path, what: str) -> str:
+    """The UTF-8 text of a regular file of at most MAX_FILE_BYTES; PlanFormatError naming
+    ``what`` and the file otherwise (a FIFO or device is refused, never opened)."""
+    p = Path(path)
     try:
-        obj = json.loads(text, parse_constant=_no_constants, object_pairs_hook=_no_duplicates)
-    except json.JSONDecodeError as exc:
-        raise PlanFormatError(f"not valid JSON: {exc.msg} at line {exc.lineno}") from None
-    return plan_from_dict(obj, base_dir)
+        st = p.stat()
+    except FileNotFoundError:
+        raise PlanFormatError(f"{what} file not found: {p}") from None
+    except OSError as exc:
+        raise PlanFormatError(f"cannot read {what} file {p}: {exc.strerror or exc}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise PlanFormatError(f"{what} file {p} is not a regular file")
+    if st.st_size > MAX_FILE_BYTES:
+        raise PlanFormatError(f"{what} file {p} is {st.st_size} bytes, more than the "
+                              f"{MAX_FILE_BYTES} a {what} file may have")
+    try:
+        return p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise PlanFormatError(f"cannot read {what} file {p}: {exc}") from None
+
+
+def read_json_file(path: str | Path, what: str) -> Any:
+    """A JSON file's content (see ``read_text_file`` and ``parse_json``)."""
+    return parse_json(read_text_file(path, what), f"{what} {path}")
 
 
 def read_plan(path: str | Path) -> Plan:
     """Read and validate a plan file. Raises PlanFormatError naming the field or the file."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise PlanFormatError(f"plan file not found: {p}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise PlanFormatError(f"cannot read plan file {p}: {exc}") from None
-    return parse_plan(text, str(p.resolve().parent))
+    obj = parse_json(read_text_file(p, "plan"), f"plan {p}")
+    return plan_from_dict(obj, str(p.resolve().parent))
 
 
 def plan_to_json(plan: Plan) -> str:

@@ -34,7 +34,7 @@ from scipy.integrate import solve_ivp
 from convnav.errors import ConvnavError, InvalidParameterError
 from convnav.formulas import rotate
 from convnav.geometry import convex_hull_area
-from convnav.hill import Hill
+from convnav.hill import Domain, Hill
 from convnav.plan import Plan
 
 FloatArray = NDArray[np.float64]
@@ -178,6 +178,67 @@ def _segment_rhs(
     return rhs
 
 
+MAX_PARTICLES = 10_000
+# Evaluations of the right-hand side a simulation may spend: a smooth plan needs ~20 per
+# segment (measured: ~1000 for the 49-segment grid), so this bound is only met by a plan the
+# integrator cannot follow (e.g. p = -1e6, or a duration of 1e12 s on a slow field).
+EVALUATION_BUDGET_BASE = 50_000
+EVALUATION_BUDGET_PER_SEGMENT = 2_000
+
+
+REACH_FRACTION = 0.25
+
+
+def reach(hill: Hill) -> Domain:
+    """Where the simulated robots may go: the hill's domain grown on every side by 25% of
+    its smaller side (0.625 plan units on the paper's map). Particle clouds of plans that
+    hug the map's edge legitimately spill over it (by r times E_m); a robot beyond this
+    margin means a plan that does not stay on its map, and the simulation stops there."""
+    d = hill.domain
+    m = REACH_FRACTION * min(d.x_max - d.x_min, d.y_max - d.y_min)
+    return Domain(d.x_min - m, d.x_max + m, d.y_min - m, d.y_max + m)
+
+
+def _point_text(q: FloatArray) -> str:
+    return f"({float(q[0]):.6g}, {float(q[1]):.6g})"
+
+
+def _inside_margins(reach: Domain, pos: FloatArray) -> FloatArray:
+    """Per point (m, 2): the distance to the nearest edge of ``reach``, < 0 outside."""
+    return np.minimum(np.minimum(pos[:, 0] - reach.x_min, reach.x_max - pos[:, 0]),
+                      np.minimum(pos[:, 1] - reach.y_min, reach.y_max - pos[:, 1]))
+
+
+def _leave_event(reach: Domain, npos: int) -> Callable[[float, FloatArray], float]:
+    def leave(_t: float, z: FloatArray) -> float:
+        return float(np.min(_inside_margins(reach, z[:npos].reshape(-1, 2))))
+
+    leave.terminal = True  # type: ignore[attr-defined]
+    leave.direction = -1  # type: ignore[attr-defined]
+    return leave
+
+
+def _budgeted(rhs: Callable[[float, FloatArray], FloatArray], left: int,
+              segment: int) -> Callable[[float, FloatArray], FloatArray]:
+    """``rhs`` that raises SimulationError after ``left`` more evaluations."""
+    count = [0]
+
+    def f(t: float, z: FloatArray) -> FloatArray:
+        count[0] += 1
+        if count[0] > left:
+            raise SimulationError(
+                f"segment {segment}: the integrator's budget of evaluations is spent at "
+                f"t = {t:.6g} s (the plan's dynamics are too stiff or too long to follow)")
+        out = rhs(t, z)
+        if not np.all(np.isfinite(out)):
+            raise SimulationError(
+                f"segment {segment}: the controller's velocity is not finite at t = {t:.6g} s "
+                "(|grad h|^-p overflows, or grad h = 0 where a robot is)")
+        return out
+
+    return f
+
+
 def simulate(
     plan: Plan,
     hill: Hill | None = None,
@@ -204,11 +265,23 @@ def simulate(
     r = plan.radius if radius is None else float(radius)
     if not (math.isfinite(r) and r > 0.0):
         raise InvalidParameterError(f"`radius` must be a finite number > 0, got {radius!r}")
+    if particles > MAX_PARTICLES:
+        raise InvalidParameterError(
+            f"`particles` must be <= {MAX_PARTICLES}, got {particles!r}")
     if hill is None:
         hill = plan.build_hill()
+    where = reach(hill)
     n = particles
     start = np.asarray(plan.start, dtype=float)
     starts = circle_particles(start, r, n)
+    outside = ~where.contains(starts)
+    if outside.any():
+        q = starts[int(np.flatnonzero(outside)[0])]
+        raise InvalidParameterError(
+            f"`uncertainty_radius` {r:g}: the particle circle around the start leaves the "
+            f"hill's domain (grown by {REACH_FRACTION:g} of its smaller side) at "
+            f"{_point_text(q)}")
+    budget = EVALUATION_BUDGET_BASE + EVALUATION_BUDGET_PER_SEGMENT * len(plan.segments)
     npos = 2 * (n + 1)
     y = np.concatenate([start, starts.reshape(-1), np.eye(2).reshape(-1), [0.0]])
     seg = plan.segments
@@ -219,11 +292,23 @@ def simulate(
         chunks.append((np.zeros(1), np.zeros(1, dtype=int), y[:, None].copy()))
     nfev = 0
     t0 = 0.0
+    leave = _leave_event(where, npos)
     for k in range(len(seg)):
-        rhs = _segment_rhs(hill, npos, float(seg.theta[k]), float(seg.p[k]), float(seg.alpha[k]))
+        rhs = _budgeted(_segment_rhs(hill, npos, float(seg.theta[k]), float(seg.p[k]),
+                                     float(seg.alpha[k])), budget - nfev, k)
         t1 = t0 + float(seg.duration[k])
-        sol = solve_ivp(rhs, (t0, t1), y, method="RK45", rtol=rtol, atol=atol)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            sol = solve_ivp(rhs, (t0, t1), y, method="RK45", rtol=rtol, atol=atol,
+                            events=leave)
         nfev += int(sol.nfev)
+        if sol.status == 1:
+            z = sol.y_events[0][0]
+            i = int(np.argmin(_inside_margins(where, z[:npos].reshape(-1, 2))))
+            who = "the nominal robot" if i == 0 else f"particle {i}"
+            raise SimulationError(
+                f"segment {k}: {who} leaves the hill's domain at "
+                f"{_point_text(z[2 * i:2 * i + 2])}, t = {sol.t_events[0][0]:.6g} s "
+                f"(the plan does not stay on its map)")
         if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):
             raise SimulationError(
                 f"integration failed in segment {k} at t = {sol.t[-1]:.6g} s: {sol.message}"

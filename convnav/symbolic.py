@@ -27,7 +27,8 @@ import numpy as np
 
 from convnav.errors import InvalidParameterError
 from convnav.formulas import rk4, rotate, symmetric_entries
-from convnav.hill import GridHill, Hill, PaperHill
+from convnav.grid_hill import GridHill
+from convnav.hill import Hill, PaperHill
 
 Sym = Any  # casadi.SX
 

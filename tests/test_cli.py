@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -59,7 +60,9 @@ def test_bad_input_exits_2_with_one_line(argv, needle, tmp_path: Path, capsys) -
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert needle in err
-    assert err.count("\n") == 1 and err.startswith("convnav: error:")
+    # One line, one prefix: "convnav: error: ..." or "convnav plan: error: ...".
+    assert err.count("\n") == 1 and re.match(r"convnav( [a-z]+)?: error: ", err)
+    assert err.count("error:") == 1
     assert not (tmp_path / "x.json").exists()
 
 

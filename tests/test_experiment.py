@@ -196,3 +196,32 @@ def test_the_progress_line_shows_counts_successes_and_an_eta() -> None:
     bar.update("m3", True)  # the last unit always prints
     line = out.getvalue().strip().splitlines()[-1]
     assert "m1 2/2 ok 1" in line and "m3 1/1 ok 1" in line and "ETA 0s" in line
+
+
+def test_damaged_files_are_rebuilt_or_redone(reference: Path, tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    """A truncated summary.json is rebuilt; an empty row, a `{}` row and a truncated or
+    missing plan are redone; config.json = [] is refused with one line, nothing changed."""
+    import shutil
+
+    out = tmp_path / "damaged"
+    shutil.copytree(reference, out)
+    (out / "summary.json").write_text('{"table1": ')
+    (out / "rows" / "m1" / "0000.json").write_text("")
+    (out / "rows" / "m9" / "0001.json").write_text("{}")
+    (out / "plans" / "m3_0000.json").write_text('{"format": "convnav-pl')
+    (out / "plans" / "m1_0001.json").unlink()
+    redone: list[str] = []
+    run_experiment(SMALL, out, on_unit=lambda u, row, fresh: fresh and redone.append(u.key))
+    assert sorted(redone) == ["rows/m1/0000", "rows/m1/0001", "rows/m3/0000", "rows/m9/0001"]
+    assert _rows_without_time(out / "trials.csv") == _rows_without_time(
+        reference / "trials.csv")
+    assert _summary_without_time(out / "summary.json") == _summary_without_time(
+        reference / "summary.json")
+    (out / "config.json").write_text("[]")
+    before = (out / "trials.csv").read_bytes()
+    assert main(["experiment", "--trials", "2", "--seed", "3", "--methods", "m1,m9,m3",
+                 "--no-extras", "--no-figures", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "is not an experiment configuration" in err and err.count("\n") == 1
+    assert (out / "trials.csv").read_bytes() == before

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from convnav.errors import HillError
+from convnav.grid_hill import GridHill
 from convnav.hill import (
     Domain,
-    GridHill,
     PaperHill,
     curvature_sign,
     gaussian_curvature,

@@ -11,7 +11,7 @@ from scipy.linalg import expm
 
 from convnav.controller import field_jacobian, power_field
 from convnav.errors import InvalidParameterError
-from convnav.hill import GridHill
+from convnav.grid_hill import GridHill
 from convnav.plan import Plan, Segments
 from convnav.simulate import circle_particles, simulate
 from tests.problems import PAPER, QuadraticHill, random_plan

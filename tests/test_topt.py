@@ -11,7 +11,7 @@ import pytest
 from convnav.discretization import Discretization
 from convnav.divergence import divergence_velocity
 from convnav.errors import InvalidParameterError
-from convnav.hill import GridHill
+from convnav.grid_hill import GridHill
 from convnav.planning import PlanningProblem
 from convnav.topt import Guess, Mode, Status, Topt, ToptOptions, Transcription
 from convnav.topt.assess import assess

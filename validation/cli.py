@@ -3,6 +3,7 @@
     python -m validation compare PLAN.json [--particles N] [--record logs/NAME.rrd] [--json]
     python -m validation rollout PLAN.json [--particles N] [--json]
     python -m validation record PLAN.json --out logs/NAME.rrd [--particles N] [--rtol R]
+    python -m validation calibrate [--particles N] [--pairs K] [--seed S] [--out PATH]
 
 Common options: --settle S (seconds at rest before the plan), --speed V (m/s of the plan's
 fastest segment), --threads T, --sensing exact (a diagnostic: the robots get the analytic
@@ -44,8 +45,9 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=text)
         p.add_argument("plan", help="a convnav-plan/1 file")
         p.add_argument("--particles", type=int, default=40, help="robots besides the nominal")
-        p.add_argument("--settle", type=float, default=None, help="settle time [s] (1.0)")
-        p.add_argument("--speed", type=float, default=None,
+        p.add_argument("--settle", type=finite_number, default=None,
+                       help="settle time [s] (1.0; at most 60)")
+        p.add_argument("--speed", type=finite_number, default=None,
                        help="speed of the plan's fastest segment [m/s] (0.15)")
         p.add_argument("--threads", type=int, default=2, help="stepping threads (2)")
         p.add_argument("--sensing", choices=("onboard", "exact"), default="onboard",
@@ -55,6 +57,19 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "compare":
             p.add_argument("--record", default=None, metavar="PATH",
                            help="write a rerun recording (.rrd) of the comparison")
+            p.add_argument("--calibration", default=None, metavar="PATH",
+                           help="resolution floors to judge against (default: the "
+                                "package's validation/calibration.json)")
+    cal = sub.add_parser("calibrate", help="measure the resolution floor of a configuration",
+                         description="Measure the physics resolution floor for the default "
+                                     "(or given) configuration and store it in the "
+                                     "calibration file (see validation/calibrate.py).")
+    cal.add_argument("--particles", type=int, default=40, help="robots besides the nominal")
+    cal.add_argument("--threads", type=int, default=2, help="stepping threads (2)")
+    cal.add_argument("--pairs", type=int, default=12, help="seeded start/goal pairs (12)")
+    cal.add_argument("--seed", type=int, default=11, help="seed of the pairs (11)")
+    cal.add_argument("--out", default=None, metavar="PATH",
+                     help="calibration file (default: validation/calibration.json)")
     rec = sub.add_parser("record", help="a rerun recording of the kinematic simulation")
     rec.add_argument("plan", help="a convnav-plan/1 file")
     rec.add_argument("--out", required=True, metavar="PATH", help="the recording (.rrd)")
@@ -116,7 +131,9 @@ def _compare(args: argparse.Namespace) -> int:
         from validation.record import check_record_path
 
         check_record_path(args.record)
-    cmp = compare(plan, hill, _options(args))
+    options = _options(args)
+    resolution = _resolution(options, args.calibration)
+    cmp = compare(plan, hill, options, resolution=resolution)
     if args.record is not None:
         from validation.record import record_comparison
 
@@ -138,9 +155,58 @@ def _compare(args: argparse.Namespace) -> int:
               f"{float(np.median(d)):.4g}, max {float(d.max()):.4g}")
         print(f"physics ran at {p.realtime_factor:.1f}x real time (time scale "
               f"{p.time_scale:.3g}); invalid robots: {', '.join(p.invalid) or 'none'}")
+        print(_verdict_line(cmp))
         if args.record is not None:
             print(f"recording written to {args.record} (open with: rerun {args.record})")
     return EXIT_OK if cmp.physics.valid else EXIT_ROBOTS_INVALID
+
+
+def _resolution(options: Any, path: str | None) -> Any:
+    """The floor for these options; a missing calibration file is one warning line."""
+    import warnings
+
+    from validation.verdict import CalibrationWarning, resolution_for
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", CalibrationWarning)
+        resolution = resolution_for(options, path)
+    for w in caught:
+        print(f"python -m validation: warning: {w.message}", file=sys.stderr)
+    return resolution
+
+
+def _verdict_line(cmp: Any) -> str:
+    """The human-readable verdict with the numbers behind it."""
+    from validation.verdict import TOLERANCE, Verdict
+
+    floor = cmp.resolution.log_E_a
+    floor_text = "no resolution floor" if floor is None else f"floor log E_a {floor:+.2f}"
+    why = {
+        Verdict.AGREES: f"|d log E_a| {abs(cmp.delta_log_E_a):.3f} and |d log E_m| "
+                        f"{abs(cmp.delta_log_E_m):.3f} are within {TOLERANCE}",
+        Verdict.BELOW_RESOLUTION: f"the kinematic log E_a {cmp.kinematic.log_E_a:+.3f} is "
+                                  f"below the floor and physics reaches it "
+                                  f"({cmp.physics.log_E_a:+.3f} <= {floor_text} + "
+                                  f"{TOLERANCE}); physics confirms the convergence down to "
+                                  "what it can resolve",
+        Verdict.DISAGREES: f"d log E_a {_fmt(cmp.delta_log_E_a)}, d log E_m "
+                           f"{_fmt(cmp.delta_log_E_m)}, kinematic log E_a "
+                           f"{_fmt(cmp.kinematic.log_E_a)}, physics "
+                           f"{_fmt(cmp.physics.log_E_a)}",
+    }[cmp.verdict]
+    return f"verdict    {cmp.verdict.value}: {why} ({floor_text}; {cmp.resolution.source})"
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    from validation.calibrate import CalibrationOptions, calibrate, store_calibration
+    from validation.swarm import SwarmOptions
+
+    options = SwarmOptions(particles=args.particles, threads=args.threads)
+    how = CalibrationOptions(pairs=args.pairs, seed=args.seed)
+    entry = calibrate(options, how, progress=lambda line: print(line, flush=True))
+    path = store_calibration(entry, args.out)
+    print(f"floor log E_a {entry['log_E_a']:+.3f} written to {path}: {entry['source']}")
+    return EXIT_OK
 
 
 def _record(args: argparse.Namespace) -> int:
@@ -164,7 +230,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        return {"compare": _compare, "rollout": _rollout, "record": _record}[args.command](args)
+        handler = {"compare": _compare, "rollout": _rollout, "record": _record,
+                   "calibrate": _calibrate}[args.command]
+        return handler(args)
     except ConvnavError as exc:
         print(f"python -m validation: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

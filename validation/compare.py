@@ -7,7 +7,7 @@ robot.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -19,15 +19,26 @@ from convnav.plan import Plan
 from convnav.simulate import SimulationResult, simulate
 from validation.swarm import SwarmOptions, SwarmResult, rollout
 from validation.terrain import Terrain, build_terrain
+from validation.verdict import Resolution, Verdict, judge, resolution_for
 
 
 @dataclass(frozen=True)
 class Comparison:
-    """Kinematic and physics figures of one plan side by side."""
+    """Kinematic and physics figures of one plan side by side, and the verdict against the
+    testbed's resolution floor (``validation.verdict``)."""
+
     plan: Plan
     kinematic: SimulationResult
     physics: SwarmResult
     options: SwarmOptions
+    resolution: Resolution = field(default_factory=lambda: Resolution(None, None,
+                                                                      "not looked up"))
+
+    @property
+    def verdict(self) -> Verdict:
+        """agrees, below_resolution or disagrees (the rule of ``validation.verdict``)."""
+        return judge(self.kinematic.log_E_a, self.physics.log_E_a, self.kinematic.log_E_m,
+                     self.physics.log_E_m, self.resolution.log_E_a)
 
     @property
     def nominal_end_difference(self) -> float:
@@ -64,15 +75,21 @@ class Comparison:
                 "nominal_end_difference": self.nominal_end_difference,
                 "end_differences": self.end_differences.tolist(),
                 "time_scale": self.physics.time_scale,
-                "sensing": self.options.sensing}
+                "sensing": self.options.sensing,
+                "verdict": self.verdict.value,
+                "resolution": self.resolution.to_json()}
 
 
 def compare(plan: Plan, hill: Hill | None = None, options: SwarmOptions | None = None,
-            terrain: Terrain | None = None) -> Comparison:
-    """Simulate the plan kinematically and in physics with the same particles."""
+            terrain: Terrain | None = None, *,
+            resolution: Resolution | None = None) -> Comparison:
+    """Simulate the plan kinematically and in physics with the same particles, and judge
+    the comparison against ``resolution`` (default: the package's calibration for these
+    options, ``validation.verdict.resolution_for``)."""
     o = options or SwarmOptions()
     hill = hill or plan.build_hill()
     terrain = terrain or build_terrain(hill, o.scale)  # refuses what physics cannot build
+    floor = resolution if resolution is not None else resolution_for(o)
     kin = simulate(plan, hill, particles=o.particles, keep_trajectories=True)
     phys = rollout(plan, hill, o, terrain=terrain)
-    return Comparison(plan, kin, phys, o)
+    return Comparison(plan, kin, phys, o, floor)

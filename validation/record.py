@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from convnav.atomic import check_output_file
 from convnav.errors import InvalidParameterError
 from convnav.geometry import convex_hull, polygon_area
 from convnav.hill import Hill, curvature_sign
@@ -56,8 +57,7 @@ def check_record_path(path: str | Path) -> Path:
     p = Path(path)
     if p.suffix != ".rrd":
         raise InvalidParameterError(f"--record: the recording must be a .rrd file, got {p}")
-    if p.exists() and p.is_dir():
-        raise InvalidParameterError(f"--record: {p} is a directory")
+    check_output_file(p, "--record")
     try:
         p.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

@@ -31,6 +31,11 @@ from numpy.typing import ArrayLike, NDArray
 from convnav.errors import InvalidParameterError, check_number
 
 
+def wrap_angle(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Angles wrapped to [-pi, pi)."""
+    return np.asarray(np.remainder(a + np.pi, 2.0 * np.pi) - np.pi)
+
+
 def yaw_from_quat(quat: ArrayLike) -> NDArray[np.float64]:
     """ZYX yaw of unit quaternions (..., 4) in MuJoCo's (w, x, y, z) order."""
     q = np.asarray(quat, dtype=float)
@@ -162,32 +167,34 @@ class OnboardController:
         error; a real robot has no such input."""
         g = self.g
         self.up += self.beta * (self._up(quat, accel) - self.up)
-        up = self.up / np.linalg.norm(self.up, axis=-1, keepdims=True)
         L, S = self.scale.horizontal_m, self.scale.vertical_m
-        grad = gradient_from_up(up, L, S) if gradient is None \
-            else np.asarray(gradient, dtype=float)
+        if gradient is None:
+            # gradient_from_up, written out: the ratio n_xy / n_z needs no normalization.
+            k = -(L / S) / self.up[:, 2]
+            gx, gy = self.up[:, 0] * k, self.up[:, 1] * k
+        else:
+            grad = np.asarray(gradient, dtype=float)
+            gx, gy = grad[:, 0], grad[:, 1]
         yaw = yaw_from_quat(quat)
-        direction = np.arctan2(grad[:, 1], grad[:, 0])
+        direction = np.arctan2(gy, gx)
         heading = direction + theta
-        ff = np.zeros_like(direction)
+        ff: NDArray[np.float64] | float = 0.0
         if g.turn_feedforward and self.last_dir is not None:
-            ff = np.angle(np.exp(1j * (direction - self.last_dir))) / self.dt
+            ff = wrap_angle(direction - self.last_dir) / self.dt
         self.last_dir = direction
-        gn = np.linalg.norm(grad, axis=1)
-        v_h = alpha_scaled * gn ** (1.0 - p) * L  # horizontal m/s
-        slope = (S / L) * (grad[:, 0] * np.cos(yaw) + grad[:, 1] * np.sin(yaw))
+        v_h = alpha_scaled * np.hypot(gx, gy) ** (1.0 - p) * L  # horizontal m/s
+        slope = (S / L) * (gx * np.cos(yaw) + gy * np.sin(yaw))
         stretch = np.sqrt(1.0 + slope * slope)  # surface metres per horizontal metre
-        angle = np.asarray(wheel_angle, dtype=float)
+        angle = np.array(wheel_angle, dtype=float)
         self.travelled += (angle - self.angle) * g.wheel_radius_m / stretch
-        self.angle = angle.copy()
+        self.angle = angle
         lag = self.planned - self.travelled
-        v = np.clip(v_h * stretch + g.catch_up_gain * lag, 0.0, g.max_speed_mps)
-        err = np.angle(np.exp(1j * (heading - yaw)))
-        self.integral = np.clip(self.integral + err * self.dt,
-                                -g.max_turn_rate / max(g.heading_ki, 1e-9),
-                                g.max_turn_rate / max(g.heading_ki, 1e-9))
-        w = np.clip(ff + g.heading_kp * err + g.heading_ki * self.integral,
-                    -g.max_turn_rate, g.max_turn_rate)
+        v = np.minimum(np.maximum(v_h * stretch + g.catch_up_gain * lag, 0.0), g.max_speed_mps)
+        err = wrap_angle(heading - yaw)
+        bound = g.max_turn_rate / max(g.heading_ki, 1e-9)
+        self.integral = np.minimum(np.maximum(self.integral + err * self.dt, -bound), bound)
+        w = np.minimum(np.maximum(ff + g.heading_kp * err + g.heading_ki * self.integral,
+                                  -g.max_turn_rate), g.max_turn_rate)
         self.planned += v_h * self.dt
         r, b = g.wheel_radius_m, g.half_track_m
         return (v - w * b) / r, (v + w * b) / r

@@ -40,6 +40,11 @@ from validation.terrain import Terrain, TerrainScale, build_terrain
 StepObserver = Callable[[float, NDArray[np.float64]], None]
 
 
+MAX_ROBOTS = 1000  # robots besides the nominal; the default is 40
+SPEED_RANGE_MPS = (0.01, 2.0)  # the robot's top wheel speed is 1.6 m/s
+MAX_SETTLE_S = 60.0
+
+
 class Sensing(StrEnum):
     """Where the robots' slope comes from: their own tilt, or (a diagnostic) the truth."""
 
@@ -73,13 +78,18 @@ class SwarmOptions:
         except ValueError:
             raise InvalidParameterError(
                 f"sensing must be 'onboard' or 'exact', got {self.sensing!r}") from None
-        check_integer("particles", self.particles, low=3)
-        check_integer("control_every", self.control_every, low=1)
-        check_integer("threads", self.threads, low=0)
+        check_integer("particles", self.particles, low=3, high=MAX_ROBOTS)
+        check_integer("control_every", self.control_every, low=1, high=1000)
+        check_integer("threads", self.threads, low=0, high=256)
         check_integer("record_every", self.record_every, low=1)
-        for name in ("timestep", "target_speed_mps"):
-            check_number(name, getattr(self, name), low=0.0, strict=True)
-        check_number("settle_s", self.settle_s, low=0.0)
+        check_number("timestep", self.timestep, low=0.0, strict=True)
+        if self.timestep > 0.05:
+            raise InvalidParameterError(f"`timestep` must be <= 0.05 s, got {self.timestep!r}")
+        for name, low, high in (("target_speed_mps", *SPEED_RANGE_MPS),
+                                ("settle_s", 0.0, MAX_SETTLE_S)):
+            v = check_number(name, getattr(self, name), low=low)
+            if v > high or (name == "target_speed_mps" and v < low):
+                raise InvalidParameterError(f"`{name}` must be in [{low:g}, {high:g}], got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -146,6 +156,43 @@ def _place(batch: Any, terrain: Terrain, starts: NDArray[np.float64], yaw: float
     batch.forward(stage=mujoco.mjtStage.mjSTAGE_VEL)
 
 
+def _swarm_batch(plan: Plan, hill: Hill, o: SwarmOptions, terrain: Terrain) -> tuple[
+        Any, Any, NDArray[np.float64]]:
+    """The scene (one robot template), a Batch of n + 1 copies placed at the starts, facing
+    the first segment's heading, and the starts; refuses starts off the terrain."""
+    import mujoco.batch
+
+    starts = swarm_starts(plan, o.particles)
+    g0 = hill.gradient(np.asarray(plan.start))
+    yaw0 = math.atan2(g0[1], g0[0]) + float(plan.segments.theta[0])
+    bad = ~terrain.covers(starts)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise InvalidParameterError(f"start: robot {robot_name(i)} at {starts[i].tolist()} "
+                                    f"lies off the terrain")
+    model = build_scene(terrain, starts[:1], [yaw0], o.timestep)
+    batch = mujoco.batch.Batch(model, starts.shape[0], nthread=o.threads, persistent=True)
+    _place(batch, terrain, starts, yaw0)
+    return model, batch, starts
+
+
+def raw_stepping_realtime(plan: Plan, hill: Hill, options: SwarmOptions, seconds: float,
+                          terrain: Terrain | None = None) -> tuple[float, float]:
+    """The speed limit of a rollout: the same scene and threads stepped by one
+    ``Batch.step`` call of ``seconds`` of simulated time, no controller (the wheels held at
+    the target speed). Returns (real-time factor, microseconds per robot-step)."""
+    import mujoco
+
+    terrain = terrain or build_terrain(hill, options.scale)
+    _, batch, starts = _swarm_batch(plan, hill, options, terrain)
+    nstep = max(round(seconds / options.timestep), 1)
+    batch.bind("ctrl")[:] = options.target_speed_mps / WHEEL_RADIUS_M
+    t = time.perf_counter()
+    batch.step(nstep=nstep, stage=mujoco.mjtStage.mjSTAGE_VEL)
+    wall = time.perf_counter() - t
+    return nstep * options.timestep / wall, 1e6 * wall / (nstep * starts.shape[0])
+
+
 def rollout(plan: Plan, hill: Hill | None = None, options: SwarmOptions | None = None,
             terrain: Terrain | None = None, time_scale: float | None = None,
             observer: StepObserver | None = None) -> SwarmResult:
@@ -158,18 +205,8 @@ def rollout(plan: Plan, hill: Hill | None = None, options: SwarmOptions | None =
     terrain = terrain or build_terrain(hill, o.scale)
     k = time_scale if time_scale is not None else default_time_scale(plan, hill, o)
     check_number("time_scale", k, low=0.0, strict=True)
-    starts = swarm_starts(plan, o.particles)
+    model, batch, starts = _swarm_batch(plan, hill, o, terrain)
     n = starts.shape[0]
-    g0 = hill.gradient(np.asarray(plan.start))
-    yaw0 = math.atan2(g0[1], g0[0]) + float(plan.segments.theta[0])
-    bad = ~terrain.covers(starts)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise InvalidParameterError(f"start: robot {robot_name(i)} at {starts[i].tolist()} "
-                                    f"lies off the terrain")
-    model = build_scene(terrain, starts[:1], [yaw0], o.timestep)
-    batch = mujoco.batch.Batch(model, n, nthread=o.threads, persistent=True)
-    _place(batch, terrain, starts, yaw0)
     name = robot_name(0)
     adr = {s: int(model.sensor_adr[model.sensor(f"{name}_{s}").id])
            for s in ("acc", "quat", "enc_l", "enc_r")}
@@ -202,34 +239,42 @@ def rollout(plan: Plan, hill: Hill | None = None, options: SwarmOptions | None =
 
     sample(0.0)
     steps = max(math.ceil(total / dt_ctrl - 1e-9), 1)
+    # Per control step, the segment in force and the one steered for: turning takes time
+    # the kinematic model does not spend, so the heading leads by heading_lead_s to make
+    # the heading error integrate to ~0.
+    t_ctrl = np.arange(steps) * dt_ctrl
+    last = len(seg) - 1
+    kseg = np.minimum(np.searchsorted(ends_real, t_ctrl, side="right"), last)
+    klead = np.minimum(np.searchsorted(ends_real, t_ctrl + o.gains.heading_lead_s,
+                                       side="right"), last)
+    theta_of = seg.theta[klead].tolist()
+    p_of = seg.p[kseg].tolist()
+    alpha_of = (seg.alpha[kseg] * k).tolist()
     tipped = np.zeros(n, dtype=bool)
     failed: dict[int, str] = {}
+    alive: NDArray[np.int_] | None = None  # None: all robots
 
     def advance(nstep: int) -> None:
-        alive = np.array([j for j in range(n) if j not in failed])
+        nonlocal alive
         try:
-            batch.step(None if len(alive) == n else alive, nstep=nstep, stage=stage)
+            batch.step(alive, nstep=nstep, stage=stage)
         except mujoco.batch.SimulationError as exc:
             for j in exc.ids:
                 failed[int(j)] = batch.error(int(j)) or str(exc)
+            alive = np.array([j for j in range(n) if j not in failed], dtype=int)
 
     for i in range(steps):
-        t = i * dt_ctrl
-        kseg = min(int(np.searchsorted(ends_real, t, side="right")), len(seg) - 1)
-        # Turning takes time the kinematic model does not spend: steer toward the next
-        # segment's heading a little early, so that the heading error integrates to ~0.
-        klead = min(int(np.searchsorted(ends_real, t + o.gains.heading_lead_s,
-                                        side="right")), len(seg) - 1)
         exact = hill.gradient(xpos[:, body, :2] / L) if o.sensing is Sensing.EXACT else None
-        wl, wr = robot.command(*read(), float(seg.theta[klead]), float(seg.p[kseg]),
-                               float(seg.alpha[kseg]) * k, gradient=exact)
+        wl, wr = robot.command(*read(), theta_of[i], p_of[i], alpha_of[i], gradient=exact)
         ctrl[:, 0], ctrl[:, 1] = wl, wr
         advance(o.control_every)
-        tipped |= up_from_quat(xquat[:, body])[:, 2] < 0.5
         if observer is not None:
             observer((i + 1) * dt_ctrl, xpos[:, body, :2] / L)
         if (i + 1) % o.record_every == 0 or i + 1 == steps:
             sample((i + 1) * dt_ctrl)
+            # Checked at every sample (record_every control steps): a robot that tips
+            # stays tipped.
+            tipped |= up_from_quat(xquat[:, body])[:, 2] < 0.5
     wall = time.perf_counter() - wall0
     pos = np.array(paths)
     invalid = []

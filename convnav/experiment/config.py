@@ -11,6 +11,7 @@ from convnav.errors import ConvnavError, InvalidParameterError, check_integer
 from convnav.hill import PaperHill
 from convnav.methods import METHODS, check_method
 from convnav.planners.presets import RRT_PRESETS
+from convnav.simulate import MAX_PARTICLES
 from convnav.topt.presets import TOPT_PRESETS
 
 FORMAT = "convnav-experiment/1"
@@ -20,6 +21,10 @@ CSV_COLUMNS = ["method", "trial", "start_x", "start_y", "goal_x", "goal_y", "suc
 PARETO_RHO = (1e2, 3e2, 1e3, 3e3, 1e4, 3e4, 1e5)
 PARETO_TRIALS = 20
 FIGURE_RRT_SEEDS = 5  # B-RRT runs on trial 0 for Fig. 2 (seeds 1..5)
+
+
+MAX_TRIALS = 100_000
+MAX_JOBS = 256
 
 
 class ExperimentError(ConvnavError):
@@ -56,9 +61,9 @@ class ExperimentConfig:
     extras: bool = True  # the Pareto sweep and Fig. 2's extra B-RRT runs
 
     def __post_init__(self) -> None:
-        check_integer("trials", self.trials, low=1)
-        check_integer("seed", self.seed, low=0)
-        check_integer("particles", self.particles, low=3)
+        check_integer("trials", self.trials, low=1, high=MAX_TRIALS)
+        check_integer("seed", self.seed, low=0, high=2**63 - 1)
+        check_integer("particles", self.particles, low=3, high=MAX_PARTICLES)
         if not self.methods:
             raise InvalidParameterError("methods: at least one method is needed")
         for m in self.methods:

@@ -20,6 +20,7 @@ from typing import Any
 from convnav.errors import InvalidParameterError, check_integer, json_number
 from convnav.experiment.config import (
     FIGURE_RRT_SEEDS,
+    MAX_JOBS,
     PARETO_RHO,
     PARETO_TRIALS,
     ExperimentConfig,
@@ -202,7 +203,7 @@ def run_experiment(config: ExperimentConfig, out: str | Path, *, jobs: int = 1,
     found done in ``out`` (fresh False), then for each as it finishes (fresh True), after
     its row is stored. ``jobs`` worker processes, or a Dask cluster at ``scheduler`` with
     ``executor="dask"``."""
-    check_integer("jobs", jobs, low=1)
+    check_integer("jobs", jobs, low=1, high=MAX_JOBS)
     if executor not in ("process", "dask"):
         raise InvalidParameterError(f"executor: must be 'process' or 'dask', got {executor!r}")
     if executor == "dask" and not scheduler:
@@ -210,10 +211,11 @@ def run_experiment(config: ExperimentConfig, out: str | Path, *, jobs: int = 1,
     store = ExperimentStore(config, out)
     store.prepare()
     units = experiment_units(config)
-    todo = [u for u in units if not store.done(u.key)]
+    todo = [u for u in units if not store.done(u.key, u.plan_name)]
     if on_unit is not None:
+        left = set(todo)
         for u in units:
-            if store.done(u.key):
+            if u not in left:
                 on_unit(u, store.row(u.key), False)
     t0 = time.perf_counter()
     stream = _dask_map(todo, scheduler or "") if executor == "dask" else _pool_map(todo, jobs)

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from convnav.atomic import atomic_write_text
+from convnav.errors import PlanFormatError
 from convnav.experiment.config import (
     CSV_COLUMNS,
     PARETO_RHO,
@@ -30,6 +31,7 @@ from convnav.experiment.config import (
     ExperimentError,
 )
 from convnav.experiment.tables import significance_md, summarize, table1_md, table2_md
+from convnav.planfile import read_plan
 
 
 class ExperimentStore:
@@ -47,7 +49,11 @@ class ExperimentStore:
             try:
                 have = json.loads(cfg.read_text(encoding="utf-8"))
             except (OSError, ValueError) as exc:
-                raise ExperimentError(f"out: {cfg} is unreadable ({exc})") from None
+                raise ExperimentError(f"out: {cfg} is unreadable ({exc}); nothing was "
+                                      "changed") from None
+            if not isinstance(have, dict):
+                raise ExperimentError(f"out: {cfg} is not an experiment configuration (a "
+                                      "JSON object); nothing was changed")
             if have != want:
                 diff = [k for k in want if have.get(k) != want[k]] or ["format"]
                 raise ExperimentError(
@@ -59,13 +65,25 @@ class ExperimentStore:
         else:
             atomic_write_text(cfg, json.dumps(want, indent=2, sort_keys=True) + "\n")
 
-    def done(self, key: str) -> bool:
-        """True when the unit with this key has its row in DIR."""
-        return (self.dir / f"{key}.json").exists()
+    def done(self, key: str, plan_name: str | None = None) -> bool:
+        """True when the unit with this key has an intact row in DIR and, if it succeeded
+        and keeps a plan (``plan_name``), an intact plan. A damaged row or plan (truncated,
+        empty, ``{}``) counts as not done, so the unit is run again and both rewritten."""
+        row = _load_row(self.dir / f"{key}.json")
+        if row is None:
+            return False
+        if row["success"] and plan_name is not None:
+            try:
+                read_plan(self.dir / plan_name)
+            except PlanFormatError:
+                return False
+        return True
 
     def row(self, key: str) -> dict[str, Any]:
-        """The stored row of a unit."""
-        row: dict[str, Any] = json.loads((self.dir / f"{key}.json").read_text(encoding="utf-8"))
+        """The stored row of a unit (which ``done`` found intact)."""
+        row = _load_row(self.dir / f"{key}.json")
+        if row is None:
+            raise ExperimentError(f"out: {self.dir / key}.json is damaged")
         return row
 
     def store(self, key: str, row: dict[str, Any], plan_text: str | None, *,
@@ -82,9 +100,9 @@ class ExperimentStore:
         out = []
         for m in self.config.methods:
             for t in range(self.config.trials):
-                p = self.dir / "rows" / m / f"{t:04d}.json"
-                if p.exists():
-                    out.append(json.loads(p.read_text(encoding="utf-8")))
+                row = _load_row(self.dir / "rows" / m / f"{t:04d}.json")
+                if row is not None:
+                    out.append(row)
         return out
 
     def pareto_rows(self) -> list[dict[str, Any]]:
@@ -92,9 +110,9 @@ class ExperimentStore:
         out = []
         for rho in PARETO_RHO if self.config.extras else ():
             for t in range(min(PARETO_TRIALS, self.config.trials)):
-                p = self.dir / "pareto" / f"{rho:g}" / f"{t:04d}.json"
-                if p.exists():
-                    out.append(json.loads(p.read_text(encoding="utf-8")))
+                row = _load_row(self.dir / "pareto" / f"{rho:g}" / f"{t:04d}.json")
+                if row is not None:
+                    out.append(row)
         return out
 
     def write_tables(self, wall_s: float | None = None) -> dict[str, Any]:
@@ -106,16 +124,35 @@ class ExperimentStore:
         if wall_s is not None:
             prev = self.dir / "summary.json"
             summary["wall_s_last_run"] = wall_s
-            if prev.exists():
+            before = 0.0
+            try:  # derived: a damaged summary.json is rebuilt, its total restarted
                 old = json.loads(prev.read_text(encoding="utf-8"))
-                summary["wall_s_total"] = old.get("wall_s_total", 0.0) + wall_s
-            else:
-                summary["wall_s_total"] = wall_s
+                total = old.get("wall_s_total", 0.0) if isinstance(old, dict) else 0.0
+                before = float(total) if isinstance(total, int | float) else 0.0
+            except (OSError, ValueError):
+                pass
+            summary["wall_s_total"] = before + wall_s
         atomic_write_text(self.dir / "table1.md", table1_md(summary))
         atomic_write_text(self.dir / "table2.md", table2_md(summary))
         atomic_write_text(self.dir / "significance.md", significance_md(summary))
         atomic_write_text(self.dir / "summary.json", json.dumps(summary, indent=2) + "\n")
         return summary
+
+
+ROW_KEYS = ("method", "trial", "success", "reason")
+
+
+def _load_row(path: Path) -> dict[str, Any] | None:
+    """A stored row, or None when it is missing or damaged (not JSON, not an object, or
+    without its method, trial, success and reason)."""
+    try:
+        row = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(row, dict) or any(k not in row for k in ROW_KEYS) \
+            or not isinstance(row["success"], bool):
+        return None
+    return row
 
 
 def _csv_value(v: Any) -> str:

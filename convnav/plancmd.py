@@ -1,0 +1,269 @@
+"""The ``convnav plan`` subcommand: flags -> planner options, one planner run, its output.
+
+Every flag belongs to a planner family: the grid (``--n``, ``--dt``) to the straight line
+and T-OPT; ``--mode``, ``--backend``, ``--transcription``, ``--init`` to T-OPT; the RRT group
+to the RRT family; the power bounds to T-OPT and the RRTs. A flag given to a method it
+does not apply to is refused with one line naming it (exit 2), never silently ignored.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from convnav.atomic import check_output_file
+from convnav.console import EXIT_NOT_FOUND, EXIT_OK, UsageError, finite_number
+from convnav.errors import json_number
+
+GRID_FLAGS = ("n", "dt")
+TOPT_FLAGS = ("mode", "backend", "transcription", "init")
+RRT_FLAGS = ("constraint", "bias", "action_size", "rewire_radius", "candidates", "seed",
+             "max_iter", "time_limit")
+POWER_FLAGS = ("p_min", "p_max", "p_fixed")
+MAX_CANDIDATES = 1024
+MAX_ITERATIONS = 10_000_000
+MAX_TIME_LIMIT_S = 86_400.0
+MAX_SEED = 2**63 - 1
+
+
+def add_plan_parser(sub: Any) -> None:
+    """The ``plan`` subparser and its flags."""
+    from convnav.planners.presets import RRT_DESCRIPTIONS, RRT_PLANNERS
+    from convnav.topt.presets import TOPT_DESCRIPTIONS
+
+    described = {**TOPT_DESCRIPTIONS, **RRT_DESCRIPTIONS}
+    order = sorted(described, key=lambda k: int(k[1:]))
+    presets = "; ".join(f"{k}: {described[k]}" for k in order)
+    plan = sub.add_parser(
+        "plan", help="plan a trajectory and write it as convnav-plan/1",
+        description="Plan on the paper hill (or --hill SPEC.json). Methods: shortest (straight "
+                    "line to the goal centre, p = 1), topt (trajectory optimization), kd-rrt, "
+                    "b-rrt, cr-rrt, b-rrt-star, cr-rrt-star (the RRT family), and the paper's "
+                    f"presets {presets}.")
+    plan.add_argument("--method", required=True,
+                      choices=["shortest", "topt", *RRT_PLANNERS, *order],
+                      help="planner or paper preset")
+    plan.add_argument("--start", nargs=2, type=finite_number, required=True, metavar=("X", "Y"))
+    plan.add_argument("--goal", nargs=2, type=finite_number, required=True, metavar=("X", "Y"))
+    plan.add_argument("--out", required=True, help="where to write the plan")
+    plan.add_argument("--hill", default=None, metavar="SPEC.json",
+                      help="the hill: a JSON file holding a plan file's hill object "
+                           '(default {"kind": "paper"})')
+    plan.add_argument("--n", type=int, default=None, help="waypoints N (50)")
+    plan.add_argument("--dt", type=finite_number, default=None, help="time step dt [s] (50)")
+    plan.add_argument("--p-min", type=finite_number, default=None, help="lower bound on p (0)")
+    plan.add_argument("--p-max", type=finite_number, default=None, help="upper bound on p (2)")
+    plan.add_argument("--p-fixed", type=finite_number, default=None, help="fix p (e.g. 1)")
+    topt = plan.add_argument_group("T-OPT")
+    topt.add_argument("--mode", choices=["none", "dm", "da"], default=None,
+                      help="constraint: none, D_m < 0 (22) or D_a < 0 (23)")
+    topt.add_argument("--backend", choices=["ipopt", "scp", "slsqp"], default=None,
+                      help="ipopt (default), scp or slsqp")
+    topt.add_argument("--transcription", choices=["exact", "euler"], default=None,
+                      help="exact (default) or euler")
+    topt.add_argument("--init", default=None, help="initial guess: a plan file")
+    rrt = plan.add_argument_group("RRT family")
+    rrt.add_argument("--constraint", choices=["dm", "da"], default=None,
+                     help="CR-RRT constraint: D_m < 0 (22) or D_a < 0 (23)")
+    rrt.add_argument("--bias", type=finite_number, default=None, help="bias b (1.5)")
+    rrt.add_argument("--action-size", type=finite_number, default=None, help="action size a")
+    rrt.add_argument("--rewire-radius", type=finite_number, default=None,
+                     help="rewire radius r")
+    rrt.add_argument("--candidates", type=int, default=None,
+                     help=f"actions per extension (16; at most {MAX_CANDIDATES})")
+    rrt.add_argument("--seed", type=int, default=None, help="random seed (0)")
+    rrt.add_argument("--max-iter", type=int, default=None,
+                     help=f"iteration budget (at most {MAX_ITERATIONS})")
+    rrt.add_argument("--time-limit", type=finite_number, default=None,
+                     help=f"time budget [s] (at most {MAX_TIME_LIMIT_S:g})")
+    plan.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _family(method: str) -> str:
+    from convnav.planners.presets import RRT_PLANNERS, RRT_PRESETS
+
+    if method == "shortest":
+        return "shortest"
+    if method in RRT_PLANNERS or method in RRT_PRESETS:
+        return "rrt"
+    return "topt"
+
+
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def check_flags(args: argparse.Namespace) -> None:
+    """Refuse flags that do not apply to the method, and out-of-range budgets."""
+    family = _family(args.method)
+    allowed = {"shortest": GRID_FLAGS, "topt": GRID_FLAGS + TOPT_FLAGS + POWER_FLAGS,
+               "rrt": RRT_FLAGS + POWER_FLAGS}[family]
+    for name in GRID_FLAGS + TOPT_FLAGS + RRT_FLAGS + POWER_FLAGS:
+        if getattr(args, name) is not None and name not in allowed:
+            raise UsageError(f"{_flag(name)} does not apply to --method {args.method}")
+    if args.p_fixed is not None and (args.p_min is not None or args.p_max is not None):
+        raise UsageError("--p-fixed cannot be combined with --p-min/--p-max")
+    for name, low, high in (("candidates", 1, MAX_CANDIDATES), ("max_iter", 1, MAX_ITERATIONS),
+                            ("seed", 0, MAX_SEED), ("time_limit", 0.0, MAX_TIME_LIMIT_S)):
+        v = getattr(args, name)
+        if v is not None and not low <= v <= high:
+            raise UsageError(f"{_flag(name)} must be in [{low}, {high:g}], got {v}")
+
+
+def _grid(args: argparse.Namespace) -> Any:
+    from convnav.discretization import Discretization
+
+    kwargs = {k: getattr(args, k) for k in GRID_FLAGS if getattr(args, k) is not None}
+    return Discretization(**kwargs)
+
+
+def _powers(args: argparse.Namespace) -> dict[str, Any]:
+    if args.p_fixed is not None:
+        return {"p_fixed": args.p_fixed}
+    out: dict[str, Any] = {}
+    if args.p_min is not None or args.p_max is not None:
+        out["p_fixed"] = None
+    out.update({k: getattr(args, k) for k in ("p_min", "p_max") if getattr(args, k) is not None})
+    return out
+
+
+def topt_options(args: argparse.Namespace) -> Any:
+    """T-OPT options from the method (``topt`` or a preset) and the flags."""
+    from convnav.topt.presets import topt_preset
+    from convnav.topt.problem import ToptOptions
+
+    base = ToptOptions() if args.method == "topt" else topt_preset(args.method)
+    changes: dict[str, Any] = {"grid": _grid(args), **_powers(args)}
+    for name in ("mode", "transcription"):
+        if getattr(args, name) is not None:
+            changes[name] = getattr(args, name)
+    return replace(base, **changes)
+
+
+def rrt_options(args: argparse.Namespace) -> Any:
+    """RRT options from the method (a planner name or a preset) and the flags."""
+    from convnav.planners.presets import RRT_PLANNERS, rrt_preset
+
+    base = RRT_PLANNERS[args.method] if args.method in RRT_PLANNERS else rrt_preset(args.method)
+    changes: dict[str, Any] = _powers(args)
+    for name in RRT_FLAGS:
+        if name != "seed" and getattr(args, name) is not None:
+            changes[name] = getattr(args, name)
+    return replace(base, **changes)
+
+
+def _hill(args: argparse.Namespace) -> Any:
+    from convnav.errors import HillError
+    from convnav.hill import PaperHill, hill_from_spec
+    from convnav.planfile import read_json_file
+
+    if args.hill is None:
+        return PaperHill()
+    spec = read_json_file(args.hill, "--hill")
+    if not isinstance(spec, dict):
+        raise UsageError(f"--hill {args.hill}: must hold a hill object, e.g. "
+                         '{"kind": "grid", ...}')
+    try:
+        return hill_from_spec(spec, str(Path(args.hill).resolve().parent))
+    except HillError as exc:
+        raise UsageError(f"--hill {args.hill}: {exc}") from None
+
+
+def _metrics(plan: Any, hill: Any) -> dict[str, Any]:
+    """The kinematic figures printed after planning (40 particles)."""
+    from convnav.simulate import simulate
+
+    res = simulate(plan, hill)
+    return {"E_a": json_number(res.E_a), "E_m": json_number(res.E_m),
+            "goal_reached": res.goal_reached, "path_length": res.path_length}
+
+
+def _metrics_line(figs: dict[str, Any]) -> str:
+    return (f"E_a {figs['E_a']:.4g}, E_m {figs['E_m']:.4g}, path length "
+            f"{figs['path_length']:.4g}, goal reached {figs['goal_reached']}")
+
+
+def run_plan(args: argparse.Namespace) -> int:
+    """Plan, write the plan (only when one was found), print the figures."""
+    from convnav.planfile import write_plan
+
+    check_flags(args)
+    check_output_file(args.out)
+    hill = _hill(args)
+    family = _family(args.method)
+    if family == "shortest":
+        from convnav.planners.shortest import straight_line_plan
+
+        plan = straight_line_plan(hill, args.start, args.goal, _grid(args))
+        figs = _metrics(plan, hill)
+        write_plan(plan, args.out)
+        if args.json:
+            print(json.dumps({"status": "written", "objective": None, "solve_time_s": 0.0,
+                              **figs}))
+        else:
+            print(f"wrote {args.out}: {plan.method}, {len(plan.segments)} segments; "
+                  + _metrics_line(figs))
+        return EXIT_OK
+    if family == "rrt":
+        return _plan_rrt(args, hill)
+    return _plan_topt(args, hill)
+
+
+def _plan_topt(args: argparse.Namespace, hill: Any) -> int:
+    from convnav.planfile import read_plan, write_plan
+    from convnav.topt import Topt
+
+    options = topt_options(args)
+    init = read_plan(args.init) if args.init is not None else None
+    backend = args.backend or "ipopt"
+    result = Topt(hill).solve(args.start, args.goal, options, backend=backend, init=init,
+                              method=args.method)
+    out: dict[str, Any] = {"status": result.status.value, "objective": result.objective,
+                           "solve_time_s": result.solve_time_s, "path_length": None,
+                           "E_a": None, "E_m": None, "goal_reached": False,
+                           "feasible": result.feasible, "iterations": result.iterations,
+                           "max_violation": result.max_violation, "terms": result.terms}
+    if result.feasible:
+        out.update(_metrics(result.plan, hill))
+        write_plan(result.plan, args.out)
+    if args.json:
+        print(json.dumps(out))
+    elif result.feasible:
+        print(f"wrote {args.out}: {args.method} ({options.mode.value}, {backend}), "
+              f"status {result.status.value}, objective {result.objective:.6g}, "
+              f"{result.iterations} iterations, {result.solve_time_s:.3f} s")
+        print(_metrics_line(out))
+    else:
+        print(f"no feasible plan: status {result.status.value} ({result.solver_status}), "
+              f"max violation {result.max_violation:.3g}, {result.iterations} iterations, "
+              f"{result.solve_time_s:.3f} s; nothing written to {args.out}")
+    return EXIT_OK if result.feasible else EXIT_NOT_FOUND
+
+
+def _plan_rrt(args: argparse.Namespace, hill: Any) -> int:
+    from convnav.planfile import write_plan
+    from convnav.planners.search import plan_rrt
+
+    options = rrt_options(args)
+    res = plan_rrt(hill, args.start, args.goal, options, seed=args.seed or 0,
+                   method=args.method)
+    out: dict[str, Any] = {"found": res.found, "solve_time_s": res.solve_time_s,
+                           "iterations": res.iterations, "tree_size": res.tree_size,
+                           "path_length": None, "E_a": None, "E_m": None,
+                           "goal_reached": False, "reason": res.reason}
+    if res.plan is not None:
+        out.update(_metrics(res.plan, hill))
+        write_plan(res.plan, args.out)
+    if args.json:
+        print(json.dumps(out))
+    elif res.plan is not None:
+        print(f"wrote {args.out}: {args.method}, {len(res.plan.segments)} segments, "
+              f"{res.iterations} iterations, tree {res.tree_size}, {res.solve_time_s:.3f} s")
+        print(_metrics_line(out))
+    else:
+        print(f"no path found: {res.reason} after {res.iterations} iterations, tree "
+              f"{res.tree_size}, {res.solve_time_s:.3f} s; nothing written to {args.out}")
+    return EXIT_OK if res.found else EXIT_NOT_FOUND

@@ -1,0 +1,96 @@
+"""validation.verdict: the rule applied exactly, the calibration file read strictly."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from validation.swarm import SwarmOptions
+from validation.verdict import (
+    TOLERANCE,
+    CalibrationError,
+    CalibrationWarning,
+    Verdict,
+    configuration,
+    judge,
+    resolution_for,
+)
+
+A, B, D = Verdict.AGREES, Verdict.BELOW_RESOLUTION, Verdict.DISAGREES
+
+
+@pytest.mark.parametrize(
+    ("kin_a", "phys_a", "kin_m", "phys_m", "floor", "expect"),
+    [
+        (-2.0, -2.0 + TOLERANCE, 0.1, 0.1 - TOLERANCE, None, A),  # both at the bound
+        (-2.0, -2.0 + TOLERANCE + 1e-9, 0.1, 0.1, None, D),  # just past it, no floor
+        (-2.0, -2.0, 0.1, 0.1 + TOLERANCE + 1e-9, -6.0, D),  # E_m alone disagrees
+        (-8.0, -6.0 + TOLERANCE, 0.0, 0.1, -6.0, B),  # physics reaches floor + tolerance
+        (-8.0, -6.0 + TOLERANCE + 1e-9, 0.0, 0.1, -6.0, D),  # ... and just misses it
+        (-8.0, -7.0, 0.0, 0.0 + TOLERANCE + 1e-9, -6.0, D),  # below, but E_m disagrees
+        (-5.0, -4.0, 0.0, 0.0, -6.0, D),  # kinematic above the floor: no excuse
+        (-6.0, -5.5, 0.0, 0.0, -6.0, D),  # exactly at the floor is not below it
+        (-8.0, -9.0, 0.0, 0.0, -6.0, B),  # physics more convergent, still below
+        (-8.0, -6.5, 0.0, 0.0, None, D),  # no calibration: no below_resolution
+        (-8.0, -math.inf, 0.0, 0.0, -6.0, D),  # a collapsed physics cloud is not a figure
+        (math.nan, -6.5, 0.0, 0.0, -6.0, D),
+    ],
+)
+def test_the_rule_is_applied_exactly(kin_a: float, phys_a: float, kin_m: float,
+                                     phys_m: float, floor: float | None,
+                                     expect: Verdict) -> None:
+    assert judge(kin_a, phys_a, kin_m, phys_m, floor) is expect
+
+
+def _write(path: Path, entries: list[dict]) -> Path:
+    path.write_text(json.dumps({"format": "convnav-physics-calibration/1",
+                                "calibrations": entries}))
+    return path
+
+
+def test_the_floor_is_read_for_its_configuration_only(tmp_path: Path) -> None:
+    o = SwarmOptions(particles=12)
+    entry = {"configuration": configuration(o), "log_E_a": -6.25, "log_E_m": None,
+             "source": "test"}
+    p = _write(tmp_path / "c.json", [entry])
+    r = resolution_for(o, p)
+    assert (r.log_E_a, r.log_E_m, r.source) == (-6.25, None, "test")
+    # Another robot count, another time step or the exact-slope diagnostic: no floor.
+    for other in (SwarmOptions(particles=40), SwarmOptions(particles=12, timestep=0.0025),
+                  SwarmOptions(particles=12, sensing="exact")):
+        r = resolution_for(other, p)
+        assert r.log_E_a is None and "no calibration for this configuration" in r.source
+
+
+def test_a_missing_calibration_warns_and_gives_no_floor(tmp_path: Path) -> None:
+    with pytest.warns(CalibrationWarning, match="no calibration file"):
+        r = resolution_for(SwarmOptions(), tmp_path / "absent.json")
+    assert r.log_E_a is None
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ("{", "not valid JSON"),
+        ("[]", "`format` must be"),
+        ('{"format": "convnav-physics-calibration/1"}', "`calibrations` must be a list"),
+        ('{"format": "convnav-physics-calibration/1", "calibrations": [{"log_E_a": 1}]}',
+         "`calibrations[0]`"),
+        ('{"format": "convnav-physics-calibration/1", "calibrations": [{"configuration": {},'
+         ' "log_E_a": "x", "log_E_m": null, "source": "s"}]}', "`calibrations[0]`"),
+    ],
+)
+def test_a_corrupt_calibration_is_refused(tmp_path: Path, text: str, needle: str) -> None:
+    p = tmp_path / "bad.json"
+    p.write_text(text)
+    with pytest.raises(CalibrationError, match=needle.replace("[", r"\[").replace("]", r"\]")):
+        resolution_for(SwarmOptions(), p)
+
+
+def test_the_package_calibration_covers_the_default_configuration() -> None:
+    r = resolution_for(SwarmOptions())
+    assert r.log_E_a is not None and r.log_E_a < -4.0
+    assert "python -m validation calibrate" in r.source

@@ -1,0 +1,141 @@
+"""Measuring the testbed's resolution floor for one configuration (``validation.verdict``).
+
+Method. Physics cannot shrink a cloud below the scatter that the robots pick up on their
+own, so over plans that the kinematic model says contract far more than that, physics
+log E_a levels off: that level is the floor. The calibration
+
+1. plans T-OPT m2, m8 and m9 (the smooth, strongly convergent methods) on ``pairs`` seeded
+   start/goal pairs (``random_pairs(hill, pairs, seed)``; seed 11 by default, so that the
+   calibration plans are not the physics benchmark's, which uses seed 7);
+2. keeps the plans whose kinematic log E_a is at or below ``threshold`` (-6.5: a full unit
+   below where physics levels off, ~-5.5), which are saturated;
+3. rolls each out in physics twice with the configuration's options: as configured, and
+   with the settle time changed by ``rerun_settle_s`` (the run-to-run spread);
+4. takes the floor as the ``quantile`` (0.9) of the first runs' physics log E_a: nine in
+   ten saturated plans reach it, so a plan whose physics does not (by more than the
+   verdict's 0.15) disagrees with its kinematic prediction beyond the testbed's limit.
+
+The floor is for the robot count it was measured with (the hull of more robots samples
+more of their scatter and comes out larger); a count without a calibration gets no floor.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from convnav.atomic import atomic_write_text
+from convnav.errors import check_integer, check_number
+from convnav.hill import PaperHill
+from convnav.topt import Topt
+from convnav.topt.presets import topt_preset
+from convnav.trials import random_pairs
+from validation.compare import compare
+from validation.swarm import SwarmOptions
+from validation.terrain import build_terrain
+from validation.verdict import (
+    CALIBRATION_FORMAT,
+    DEFAULT_CALIBRATION,
+    CalibrationError,
+    Resolution,
+    configuration,
+    read_calibrations,
+)
+
+CALIBRATION_METHODS = ("m2", "m8", "m9")
+
+
+@dataclass(frozen=True)
+class CalibrationOptions:
+    """How the floor is measured (see the module docstring)."""
+
+    pairs: int = 12
+    seed: int = 11
+    threshold: float = -6.5
+    quantile: float = 0.9
+    rerun_settle_s: float = 0.37
+    min_plans: int = 5
+
+    def __post_init__(self) -> None:
+        check_integer("pairs", self.pairs, low=1)
+        check_integer("seed", self.seed, low=0)
+        check_integer("min_plans", self.min_plans, low=2)
+        check_number("threshold", self.threshold)
+        check_number("quantile", self.quantile, low=0.0)
+        if self.quantile > 1.0:
+            raise CalibrationError(f"`quantile` must be in [0, 1], got {self.quantile!r}")
+        check_number("rerun_settle_s", self.rerun_settle_s, low=0.0)
+
+
+def calibrate(options: SwarmOptions, how: CalibrationOptions | None = None,
+              progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Measure the floor for ``options``; returns the calibration entry (not written).
+    Raises CalibrationError when fewer than ``min_plans`` saturated plans are found."""
+    how = how or CalibrationOptions()
+    say = progress or (lambda _line: None)
+    hill = PaperHill()
+    terrain = build_terrain(hill, options.scale)
+    topt = Topt(hill)
+    none = Resolution(None, None, "calibration run")
+    rows: list[dict[str, Any]] = []
+    for i, (start, goal) in enumerate(random_pairs(hill, how.pairs, how.seed)):
+        for method in CALIBRATION_METHODS:
+            res = topt.solve(start, goal, topt_preset(method), method=method)
+            if not res.feasible:
+                continue
+            first = compare(res.plan, hill, options, terrain, resolution=none)
+            if first.kinematic.log_E_a > how.threshold:
+                continue
+            again = compare(res.plan, hill,
+                            replace(options, settle_s=options.settle_s + how.rerun_settle_s),
+                            terrain, resolution=none)
+            row = {"pair": i, "method": method, "kin_log_Ea": first.kinematic.log_E_a,
+                   "phys_log_Ea": first.physics.log_E_a,
+                   "phys_log_Ea_rerun": again.physics.log_E_a,
+                   "d_log_Em": first.delta_log_E_m,
+                   "invalid": len(first.physics.invalid) + len(again.physics.invalid)}
+            rows.append(row)
+            say(f"pair {i} {method}: kinematic {row['kin_log_Ea']:+.3f}, physics "
+                f"{row['phys_log_Ea']:+.3f} / {row['phys_log_Ea_rerun']:+.3f}")
+    valid = [r for r in rows if r["invalid"] == 0 and math.isfinite(r["phys_log_Ea"])]
+    if len(valid) < how.min_plans:
+        raise CalibrationError(
+            f"calibration: only {len(valid)} saturated plans (kinematic log E_a <= "
+            f"{how.threshold}) among {how.pairs} pairs; need {how.min_plans} (raise --pairs)")
+    phys = np.array([r["phys_log_Ea"] for r in valid])
+    rerun = np.array([r["phys_log_Ea_rerun"] for r in valid])
+    spread = np.abs(phys - rerun)
+    floor = float(np.quantile(phys, how.quantile))
+    em = np.abs([r["d_log_Em"] for r in valid])
+    source = (f"python -m validation calibrate ({datetime.date.today().isoformat()}): "
+              f"{how.quantile:g} quantile of physics log E_a over {len(valid)} saturated "
+              f"T-OPT plans (m2, m8, m9 on {how.pairs} pairs, seed {how.seed}; kinematic "
+              f"log E_a <= {how.threshold:g}) with {options.particles} robots; physics "
+              f"median {float(np.median(phys)):+.2f}, range [{phys.min():+.2f}, "
+              f"{phys.max():+.2f}]; run-to-run |difference| median "
+              f"{float(np.median(spread)):.3f}, max {float(spread.max()):.3f}")
+    return {"configuration": configuration(options), "log_E_a": round(floor, 4),
+            "log_E_m": None, "source": source,
+            "statistics": {"plans": len(valid), "median": float(np.median(phys)),
+                           "min": float(phys.min()), "max": float(phys.max()),
+                           "run_to_run_median": float(np.median(spread)),
+                           "run_to_run_max": float(spread.max()),
+                           "abs_d_log_Em_max": float(em.max()),
+                           "quantile": how.quantile, "threshold": how.threshold},
+            "plans": rows}
+
+
+def store_calibration(entry: dict[str, Any], path: str | Path | None = None) -> Path:
+    """Add ``entry`` to the calibration file, replacing one for the same configuration."""
+    p = Path(path) if path is not None else DEFAULT_CALIBRATION
+    entries = read_calibrations(p) if p.exists() else []
+    kept = [e for e in entries if e["configuration"] != entry["configuration"]]
+    doc = {"format": CALIBRATION_FORMAT, "calibrations": [*kept, entry]}
+    return atomic_write_text(p, json.dumps(doc, indent=1) + "\n")

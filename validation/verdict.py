@@ -1,0 +1,161 @@
+"""Does a plan's convergence survive physics? The verdict, judged against the testbed's
+measured resolution floor.
+
+The physics swarm cannot resolve a particle cloud smaller than the scatter that the robots
+pick up on their own (slope sensing on the heightfield's facets, turning dynamics): below
+some log E_a, physics levels off whatever the plan does. That level, the *resolution
+floor*, is measured for one configuration of the testbed (terrain scale and cells, robot
+model and contacts, time step, control rate, speed, settle time, gains, sensing, robot
+count) by ``python -m validation calibrate`` and stored in ``validation/calibration.json``.
+
+With d = physics - kinematic and TOLERANCE = 0.15 (natural-log units), the verdict is:
+
+* ``agrees``: |d log E_a| <= 0.15 and |d log E_m| <= 0.15;
+* ``below_resolution``: not ``agrees``, the kinematic log E_a is below the floor, physics
+  log E_a <= floor + 0.15 and |d log E_m| <= 0.15: physics confirms the convergence down
+  to what it can resolve;
+* ``disagrees``: anything else (and any comparison with a non-finite figure).
+
+A configuration without a calibration gets a floor of None, and then only ``agrees`` or
+``disagrees``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import warnings
+from dataclasses import asdict, dataclass
+from enum import StrEnum
+from pathlib import Path
+from typing import Any
+
+from convnav.errors import ConvnavError
+from validation.scene import MODELS
+from validation.swarm import SwarmOptions
+from validation.terrain import CONTACT
+
+TOLERANCE = 0.15
+CALIBRATION_FORMAT = "convnav-physics-calibration/1"
+DEFAULT_CALIBRATION = Path(__file__).resolve().parent / "calibration.json"
+
+
+class CalibrationError(ConvnavError):
+    """A calibration file that cannot be read or does not follow its format."""
+
+
+class CalibrationWarning(UserWarning):
+    """No calibration file: verdicts are given without a resolution floor."""
+
+
+class Verdict(StrEnum):
+    """The physics verdict on one comparison (see the module docstring)."""
+
+    AGREES = "agrees"
+    BELOW_RESOLUTION = "below_resolution"
+    DISAGREES = "disagrees"
+
+
+@dataclass(frozen=True)
+class Resolution:
+    """The floor a verdict is judged against: log E_a (None: not calibrated), log E_m
+    (None: E_m is resolved everywhere measured), and where it comes from."""
+
+    log_E_a: float | None
+    log_E_m: float | None
+    source: str
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``"resolution"`` object of ``python -m validation compare --json``."""
+        return {"log_E_a": self.log_E_a, "log_E_m": self.log_E_m, "source": self.source}
+
+
+def judge(kin_log_E_a: float, phys_log_E_a: float, kin_log_E_m: float, phys_log_E_m: float,
+          floor_log_E_a: float | None) -> Verdict:
+    """The verdict of the rule in the module docstring, applied exactly."""
+    values = (kin_log_E_a, phys_log_E_a, kin_log_E_m, phys_log_E_m)
+    if not all(math.isfinite(v) for v in values):
+        return Verdict.DISAGREES
+    d_a, d_m = phys_log_E_a - kin_log_E_a, phys_log_E_m - kin_log_E_m
+    if abs(d_a) <= TOLERANCE and abs(d_m) <= TOLERANCE:
+        return Verdict.AGREES
+    if (floor_log_E_a is not None and kin_log_E_a < floor_log_E_a
+            and phys_log_E_a <= floor_log_E_a + TOLERANCE and abs(d_m) <= TOLERANCE):
+        return Verdict.BELOW_RESOLUTION
+    return Verdict.DISAGREES
+
+
+def _model_digest() -> str:
+    h = hashlib.sha256(CONTACT.encode())
+    for path in sorted(MODELS.glob("*.xml")):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def configuration(options: SwarmOptions) -> dict[str, Any]:
+    """What the floor depends on, as a JSON object: terrain scale and cells, the robot
+    model (a digest of models/*.xml and the contact parameters), time step, control rate,
+    speed, settle time, gains, sensing and robot count. Threads do not enter."""
+    s = options.scale
+    return {
+        "terrain": {"horizontal_m": s.horizontal_m, "vertical_m": s.vertical_m,
+                    "cell_m": s.cell_m},
+        "model": _model_digest(),
+        "timestep": options.timestep, "control_every": options.control_every,
+        "target_speed_mps": options.target_speed_mps, "settle_s": options.settle_s,
+        "gains": {k: (v.value if isinstance(v, StrEnum) else v)
+                  for k, v in asdict(options.gains).items()},
+        "sensing": options.sensing.value, "robots": options.particles,
+    }
+
+
+def _entry_ok(entry: Any) -> bool:
+    if not isinstance(entry, dict) or not isinstance(entry.get("configuration"), dict):
+        return False
+    floor = entry.get("log_E_a")
+    em = entry.get("log_E_m")
+    return (isinstance(floor, int | float) and math.isfinite(floor)
+            and (em is None or (isinstance(em, int | float) and math.isfinite(em)))
+            and isinstance(entry.get("source"), str))
+
+
+def read_calibrations(path: str | Path) -> list[dict[str, Any]]:
+    """The calibrations in a file, checked; CalibrationError names what is wrong."""
+    p = Path(path)
+    try:
+        obj = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CalibrationError(f"calibration {p}: cannot be read ({exc})") from None
+    except ValueError as exc:
+        raise CalibrationError(f"calibration {p}: not valid JSON ({exc})") from None
+    if not isinstance(obj, dict) or obj.get("format") != CALIBRATION_FORMAT:
+        raise CalibrationError(f"calibration {p}: `format` must be {CALIBRATION_FORMAT!r}")
+    entries = obj.get("calibrations")
+    if not isinstance(entries, list):
+        raise CalibrationError(f"calibration {p}: `calibrations` must be a list")
+    for i, entry in enumerate(entries):
+        if not _entry_ok(entry):
+            raise CalibrationError(
+                f"calibration {p}: `calibrations[{i}]` needs a `configuration` object, a "
+                "finite `log_E_a`, `log_E_m` (finite or null) and a `source` string")
+    return entries
+
+
+def resolution_for(options: SwarmOptions, path: str | Path | None = None) -> Resolution:
+    """The floor for this configuration from the calibration file (the package's own by
+    default). A missing file gives a null floor and a CalibrationWarning; a corrupt one
+    raises CalibrationError; a file without this configuration gives a null floor."""
+    p = Path(path) if path is not None else DEFAULT_CALIBRATION
+    if not p.exists():
+        warnings.warn(f"no calibration file {p}: verdicts without a resolution floor",
+                      CalibrationWarning, stacklevel=2)
+        return Resolution(None, None, f"no calibration file {p}")
+    want = configuration(options)
+    for entry in read_calibrations(p):
+        if entry["configuration"] == want:
+            return Resolution(float(entry["log_E_a"]), entry.get("log_E_m"), entry["source"])
+    return Resolution(None, None, f"{p} holds no calibration for this configuration "
+                                  f"({options.particles} robots, sensing "
+                                  f"{options.sensing.value})")
