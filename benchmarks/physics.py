@@ -47,15 +47,17 @@ from validation.swarm import (
     swarm_starts,
 )
 from validation.terrain import build_terrain
+from validation.verdict import resolution_for
 
 METHODS = ("straight", "m2", "m8", "m9", "m3", "m10")
 
 
-def validation_set(hill: PaperHill, pairs: int, seed: int) -> list[tuple[str, Plan]]:
+def validation_set(hill: PaperHill, pairs: int, seed: int,
+                   methods: tuple[str, ...] = METHODS) -> list[tuple[str, Plan]]:
     topt = Topt(hill)
     out = []
     for i, (s, g) in enumerate(random_pairs(hill, pairs, seed)):
-        for m in METHODS:
+        for m in methods:
             res = plan_method(m, hill, s, g, seed=i, topt=topt)
             if res.plan is not None:
                 out.append((f"pair{i}-{m}", res.plan))
@@ -142,22 +144,34 @@ def main() -> None:
     ap.add_argument("--speed-only", action="store_true")
     ap.add_argument("--no-exact", action="store_true",
                     help="skip the exact-slope diagnostic rollout")
+    ap.add_argument("--no-rerun", action="store_true",
+                    help="skip the second rollout with the settle time perturbed")
+    ap.add_argument("--methods", default=",".join(METHODS),
+                    help=f"methods of the validation set ({','.join(METHODS)})")
     ap.add_argument("--out", default=None, help="also write the printed lines here")
     args = ap.parse_args()
     hill = PaperHill()
     lines: list[str] = []
     speed(hill, args.threads, lines)
     if not args.speed_only:
-        plans = validation_set(hill, args.pairs, args.seed)
+        methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
+        plans = validation_set(hill, args.pairs, args.seed, methods)
         terrain = build_terrain(hill)
+        resolution = resolution_for(SwarmOptions(threads=args.threads))
+        lines.append(f"resolution floor: log E_a {resolution.log_E_a} ({resolution.source})")
+        print(lines[-1], flush=True)
+        verdicts: dict[str, list[str]] = {}
         print(f"{len(plans)} plans; per plan: kinematic log E_a, log E_m; physics minus "
               f"kinematic (settle 1.0 s | {args.settle2} s | exact slope, 1.0 s); nominal "
               f"end difference")
         rows = []
         for name, plan in plans:
-            a = compare(plan, hill, SwarmOptions(threads=args.threads), terrain)
-            b = compare(plan, hill, SwarmOptions(threads=args.threads, settle_s=args.settle2),
-                        terrain)
+            a = compare(plan, hill, SwarmOptions(threads=args.threads), terrain,
+                        resolution=resolution)
+            b = a if args.no_rerun else compare(
+                plan, hill, SwarmOptions(threads=args.threads, settle_s=args.settle2), terrain,
+                resolution=resolution)
+            verdicts.setdefault(name.split("-")[1], []).append(a.verdict.value)
             x = math.nan, math.nan
             if not args.no_exact:
                 e = compare(plan, hill, SwarmOptions(threads=args.threads, sensing=Sensing.EXACT),
@@ -170,7 +184,22 @@ def main() -> None:
                 f"dEa {a.delta_log_E_a:+.3f} {b.delta_log_E_a:+.3f} {x[0]:+.3f} | dEm "
                 f"{a.delta_log_E_m:+.3f} {b.delta_log_E_m:+.3f} {x[1]:+.3f} | end "
                 f"{a.nominal_end_difference:.4f} | {a.physics.simulated_s:5.0f} s sim "
-                f"{a.physics.realtime_factor:4.1f}x | invalid {len(a.physics.invalid)}")
+                f"{a.physics.realtime_factor:4.1f}x | invalid {len(a.physics.invalid)} | "
+                f"{a.verdict.value}")
+            print(lines[-1], flush=True)
+        for m, vs in verdicts.items():
+            lines.append(f"verdicts {m}: " + ", ".join(
+                f"{v} {vs.count(v)}" for v in ("agrees", "below_resolution", "disagrees")))
+            print(lines[-1], flush=True)
+        names = [n for n, _ in plans]
+        topt_rows = [i for i, n in enumerate(names) if n.split("-")[1] in ("m2", "m8", "m9")]
+        if topt_rows:
+            d = np.abs(np.array([rows[i][0] for i in topt_rows]))
+            dm = np.abs(np.array([rows[i][1] for i in topt_rows]))
+            lines.append(f"T-OPT plans (m2, m8, m9), {len(topt_rows)}: |delta log E_a| median "
+                         f"{np.median(d):.3f} (target <= 0.10), p95 {q(d, 0.95):.3f} (target <= "
+                         f"0.5), max {d.max():.3f}; |delta log E_m| median {np.median(dm):.3f} "
+                         f"(target <= 0.05)")
             print(lines[-1], flush=True)
         table = np.array(rows)
         r, kin, exact = np.abs(table[:, :4]), table[:, 4], np.abs(table[:, 5:7])

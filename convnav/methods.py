@@ -14,6 +14,7 @@
 | m10 | 10 CR-RRT D_a < 0 | RRT, (23) |
 | m11 | 11 CR-RRT* D_a < 0 | RRT*, (23) |
 | straight | - | straight line to the goal centre, p = 1 |
+| m3s | (sec. 4's conjecture) | B-RRT smoothed: m3's plan (same seed) as T-OPT m2's guess |
 
 The parameters of each are those of :mod:`convnav.topt.presets` and
 :mod:`convnav.planners.presets`. :func:`plan_method` runs one and returns a
@@ -36,8 +37,11 @@ from convnav.planners.presets import RRT_DESCRIPTIONS, RRT_PRESETS
 from convnav.topt.presets import TOPT_DESCRIPTIONS, TOPT_PRESETS
 
 METHODS: tuple[str, ...] = tuple(f"m{i}" for i in range(1, 12))
+EXTRA_METHODS: tuple[str, ...] = ("m3s",)  # beyond the paper; not part of "all"
 DESCRIPTIONS: dict[str, str] = {**TOPT_DESCRIPTIONS, **RRT_DESCRIPTIONS,
+                                "m3s": "B-RRT smoothed by T-OPT (m3's plan as m2's guess)",
                                 "straight": "straight line to the goal centre, p = 1"}
+SEED_OF = {"m3s": "m3"}  # m3s replans m3's search, with m3's seed
 
 
 @dataclass(frozen=True)
@@ -72,6 +76,8 @@ def plan_method(name: str, hill: Hill, start: ArrayLike, goal: ArrayLike, *, see
         t0 = time.perf_counter()
         plan = straight_line_plan(hill, start, goal)
         return MethodOutcome(name, True, plan, "written", time.perf_counter() - t0)
+    if name == "m3s":
+        return _smoothed_rrt(hill, start, goal, seed, topt)
     if name in TOPT_PRESETS:
         from convnav.topt import Topt
 
@@ -87,3 +93,23 @@ def plan_method(name: str, hill: Hill, start: ArrayLike, goal: ArrayLike, *, see
     return MethodOutcome(name, rrt.found, rrt.plan if rrt.found else None,
                          "found" if rrt.found else rrt.reason, rrt.solve_time_s,
                          {"iterations": rrt.iterations, "tree_size": rrt.tree_size})
+
+
+def _smoothed_rrt(hill: Hill, start: ArrayLike, goal: ArrayLike, seed: int,
+                  topt: Any) -> MethodOutcome:
+    """m3s: B-RRT (m3, this seed), then T-OPT with the paper's cost (m2) from its plan. The
+    time is both planners' together."""
+    from convnav.planners.search import plan_rrt
+    from convnav.topt import Topt
+
+    rrt = plan_rrt(hill, start, goal, RRT_PRESETS["m3"], seed=seed, method="m3")
+    if rrt.plan is None:
+        return MethodOutcome("m3s", False, None, f"B-RRT found no path: {rrt.reason}",
+                             rrt.solve_time_s, {"iterations": rrt.iterations})
+    solver = topt if topt is not None else Topt(hill)
+    res = solver.solve(start, goal, TOPT_PRESETS["m2"], init=rrt.plan, method="m3s")
+    stats = {"rrt_time_s": rrt.solve_time_s, "rrt_tree_size": rrt.tree_size,
+             "iterations": res.iterations, "objective": res.objective,
+             "max_violation": res.max_violation, "solver_status": res.solver_status}
+    return MethodOutcome("m3s", res.feasible, res.plan if res.feasible else None,
+                         res.status.value, rrt.solve_time_s + res.solve_time_s, stats)

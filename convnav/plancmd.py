@@ -42,9 +42,10 @@ def add_plan_parser(sub: Any) -> None:
         description="Plan on the paper hill (or --hill SPEC.json). Methods: shortest (straight "
                     "line to the goal centre, p = 1), topt (trajectory optimization), kd-rrt, "
                     "b-rrt, cr-rrt, b-rrt-star, cr-rrt-star (the RRT family), and the paper's "
-                    f"presets {presets}.")
+                    f"presets {presets}; m3s: B-RRT smoothed by T-OPT (m3's plan as m2's "
+                    "initial guess).")
     plan.add_argument("--method", required=True,
-                      choices=["shortest", "topt", *RRT_PLANNERS, *order],
+                      choices=["shortest", "topt", *RRT_PLANNERS, *order, "m3s"],
                       help="planner or paper preset")
     plan.add_argument("--start", nargs=2, type=finite_number, required=True, metavar=("X", "Y"))
     plan.add_argument("--goal", nargs=2, type=finite_number, required=True, metavar=("X", "Y"))
@@ -87,6 +88,8 @@ def _family(method: str) -> str:
 
     if method == "shortest":
         return "shortest"
+    if method == "m3s":
+        return "m3s"
     if method in RRT_PLANNERS or method in RRT_PRESETS:
         return "rrt"
     return "topt"
@@ -100,7 +103,7 @@ def check_flags(args: argparse.Namespace) -> None:
     """Refuse flags that do not apply to the method, and out-of-range budgets."""
     family = _family(args.method)
     allowed = {"shortest": GRID_FLAGS, "topt": GRID_FLAGS + TOPT_FLAGS + POWER_FLAGS,
-               "rrt": RRT_FLAGS + POWER_FLAGS}[family]
+               "rrt": RRT_FLAGS + POWER_FLAGS, "m3s": ("seed",)}[family]
     for name in GRID_FLAGS + TOPT_FLAGS + RRT_FLAGS + POWER_FLAGS:
         if getattr(args, name) is not None and name not in allowed:
             raise UsageError(f"{_flag(name)} does not apply to --method {args.method}")
@@ -209,7 +212,31 @@ def run_plan(args: argparse.Namespace) -> int:
         return EXIT_OK
     if family == "rrt":
         return _plan_rrt(args, hill)
+    if family == "m3s":
+        return _plan_smoothed(args, hill)
     return _plan_topt(args, hill)
+
+
+def _plan_smoothed(args: argparse.Namespace, hill: Any) -> int:
+    from convnav.methods import plan_method
+    from convnav.planfile import write_plan
+
+    res = plan_method("m3s", hill, args.start, args.goal, seed=args.seed or 0)
+    out: dict[str, Any] = {"status": res.status, "solve_time_s": res.time_s,
+                           "path_length": None, "E_a": None, "E_m": None,
+                           "goal_reached": False, **res.stats}
+    if res.plan is not None:
+        out.update(_metrics(res.plan, hill))
+        write_plan(res.plan, args.out)
+    if args.json:
+        print(json.dumps(out))
+    elif res.plan is not None:
+        print(f"wrote {args.out}: m3s (B-RRT then T-OPT m2), status {res.status}, "
+              f"{res.time_s:.3f} s")
+        print(_metrics_line(out))
+    else:
+        print(f"no feasible plan: {res.status}; nothing written to {args.out}")
+    return EXIT_OK if res.success else EXIT_NOT_FOUND
 
 
 def _plan_topt(args: argparse.Namespace, hill: Any) -> int:

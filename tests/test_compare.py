@@ -36,6 +36,7 @@ from convnav.planfile import read_plan, write_plan
 from validation.cli import main
 from validation.compare import compare
 from validation.swarm import SwarmOptions
+from validation.verdict import Verdict
 
 DATA = Path(__file__).resolve().parent / "data"
 PLANS = ["convergent_topt_m2", "divergent_straight", "jagged_rrt_m3", "straight_p2"]
@@ -52,6 +53,7 @@ def test_physics_agrees_with_the_kinematic_prediction(name: str) -> None:
     assert abs(c.delta_log_E_a) <= 0.1, c.delta_log_E_a
     assert abs(c.delta_log_E_m) <= 0.05, c.delta_log_E_m
     assert c.nominal_end_difference <= 0.03
+    assert c.verdict is Verdict.AGREES
     # goal_reached is not compared: T-OPT plans end on the goal square's edge (here 0.249
     # against an edge at 0.25), where a millimetre decides it.
 
@@ -91,6 +93,8 @@ def test_compare_cli_prints_the_documented_json(capsys: pytest.CaptureFixture[st
         assert set(out[side]) == {"E_a", "E_m", "end", "goal_reached"}
         assert len(out[side]["end"]) == 2
     assert out["invalid_robots"] == [] and out["realtime_factor"] > 0
+    assert out["verdict"] == "agrees"
+    assert set(out["resolution"]) == {"log_E_a", "log_E_m", "source"}
     rc = main(["rollout", str(DATA / "straight_p2.json"), "--particles", "4", "--json"])
     assert rc == 0 and json.loads(capsys.readouterr().out)["invalid_robots"] == []
 

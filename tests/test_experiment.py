@@ -225,3 +225,28 @@ def test_damaged_files_are_rebuilt_or_redone(reference: Path, tmp_path: Path,
     err = capsys.readouterr().err
     assert "is not an experiment configuration" in err and err.count("\n") == 1
     assert (out / "trials.csv").read_bytes() == before
+
+
+def test_findings_on_hand_made_tables() -> None:
+    """The smoothness finding compares the unconstrained and the D_a < 0 classes only (the
+    paper's D_m < 0 class had too few successes): a rough m6 must not flip it."""
+    from convnav.experiment import findings
+
+    def t1(**j: float) -> dict[str, Any]:
+        return {m: {"J_accel": {"mean": v}, "log_Ea": {"mean": -1.0}} for m, v in j.items()}
+
+    table2 = {"m2": {"m3": 0.7, "m4": 0.9}, "m8": {"m3": 0.6, "m4": 0.8, "m9": 0.8}}
+    summary = {"table1": {**t1(m2=1e-3, m3=4e-2, m4=2e-2, m8=2e-3, m10=3e-2, m11=2e-2,
+                               m5=5e-2, m6=1e-3),
+                          "m1": {"log_Ea": {"mean": 0.1}, "J_accel": {"mean": 1e-6}}},
+               "table2": table2}
+    out = {f["finding"]: f for f in findings(summary)}
+    smooth = next(f for k, f in out.items() if k.startswith("T-OPT plans are smoother"))
+    assert smooth["reproduced"] is True and "D_m" not in smooth["evidence"]
+    assert all(f["reproduced"] is True for f in out.values())
+    summary["table1"]["m8"]["J_accel"]["mean"] = 1.0  # now rougher than m10 and m11
+    smooth = next(f for f in findings(summary) if f["finding"].startswith("T-OPT plans are"))
+    assert smooth["reproduced"] is False
+    summary["table2"]["m8"]["m9"] = 0.4
+    power = next(f for f in findings(summary) if "power controller" in f["finding"])
+    assert power["reproduced"] is False

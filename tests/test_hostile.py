@@ -328,7 +328,9 @@ def test_fuzzed_plans_give_a_result_or_one_clear_error(edits: list[tuple[str, An
         if field.startswith("segments."):
             name = field[9:]
             if name.endswith("[0]"):
-                d["segments"][name[:-3]][0] = value
+                arr = d["segments"].get(name[:-3])
+                if isinstance(arr, list) and arr:
+                    arr[0] = value
             else:
                 d["segments"][name] = value
         else:

@@ -149,3 +149,13 @@ def test_compiled_kernels_match_numpy_references(kernels: CompiledKernels) -> No
 def test_every_cli_method_name_has_options() -> None:
     assert set(RRT_PLANNERS) == {"kd-rrt", "b-rrt", "cr-rrt", "b-rrt-star", "cr-rrt-star"}
     assert RRT_PLANNERS["kd-rrt"].bias == 0.0 and RRT_PLANNERS["b-rrt"].bias == 1.5
+
+
+def test_kernels_are_built_once_per_process_outside_the_timed_region() -> None:
+    from convnav.planners.compiled import kernels_for
+
+    first, _ = kernels_for(PAPER, 16)
+    again, seconds = kernels_for(PAPER, 16)
+    assert again is first and seconds < 0.05
+    res = plan_rrt(PAPER, (-1.5, 0.3), (-1.2, 0.6), rrt_preset("m3"), seed=1)
+    assert res.build_time_s < 0.05  # already built: nothing is compiled inside the search

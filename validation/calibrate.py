@@ -4,11 +4,12 @@ Method. Physics cannot shrink a cloud below the scatter that the robots pick up 
 own, so over plans that the kinematic model says contract far more than that, physics
 log E_a levels off: that level is the floor. The calibration
 
-1. plans T-OPT m2, m8 and m9 (the smooth, strongly convergent methods) on ``pairs`` seeded
-   start/goal pairs (``random_pairs(hill, pairs, seed)``; seed 11 by default, so that the
-   calibration plans are not the physics benchmark's, which uses seed 7);
-2. keeps the plans whose kinematic log E_a is at or below ``threshold`` (-6.5: a full unit
-   below where physics levels off, ~-5.5), which are saturated;
+1. plans T-OPT m2, m8 and m9 (the smooth, strongly convergent methods) on up to ``pairs``
+   (60) seeded start/goal pairs (``random_pairs(hill, pairs, seed)``; seed 11 by default,
+   so that the calibration plans are not the physics benchmark's, which uses seed 7);
+2. keeps the first ``max_plans`` (10) plans whose kinematic log E_a is at or below
+   ``threshold`` (-6.5: a full unit below where physics levels off, ~-5.5), which are
+   saturated (about one T-OPT plan in six on the paper hill);
 3. rolls each out in physics twice with the configuration's options: as configured, and
    with the settle time changed by ``rerun_settle_s`` (the run-to-run spread);
 4. takes the floor as the ``quantile`` (0.9) of the first runs' physics log E_a: nine in
@@ -34,6 +35,7 @@ import numpy as np
 from convnav.atomic import atomic_write_text
 from convnav.errors import check_integer, check_number
 from convnav.hill import PaperHill
+from convnav.simulate import simulate
 from convnav.topt import Topt
 from convnav.topt.presets import topt_preset
 from convnav.trials import random_pairs
@@ -56,17 +58,19 @@ CALIBRATION_METHODS = ("m2", "m8", "m9")
 class CalibrationOptions:
     """How the floor is measured (see the module docstring)."""
 
-    pairs: int = 12
+    pairs: int = 60
     seed: int = 11
     threshold: float = -6.5
     quantile: float = 0.9
     rerun_settle_s: float = 0.37
     min_plans: int = 5
+    max_plans: int = 10
 
     def __post_init__(self) -> None:
         check_integer("pairs", self.pairs, low=1)
         check_integer("seed", self.seed, low=0)
         check_integer("min_plans", self.min_plans, low=2)
+        check_integer("max_plans", self.max_plans, low=self.min_plans)
         check_number("threshold", self.threshold)
         check_number("quantile", self.quantile, low=0.0)
         if self.quantile > 1.0:
@@ -86,13 +90,20 @@ def calibrate(options: SwarmOptions, how: CalibrationOptions | None = None,
     none = Resolution(None, None, "calibration run")
     rows: list[dict[str, Any]] = []
     for i, (start, goal) in enumerate(random_pairs(hill, how.pairs, how.seed)):
+        if len(rows) >= how.max_plans:
+            break
         for method in CALIBRATION_METHODS:
+            if len(rows) >= how.max_plans:
+                break
             res = topt.solve(start, goal, topt_preset(method), method=method)
             if not res.feasible:
+                say(f"pair {i} {method}: no feasible plan ({res.status.value})")
+                continue
+            kin = simulate(res.plan, hill, particles=options.particles).log_E_a
+            if kin > how.threshold:
+                say(f"pair {i} {method}: kinematic {kin:+.3f}, not saturated")
                 continue
             first = compare(res.plan, hill, options, terrain, resolution=none)
-            if first.kinematic.log_E_a > how.threshold:
-                continue
             again = compare(res.plan, hill,
                             replace(options, settle_s=options.settle_s + how.rerun_settle_s),
                             terrain, resolution=none)

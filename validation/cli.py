@@ -4,6 +4,8 @@
     python -m validation rollout PLAN.json [--particles N] [--json]
     python -m validation record PLAN.json --out logs/NAME.rrd [--particles N] [--rtol R]
     python -m validation calibrate [--particles N] [--pairs K] [--seed S] [--out PATH]
+    python -m validation experiment DIR [--methods m1,...|all] [--trials K] [--particles P]
+                                        [--jobs J] [--executor process|dask --scheduler A]
 
 Common options: --settle S (seconds at rest before the plan), --speed V (m/s of the plan's
 fastest segment), --threads T, --sensing exact (a diagnostic: the robots get the analytic
@@ -66,10 +68,25 @@ def build_parser() -> argparse.ArgumentParser:
                                      "calibration file (see validation/calibrate.py).")
     cal.add_argument("--particles", type=int, default=40, help="robots besides the nominal")
     cal.add_argument("--threads", type=int, default=2, help="stepping threads (2)")
-    cal.add_argument("--pairs", type=int, default=12, help="seeded start/goal pairs (12)")
+    cal.add_argument("--pairs", type=int, default=60,
+                     help="seeded start/goal pairs, at most (60)")
     cal.add_argument("--seed", type=int, default=11, help="seed of the pairs (11)")
     cal.add_argument("--out", default=None, metavar="PATH",
                      help="calibration file (default: validation/calibration.json)")
+    exp = sub.add_parser("experiment", help="re-test a convnav experiment folder in physics",
+                         description="One swarm rollout per successful plan of DIR (written "
+                                     "by convnav experiment); writes DIR/physics/ (physics.csv, "
+                                     "table.md, summary.json, figures/). Resumable.")
+    exp.add_argument("dir", help="a folder written by convnav experiment")
+    exp.add_argument("--methods", default="all", help="m1,m2,... or all (default: DIR's)")
+    exp.add_argument("--trials", type=int, default=None, help="the first K trials (all)")
+    exp.add_argument("--particles", type=int, default=40, help="robots besides the nominal")
+    exp.add_argument("--jobs", type=int, default=1, help="worker processes (1)")
+    exp.add_argument("--threads", type=int, default=2, help="stepping threads per rollout (2)")
+    exp.add_argument("--executor", choices=["process", "dask"], default="process")
+    exp.add_argument("--scheduler", default=None, help="dask scheduler address")
+    exp.add_argument("--calibration", default=None, metavar="PATH",
+                     help="resolution floors (default: validation/calibration.json)")
     rec = sub.add_parser("record", help="a rerun recording of the kinematic simulation")
     rec.add_argument("plan", help="a convnav-plan/1 file")
     rec.add_argument("--out", required=True, metavar="PATH", help="the recording (.rrd)")
@@ -197,6 +214,40 @@ def _verdict_line(cmp: Any) -> str:
     return f"verdict    {cmp.verdict.value}: {why} ({floor_text}; {cmp.resolution.source})"
 
 
+def _experiment(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from convnav.console import Progress
+    from validation.experiment import physics_units, run_physics_experiment
+    from validation.swarm import SwarmOptions
+    from validation.verdict import Resolution
+
+    methods = None if args.methods.strip() == "all" else [
+        m.strip() for m in args.methods.split(",") if m.strip()]
+    options = SwarmOptions(particles=args.particles, threads=args.threads)
+    resolution = _resolution(options, args.calibration)
+    totals: dict[str, int] = {}
+    for u in physics_units(Path(args.dir), methods, args.trials, options,
+                           Resolution(None, None, "")):
+        totals[u.method] = totals.get(u.method, 0) + 1
+    bar = Progress(totals)
+    summary = run_physics_experiment(
+        args.dir, methods=methods, trials=args.trials, options=options, jobs=args.jobs,
+        executor=args.executor, scheduler=args.scheduler, calibration=args.calibration,
+        on_unit=lambda u, row, fresh: bar.update(u.method, row["verdict"] != "disagrees",
+                                                 fresh))
+    bar.close()
+    for m, r in summary["methods"].items():
+        v = r["verdicts"]
+        print(f"{m:4} {r['rollouts']:3} rollouts: agrees {v['agrees']}, below_resolution "
+              f"{v['below_resolution']}, disagrees {v['disagrees']}")
+    floor = resolution.log_E_a
+    print(f"wrote {args.dir}/physics/physics.csv, table.md, summary.json, figures/ (floor "
+          f"{'none' if floor is None else f'{floor:+.2f}'}; "
+          f"{summary['wall_s_last_run']:.0f} s)")
+    return EXIT_OK
+
+
 def _calibrate(args: argparse.Namespace) -> int:
     from validation.calibrate import CalibrationOptions, calibrate, store_calibration
     from validation.swarm import SwarmOptions
@@ -231,7 +282,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = parser.parse_args(argv)
         handler = {"compare": _compare, "rollout": _rollout, "record": _record,
-                   "calibrate": _calibrate}[args.command]
+                   "calibrate": _calibrate, "experiment": _experiment}[args.command]
         return handler(args)
     except ConvnavError as exc:
         print(f"python -m validation: error: {exc}", file=sys.stderr)

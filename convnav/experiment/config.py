@@ -45,6 +45,8 @@ def _jsonable(x: Any) -> Any:
 
 def preset_parameters(method: str) -> dict[str, Any]:
     """The preset's options of ``method`` as a JSON-ready object ({} for the straight line)."""
+    if method == "m3s":
+        return {"rrt": preset_parameters("m3"), "topt": preset_parameters("m2")}
     opts = TOPT_PRESETS.get(method) or RRT_PRESETS.get(method)
     return dict(_jsonable(opts)) if opts is not None else {}
 
@@ -83,13 +85,14 @@ class ExperimentConfig:
 
 
 def parse_methods(text: str) -> tuple[str, ...]:
-    """``m1,m3,...`` or ``all`` (the paper's 11) as a tuple of checked method names."""
-    if text.strip() == "all":
-        return METHODS
-    names = tuple(t.strip() for t in text.split(",") if t.strip())
-    for n in names:
-        check_method(n)
-    return names
+    """``m1,m3,...``, ``all`` (the paper's 11) or ``all,m3s`` as a tuple of checked method
+    names, in the order given."""
+    names: list[str] = []
+    for t in (t.strip() for t in text.split(",")):
+        for n in (METHODS if t == "all" else (t,) if t else ()):
+            if n not in names:
+                names.append(check_method(n))
+    return tuple(names)
 
 
 def unit_seed(seed: int, trial: int, method: str) -> int:

@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import time
 import traceback
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
 from convnav.errors import InvalidParameterError, check_integer, json_number
+from convnav.executors import EXECUTORS, map_units
 from convnav.experiment.config import (
     FIGURE_RRT_SEEDS,
     MAX_JOBS,
@@ -28,7 +29,7 @@ from convnav.experiment.config import (
 )
 from convnav.experiment.store import ExperimentStore
 from convnav.hill import PaperHill
-from convnav.methods import plan_method
+from convnav.methods import SEED_OF, plan_method
 from convnav.metrics import acceleration_cost
 from convnav.planfile import plan_to_json
 from convnav.simulate import simulate
@@ -110,7 +111,7 @@ def run_unit(unit: Unit) -> dict[str, Any]:
             status, seconds = res.status.value, res.solve_time_s or time.perf_counter() - t0
         else:
             out = plan_method(unit.method, hill, unit.start, unit.goal, seed=unit.seed,
-                              topt=_topt() if unit.method in TOPT_PRESETS else None)
+                              topt=_topt() if unit.method in (*TOPT_PRESETS, "m3s") else None)
             plan, status, seconds = out.plan, out.status, out.time_s
         row["time_s"] = seconds
         if plan is None:
@@ -139,8 +140,8 @@ def experiment_units(c: ExperimentConfig) -> list[Unit]:
         for t in range(c.trials):
             s, g = pairs[t]
             out.append(Unit(UnitKind.TRIAL, m, t, (float(s[0]), float(s[1])),
-                            (float(g[0]), float(g[1])), unit_seed(c.seed, t, m),
-                            c.particles, c.radius))
+                            (float(g[0]), float(g[1])),
+                            unit_seed(c.seed, t, SEED_OF.get(m, m)), c.particles, c.radius))
     if c.extras and "m3" in c.methods:
         s, g = pairs[0]
         for k in range(1, FIGURE_RRT_SEEDS + 1):
@@ -157,40 +158,6 @@ def experiment_units(c: ExperimentConfig) -> list[Unit]:
 
 
 
-def _pool_map(units: list[Unit], jobs: int) -> Iterable[tuple[Unit, dict[str, Any]]]:
-    if jobs == 1:
-        for u in units:
-            yield u, run_unit(u)
-        return
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    ctx = mp.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-        futures = {pool.submit(run_unit, u): u for u in units}
-        for fut in as_completed(futures):
-            yield futures[fut], fut.result()
-
-
-def _dask_map(units: list[Unit], scheduler: str) -> Iterable[tuple[Unit, dict[str, Any]]]:
-    try:
-        from distributed import Client, as_completed
-    except ImportError:
-        raise InvalidParameterError(
-            "executor: dask is not installed (pip install 'convnav[cluster]')") from None
-    try:
-        client = Client(scheduler, timeout=30)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise InvalidParameterError(f"scheduler: cannot connect to {scheduler}: {exc}") from None
-    try:
-        futures = {client.submit(run_unit, u, pure=False, key=f"convnav-{u.key}"): u
-                   for u in units}
-        for fut in as_completed(list(futures)):
-            yield futures[fut], fut.result()
-    finally:
-        client.close()
-
-
 Observer = Callable[[Unit, dict[str, Any], bool], None]
 
 
@@ -204,7 +171,7 @@ def run_experiment(config: ExperimentConfig, out: str | Path, *, jobs: int = 1,
     its row is stored. ``jobs`` worker processes, or a Dask cluster at ``scheduler`` with
     ``executor="dask"``."""
     check_integer("jobs", jobs, low=1, high=MAX_JOBS)
-    if executor not in ("process", "dask"):
+    if executor not in EXECUTORS:
         raise InvalidParameterError(f"executor: must be 'process' or 'dask', got {executor!r}")
     if executor == "dask" and not scheduler:
         raise InvalidParameterError("scheduler: --executor dask needs --scheduler ADDRESS")
@@ -218,7 +185,8 @@ def run_experiment(config: ExperimentConfig, out: str | Path, *, jobs: int = 1,
             if u not in left:
                 on_unit(u, store.row(u.key), False)
     t0 = time.perf_counter()
-    stream = _dask_map(todo, scheduler or "") if executor == "dask" else _pool_map(todo, jobs)
+    stream = map_units(run_unit, todo, jobs=jobs, executor=executor, scheduler=scheduler,
+                       key=lambda u: f"convnav-{u.key}")
     for unit, result in stream:
         store.store(unit.key, result["row"], result["plan"], plan_name=unit.plan_name)
         if on_unit is not None:

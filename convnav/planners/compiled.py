@@ -19,6 +19,9 @@ The formulas (arc-length flow, unit-speed Jacobian, divergences) come from
 
 from __future__ import annotations
 
+import json
+import time
+
 import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
@@ -30,6 +33,7 @@ from convnav.planners.rrt import Constraint
 from convnav.symbolic import HillFunctions, arc_flow, unit_speed_jacobian
 
 NEWTON_STEPS = 6
+STAR_BRANCH_POWERS = (0.0, 1.0, 2.0)
 # How the compiled candidate function reads the constraint (one number of its input).
 KERNEL_CODES = {Constraint.NONE: 0.0, Constraint.DM: 1.0, Constraint.DA: 2.0}
 STEER_SIZES = (4, 8, 16)  # branches per compiled steering call (inputs are padded)
@@ -55,6 +59,23 @@ class _Buffered:
         """Evaluate on the input already written into ``self.x``; a copy of the output."""
         self._trigger()
         return self.y.copy()
+
+
+_CACHE: dict[str, CompiledKernels] = {}
+
+
+def kernels_for(hill: Hill, candidates: int) -> tuple[CompiledKernels, float]:
+    """The compiled kernels of this hill, built once per process and kept (keyed by the
+    hill's spec), with the functions for ``candidates`` candidates and every steering size
+    already built; and the seconds spent building in this call (0 when cached). Building
+    happens here, outside any search's timed region."""
+    t = time.perf_counter()
+    key = json.dumps(hill.spec(), sort_keys=True)
+    kern = _CACHE.get(key)
+    if kern is None:
+        kern = _CACHE[key] = CompiledKernels(hill)
+    kern.warm(candidates)
+    return kern, time.perf_counter() - t
 
 
 class CompiledKernels:
@@ -85,6 +106,16 @@ class CompiledKernels:
         self._steer_one = ca.Function("steer", [q, tgt], [z[0], z[1], ca.norm_2(final)])
         self._steer_maps: dict[int, _Buffered] = {}
         self._branch_maps: dict[int, _Buffered] = {}
+
+    def warm(self, candidates: int) -> None:
+        """Build the functions a search with ``candidates`` candidates calls (candidates,
+        branches and steering at every size), so that none is built inside a search."""
+        if candidates not in self._maps:
+            self._maps[candidates] = self._flat(candidates)
+        for size in STEER_SIZES:
+            self.steer(np.zeros((size, 2)) + 0.5, np.array([0.6, 0.6]))
+            self.branches(np.zeros((size, 2)) + 0.5, np.zeros(size), np.full(size, 0.01),
+                          np.array(STAR_BRANCH_POWERS))
 
     def candidates(
         self, q: NDArray[np.float64], theta: NDArray[np.float64], p: NDArray[np.float64],

@@ -126,11 +126,13 @@ class RrtResult:
     first_found_iteration: int | None
     cost_history: list[tuple[int, float]] = field(default_factory=list)
     tree: Tree | None = None
+    build_time_s: float = 0.0
 
     def summary(self) -> dict[str, object]:
         """The search statistics as a JSON-ready object."""
         return {"found": self.found, "reason": self.reason, "iterations": self.iterations,
                 "tree_size": self.tree_size, "solve_time_s": self.solve_time_s,
+                "build_time_s": self.build_time_s,
                 "best_cost": self.best_cost if math.isfinite(self.best_cost) else None,
                 "goal_nodes": self.goal_nodes,
                 "first_found_iteration": self.first_found_iteration}

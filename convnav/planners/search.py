@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 from convnav.errors import InvalidParameterError
 from convnav.hill import Domain, Hill
 from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan, Segments
-from convnav.planners.compiled import CompiledKernels
+from convnav.planners.compiled import CompiledKernels, kernels_for
 from convnav.planners.rrt import (
     STAR_POWERS,
     Constraint,
@@ -83,11 +83,16 @@ def plan_rrt(
     """Grow a tree from ``start`` until a node lies in the goal square of half width
     ``goal_half_width`` around ``goal`` (RRT), or k more iterations after that (RRT*),
     within the iteration and time budgets. ``kernels`` are the compiled inner-loop
-    functions for this hill; pass them to reuse across searches."""
+    functions for this hill; by default they come from the process's cache
+    (``kernels_for``), built outside the timed region and reported as ``build_time_s``."""
     options = options or RrtOptions()
     problem = PlanningProblem(hill, start, goal, goal_half_width)
     rng = _rng(seed)
-    kern = kernels or CompiledKernels(hill)
+    build = 0.0
+    if kernels is None:
+        kern, build = kernels_for(hill, options.candidates)
+    else:
+        kern = kernels
     q0, q1 = problem.start, problem.goal
     dom = hill.domain
     lo, hi = options.p_bounds
@@ -154,6 +159,7 @@ def plan_rrt(
         iterations=it, tree_size=tree.size, solve_time_s=elapsed,
         best_cost=float(tree.cost[best]) if found else math.inf, goal_nodes=len(goal_nodes),
         first_found_iteration=first, cost_history=history, tree=tree if keep_tree else None,
+        build_time_s=build,
     )
 
 

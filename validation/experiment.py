@@ -1,0 +1,229 @@
+"""The paper's claims re-tested in physics: every successful plan of a ``convnav experiment``
+folder rolled out by the swarm, with the verdict against the resolution floor.
+
+    python -m validation experiment DIR [--methods m1,...|all] [--trials K] [--particles P]
+                                        [--jobs J] [--executor process|dask --scheduler A]
+
+For every (method, trial) of the chosen methods and the first K trials whose row in DIR is
+a success, one swarm rollout with P robots (``validation.compare``: the kinematic figures
+are recomputed with the same P particles). Layout of DIR/physics/:
+
+| path | what |
+|---|---|
+| config.json | what was run: particles, the swarm's configuration, the floor used |
+| rows/<method>/<trial>.json | one rollout, written atomically as it ends, with its plan's SHA-256 |
+| physics.csv | derived from rows/: ``PHYSICS_COLUMNS`` |
+| table.md, summary.json, figures/ | derived (``validation.physics_tables``) |
+
+Resuming: started again, only missing rows are run; an identical rerun changes nothing. A
+plan that changed since its row was written, a config.json for other settings, or a
+physics.csv that is not this tool's are refused with one line, and nothing is written.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from convnav.atomic import atomic_write_text, check_output_folder
+from convnav.errors import ConvnavError, check_integer, json_number
+from convnav.executors import EXECUTORS, map_units
+from convnav.experiment import read_trials_csv
+from convnav.planfile import read_plan
+from validation.swarm import SwarmOptions
+from validation.verdict import Resolution, configuration, resolution_for
+
+FORMAT = "convnav-physics-experiment/1"
+PHYSICS_COLUMNS = ["method", "trial", "kin_log_Ea", "kin_log_Em", "phys_log_Ea",
+                   "phys_log_Em", "phys_goal_reached", "verdict", "invalid", "wall_s",
+                   "realtime_factor"]
+
+
+class PhysicsExperimentError(ConvnavError):
+    """A physics experiment that cannot run as asked (its folder disagrees with it)."""
+
+
+@dataclass(frozen=True)
+class PhysicsUnit:
+    """One rollout: a stored plan, the swarm's options and the floor to judge against."""
+
+    method: str
+    trial: int
+    plan_path: str
+    plan_sha256: str
+    options: SwarmOptions
+    resolution: Resolution
+
+    @property
+    def key(self) -> str:
+        """Where the unit's row lives in DIR/physics, without the .json suffix."""
+        return f"rows/{self.method}/{self.trial:04d}"
+
+
+def run_physics_unit(unit: PhysicsUnit) -> dict[str, Any]:
+    """Roll one plan out and judge it; the row (never raises for a physics failure: a
+    rollout with invalid robots is a row with them named and the verdict disagrees)."""
+    from validation.compare import compare
+
+    plan = read_plan(unit.plan_path)
+    t = time.perf_counter()
+    c = compare(plan, plan.build_hill(), unit.options, resolution=unit.resolution)
+    return {"method": unit.method, "trial": unit.trial,
+            "kin_log_Ea": json_number(c.kinematic.log_E_a),
+            "kin_log_Em": json_number(c.kinematic.log_E_m),
+            "phys_log_Ea": json_number(c.physics.log_E_a),
+            "phys_log_Em": json_number(c.physics.log_E_m),
+            "phys_goal_reached": bool(c.physics.goal_reached),
+            "verdict": c.verdict.value if c.physics.valid else "disagrees",
+            "invalid": "; ".join(c.physics.invalid),
+            "wall_s": time.perf_counter() - t,
+            "realtime_factor": json_number(c.physics.realtime_factor),
+            "plan_sha256": unit.plan_sha256}
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def physics_csv(rows: Sequence[dict[str, Any]]) -> str:
+    """physics.csv text: PHYSICS_COLUMNS, one row per (method, trial)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(PHYSICS_COLUMNS)
+    for r in rows:
+        w.writerow(["" if r.get(c) is None else (("1" if r[c] else "0")
+                    if isinstance(r.get(c), bool) else r[c]) for c in PHYSICS_COLUMNS])
+    return buf.getvalue()
+
+
+class PhysicsStore:
+    """DIR/physics: its config, rows and derived files."""
+
+    def __init__(self, exp_dir: Path) -> None:
+        self.exp = exp_dir
+        self.dir = exp_dir / "physics"
+
+    def prepare(self, want: dict[str, Any]) -> None:
+        """Create DIR/physics, or check that it holds this physics experiment and that its
+        physics.csv is this tool's."""
+        cfg = self.dir / "config.json"
+        if cfg.exists():
+            try:
+                have = json.loads(cfg.read_text(encoding="utf-8"))
+            except (OSError, ValueError) as exc:
+                raise PhysicsExperimentError(f"{cfg} is unreadable ({exc}); nothing was "
+                                             "changed") from None
+            if have != want:
+                keys = [k for k in want if not isinstance(have, dict) or have.get(k) != want[k]]
+                raise PhysicsExperimentError(
+                    f"{self.dir} holds a physics experiment with different "
+                    f"{', '.join(keys) or 'settings'}; use --particles and the calibration "
+                    "it was run with, or move it away (nothing was changed)")
+        csv_path = self.dir / "physics.csv"
+        if csv_path.exists():
+            try:
+                header = next(csv.reader(io.StringIO(csv_path.read_text(encoding="utf-8"))))
+            except (OSError, ValueError, StopIteration):
+                header = []
+            if header != PHYSICS_COLUMNS:
+                raise PhysicsExperimentError(
+                    f"{csv_path} is not a physics table of this tool (damaged or edited); "
+                    "move it away to have it rebuilt (nothing was changed)")
+        if not cfg.exists():
+            atomic_write_text(cfg, json.dumps(want, indent=2, sort_keys=True) + "\n")
+
+    def row(self, key: str) -> dict[str, Any] | None:
+        """A stored row, or None when missing or damaged (then it is run again)."""
+        try:
+            row = json.loads((self.dir / f"{key}.json").read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return None
+        ok = isinstance(row, dict) and all(c in row for c in PHYSICS_COLUMNS)
+        return row if ok else None
+
+    def store(self, key: str, row: dict[str, Any]) -> None:
+        """Keep one finished rollout, atomically."""
+        atomic_write_text(self.dir / f"{key}.json", json.dumps(row, sort_keys=True) + "\n")
+
+
+def physics_units(exp_dir: Path, methods: Sequence[str] | None, trials: int | None,
+                  options: SwarmOptions, resolution: Resolution) -> list[PhysicsUnit]:
+    """The successful (method, trial) cells of DIR's trials.csv, in method and trial order."""
+    config = json.loads((exp_dir / "config.json").read_text(encoding="utf-8"))
+    known = list(config.get("methods", []))
+    chosen = known if methods is None else list(methods)
+    for m in chosen:
+        if m not in known:
+            raise PhysicsExperimentError(f"methods: {m!r} is not in {exp_dir} (it has "
+                                         f"{', '.join(known)})")
+    rows = read_trials_csv(exp_dir / "trials.csv")
+    out = []
+    for m in chosen:
+        for r in rows:
+            if r["method"] != m or not r["success"] or (trials is not None
+                                                        and r["trial"] >= trials):
+                continue
+            plan = exp_dir / "plans" / f"{m}_{r['trial']:04d}.json"
+            if not plan.is_file():
+                raise PhysicsExperimentError(f"{plan}: the plan of a successful row is "
+                                             "missing; rerun convnav experiment on DIR")
+            out.append(PhysicsUnit(m, r["trial"], str(plan), _sha256(plan), options,
+                                   resolution))
+    return out
+
+
+Observer = Callable[[PhysicsUnit, dict[str, Any], bool], None]
+
+
+def run_physics_experiment(exp_dir: str | Path, *, methods: Sequence[str] | None = None,
+                           trials: int | None = None, options: SwarmOptions | None = None,
+                           jobs: int = 1, executor: str = "process",
+                           scheduler: str | None = None, calibration: str | Path | None = None,
+                           on_unit: Observer | None = None) -> dict[str, Any]:
+    """Run (or resume) the physics experiment on DIR; returns the summary."""
+    from validation.physics_tables import write_physics_tables
+
+    d = Path(exp_dir)
+    if not (d / "config.json").is_file() or not (d / "trials.csv").is_file():
+        raise PhysicsExperimentError(f"{d} is not a convnav experiment folder (no config.json "
+                                     "and trials.csv)")
+    check_output_folder(d / "physics", "physics")
+    check_integer("jobs", jobs, low=1, high=256)
+    if trials is not None:
+        check_integer("trials", trials, low=1)
+    if executor not in EXECUTORS:
+        raise PhysicsExperimentError(f"executor: must be 'process' or 'dask', got {executor!r}")
+    o = options or SwarmOptions()
+    resolution = resolution_for(o, calibration)
+    units = physics_units(d, methods, trials, o, resolution)
+    store = PhysicsStore(d)
+    for u in units:  # a changed plan is refused before anything runs or is written
+        row = store.row(u.key)
+        if row is not None and row.get("plan_sha256") != u.plan_sha256:
+            raise PhysicsExperimentError(
+                f"{u.plan_path} changed since its physics row {store.dir / u.key}.json was "
+                "written; move DIR/physics away to redo it (nothing was changed)")
+    store.prepare({"format": FORMAT, "configuration": configuration(o),
+                   "resolution": resolution.to_json()})
+    todo = [u for u in units if store.row(u.key) is None]
+    if on_unit is not None:
+        for u in units:
+            row = store.row(u.key)
+            if row is not None:
+                on_unit(u, row, False)
+    t0 = time.perf_counter()
+    for unit, row in map_units(run_physics_unit, todo, jobs=jobs, executor=executor,
+                               scheduler=scheduler, key=lambda u: f"physics-{u.key}"):
+        store.store(unit.key, row)
+        if on_unit is not None:
+            on_unit(unit, row, True)
+    rows = [r for u in units if (r := store.row(u.key)) is not None]
+    atomic_write_text(store.dir / "physics.csv", physics_csv(rows))
+    return write_physics_tables(store.dir, rows, resolution, time.perf_counter() - t0)
