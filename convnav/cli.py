@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -171,6 +172,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         prog = exc.prog if isinstance(exc, UsageError) and exc.prog else "convnav"
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:  # the reader went away (e.g. `| head`): nothing left to say
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
     except KeyboardInterrupt:
         note = (" (an experiment resumes when run again with the same arguments)"
                 if getattr(args, "command", None) == "experiment" else "")

@@ -128,3 +128,24 @@ def test_bad_plans_are_refused_with_one_line(tmp_path: Path) -> None:
     (tmp_path / "huge.json").write_text(json.dumps(huge))
     r = _run("compare", str(tmp_path / "huge.json"))
     assert r.returncode == 2 and "hill.domain" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_the_three_verdicts_on_fixed_plans() -> None:
+    """With the package's calibration (12 robots, default configuration): the saturated m8
+    plan (kinematic log E_a -7.57) is below the floor and physics reaches it (measured
+    physics -7.96): below_resolution. A robot that reads its tilt from the accelerometer,
+    which its own accelerations contaminate, disagrees on the jagged RRT plan (measured with
+    12 robots: d log E_a +0.43, d log E_m +0.09; run here with 5, an uncalibrated
+    configuration, so without a floor). The four
+    plans above agree (test_physics_agrees_with_the_kinematic_prediction)."""
+    from validation.robot import ControllerGains
+
+    c = compare(read_plan(DATA / "saturated_topt_m8.json"), options=OPTIONS)
+    floor = c.resolution.log_E_a
+    assert floor is not None and "12 robots" in c.resolution.source
+    assert c.kinematic.log_E_a < floor and c.physics.log_E_a <= floor + 0.15
+    assert c.verdict is Verdict.BELOW_RESOLUTION
+    shaky = SwarmOptions(particles=5, gains=ControllerGains(tilt="accelerometer"))
+    c = compare(read_plan(DATA / "jagged_rrt_m3.json"), options=shaky)
+    assert c.resolution.log_E_a is None
+    assert c.verdict is Verdict.DISAGREES and abs(c.delta_log_E_a) > 0.15

@@ -20,7 +20,7 @@ from validation.swarm import SwarmOptions
 
 # Seed 1608 draws two pairs 0.28-0.29 apart, well inside the map: short rollouts.
 CONFIG = ExperimentConfig(trials=2, seed=1608, methods=("m1", "m9"), extras=False)
-OPTIONS = SwarmOptions(particles=5)
+OPTIONS = SwarmOptions(particles=5, target_speed_mps=0.3)  # short rollouts
 
 
 @pytest.fixture(scope="module")

@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -287,6 +288,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConvnavError as exc:
         print(f"python -m validation: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:  # the reader went away (e.g. `| head`): nothing left to say
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
     except KeyboardInterrupt:
         print("python -m validation: interrupted; nothing was written", file=sys.stderr)
         return EXIT_INTERRUPTED

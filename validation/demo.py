@@ -26,6 +26,7 @@ from convnav.topt import Topt
 from convnav.topt.presets import topt_preset
 from validation.compare import compare
 from validation.record import record_comparison
+from validation.swarm import SwarmOptions
 
 START = (-1.5, 0.3)
 GOAL = (1.2, 2.0)
@@ -36,8 +37,9 @@ def _f(v: float) -> str:
     return f"{v:+8.3f}" if math.isfinite(v) else f"{v!s:>8}"
 
 
-def main(out_dir: str = "logs") -> int:
-    """Plan, simulate, check in physics and record; returns the exit status."""
+def main(out_dir: str = "logs", robots: int = 40) -> int:
+    """Plan, simulate, check in physics with the nominal robot and ``robots`` copies, and
+    record; returns the exit status."""
     hill = PaperHill()
     topt = Topt(hill)
     plans: list[tuple[str, Plan | None, float]] = [
@@ -64,18 +66,23 @@ def main(out_dir: str = "logs") -> int:
         write_plan(plan, out / f"demo_{label.split()[-1]}.json")
     print(f"plans written to {out_dir}/demo_*.json")
 
-    print("\nphysics (MuJoCo, 41 robots) against kinematic:")
+    print(f"\nphysics (MuJoCo, {robots + 1} robots) against kinematic:")
     print(f"{'method':<10} {'kin log E_a':>11} {'phys log E_a':>12} {'kin log E_m':>11} "
-          f"{'phys log E_m':>12} {'end diff':>8} {'real time':>9} invalid")
+          f"{'phys log E_m':>12} {'end diff':>8} {'real time':>9} {'invalid':>7}  verdict")
+    floor: float | None = None
     for label, plan, _ in plans:
         if plan is None or label not in PHYSICS:
             continue
-        c = compare(plan, hill)
+        c = compare(plan, hill, SwarmOptions(particles=robots))
+        floor = c.resolution.log_E_a
         k, p = c.kinematic, c.physics
         print(f"{label:<10} {_f(k.log_E_a):>11} {_f(p.log_E_a):>12} {_f(k.log_E_m):>11} "
               f"{_f(p.log_E_m):>12} {c.nominal_end_difference:>8.4f} "
-              f"{p.realtime_factor:>8.1f}x {len(p.invalid)}")
+              f"{p.realtime_factor:>8.1f}x {len(p.invalid):>7}  {c.verdict.value}")
         record_comparison(c, hill, out / PHYSICS[label])
+    print("verdict: agrees (|d log| <= 0.15), below_resolution (physics confirms the "
+          "convergence down to its floor"
+          + ("" if floor is None else f", log E_a {floor:+.2f}") + ") or disagrees")
     print(f"\nrecordings written: {', '.join(f'{out_dir}/{v}' for v in PHYSICS.values())}")
     print(f"open with: rerun {out_dir}/demo.rrd")
     return 0

@@ -12,10 +12,14 @@ not silently change what the physics tests check. Each plan is on the paper hill
 | divergent_straight.json | the straight line at p = 1 across a side slope: divergent |
 | jagged_rrt_m3.json | B-RRT method 3 (seed 3): many short, jagged actions |
 | straight_p2.json | a straight line driven at p = 2 throughout: p far from 1 |
+| saturated_topt_m8.json | T-OPT m8, calibration pair 6 (seed 11): log E_a -7.57, saturated |
+
+``python -m tests.data.make_plans NAME ...`` regenerates only the named files.
 """
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +30,7 @@ from convnav.methods import plan_method
 from convnav.plan import Plan
 from convnav.planfile import write_plan
 from convnav.planners.shortest import straight_line_plan
+from convnav.trials import random_pairs
 from convnav.waypoints import segments_from_waypoints
 
 HERE = Path(__file__).resolve().parent
@@ -42,8 +47,9 @@ def straight_p2(hill: PaperHill, start: tuple[float, float], goal: tuple[float, 
                 method="straight-p2", meta={"planner": "tests/data/make_plans.py", "p": 2.0})
 
 
-def main() -> None:
+def main(names: list[str] | None = None) -> None:
     hill = PaperHill()
+    calibration_pair = random_pairs(hill, 60, 11)[6]
     a, b = (-1.2, 0.6), (0.2, 1.4)
     plans = {
         "convergent_topt_m2": plan_method("m2", hill, a, b).plan,
@@ -51,11 +57,14 @@ def main() -> None:
         "divergent_straight": straight_line_plan(hill, (-1.5, 0.3), (-0.5, 1.0)),
         "jagged_rrt_m3": plan_method("m3", hill, (-0.3, 2.2), (0.3, 2.0), seed=3).plan,
         "straight_p2": straight_p2(hill, (0.9, 0.5), (1.5, 1.3)),
+        "saturated_topt_m8": plan_method("m8", hill, *calibration_pair).plan,
     }
     for name, plan in plans.items():
+        if names and name not in names:
+            continue
         assert plan is not None, name
         write_plan(plan, HERE / f"{name}.json")
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])
