@@ -189,6 +189,26 @@ def _metrics_line(figs: dict[str, Any]) -> str:
             f"{figs['path_length']:.4g}, goal reached {figs['goal_reached']}")
 
 
+def _finish(args: argparse.Namespace, hill: Any, plan: Any, out: dict[str, Any],
+            done: str, missing: str) -> int:
+    """Write the plan (when there is one, with its figures in ``out``), print ``out`` as
+    JSON or the ``done`` line and the figures (or the ``missing`` line); the exit status."""
+    from convnav.planfile import write_plan
+
+    out = {"path_length": None, "E_a": None, "E_m": None, "goal_reached": False, **out}
+    if plan is not None:
+        out.update(_metrics(plan, hill))
+        write_plan(plan, args.out)
+    if args.json:
+        print(json.dumps(out))
+    elif plan is not None:
+        print(done)
+        print(_metrics_line(out))
+    else:
+        print(f"{missing}; nothing written to {args.out}")
+    return EXIT_OK if plan is not None else EXIT_NOT_FOUND
+
+
 def run_plan(args: argparse.Namespace) -> int:
     """Plan, write the plan (only when one was found), print the figures."""
     from convnav.planfile import write_plan
@@ -219,28 +239,16 @@ def run_plan(args: argparse.Namespace) -> int:
 
 def _plan_smoothed(args: argparse.Namespace, hill: Any) -> int:
     from convnav.methods import plan_method
-    from convnav.planfile import write_plan
 
     res = plan_method("m3s", hill, args.start, args.goal, seed=args.seed or 0)
-    out: dict[str, Any] = {"status": res.status, "solve_time_s": res.time_s,
-                           "path_length": None, "E_a": None, "E_m": None,
-                           "goal_reached": False, **res.stats}
-    if res.plan is not None:
-        out.update(_metrics(res.plan, hill))
-        write_plan(res.plan, args.out)
-    if args.json:
-        print(json.dumps(out))
-    elif res.plan is not None:
-        print(f"wrote {args.out}: m3s (B-RRT then T-OPT m2), status {res.status}, "
-              f"{res.time_s:.3f} s")
-        print(_metrics_line(out))
-    else:
-        print(f"no feasible plan: {res.status}; nothing written to {args.out}")
-    return EXIT_OK if res.success else EXIT_NOT_FOUND
+    return _finish(args, hill, res.plan, {"status": res.status, "solve_time_s": res.time_s,
+                                          **res.stats},
+                   f"wrote {args.out}: m3s (B-RRT then T-OPT m2), status {res.status}, "
+                   f"{res.time_s:.3f} s", f"no feasible plan: {res.status}")
 
 
 def _plan_topt(args: argparse.Namespace, hill: Any) -> int:
-    from convnav.planfile import read_plan, write_plan
+    from convnav.planfile import read_plan
     from convnav.topt import Topt
 
     options = topt_options(args)
@@ -248,49 +256,32 @@ def _plan_topt(args: argparse.Namespace, hill: Any) -> int:
     backend = args.backend or "ipopt"
     result = Topt(hill).solve(args.start, args.goal, options, backend=backend, init=init,
                               method=args.method)
-    out: dict[str, Any] = {"status": result.status.value, "objective": result.objective,
-                           "solve_time_s": result.solve_time_s, "path_length": None,
-                           "E_a": None, "E_m": None, "goal_reached": False,
-                           "feasible": result.feasible, "iterations": result.iterations,
-                           "max_violation": result.max_violation, "terms": result.terms}
-    if result.feasible:
-        out.update(_metrics(result.plan, hill))
-        write_plan(result.plan, args.out)
-    if args.json:
-        print(json.dumps(out))
-    elif result.feasible:
-        print(f"wrote {args.out}: {args.method} ({options.mode.value}, {backend}), "
-              f"status {result.status.value}, objective {result.objective:.6g}, "
-              f"{result.iterations} iterations, {result.solve_time_s:.3f} s")
-        print(_metrics_line(out))
-    else:
-        print(f"no feasible plan: status {result.status.value} ({result.solver_status}), "
-              f"max violation {result.max_violation:.3g}, {result.iterations} iterations, "
-              f"{result.solve_time_s:.3f} s; nothing written to {args.out}")
-    return EXIT_OK if result.feasible else EXIT_NOT_FOUND
+    out = {"status": result.status.value, "objective": result.objective,
+           "solve_time_s": result.solve_time_s, "feasible": result.feasible,
+           "iterations": result.iterations, "max_violation": result.max_violation,
+           "terms": result.terms}
+    return _finish(
+        args, hill, result.plan if result.feasible else None, out,
+        f"wrote {args.out}: {args.method} ({options.mode.value}, {backend}), status "
+        f"{result.status.value}, objective {result.objective:.6g}, {result.iterations} "
+        f"iterations, {result.solve_time_s:.3f} s",
+        f"no feasible plan: status {result.status.value} ({result.solver_status}), max "
+        f"violation {result.max_violation:.3g}, {result.iterations} iterations, "
+        f"{result.solve_time_s:.3f} s")
 
 
 def _plan_rrt(args: argparse.Namespace, hill: Any) -> int:
-    from convnav.planfile import write_plan
     from convnav.planners.search import plan_rrt
 
     options = rrt_options(args)
     res = plan_rrt(hill, args.start, args.goal, options, seed=args.seed or 0,
                    method=args.method)
-    out: dict[str, Any] = {"found": res.found, "solve_time_s": res.solve_time_s,
-                           "iterations": res.iterations, "tree_size": res.tree_size,
-                           "path_length": None, "E_a": None, "E_m": None,
-                           "goal_reached": False, "reason": res.reason}
-    if res.plan is not None:
-        out.update(_metrics(res.plan, hill))
-        write_plan(res.plan, args.out)
-    if args.json:
-        print(json.dumps(out))
-    elif res.plan is not None:
-        print(f"wrote {args.out}: {args.method}, {len(res.plan.segments)} segments, "
-              f"{res.iterations} iterations, tree {res.tree_size}, {res.solve_time_s:.3f} s")
-        print(_metrics_line(out))
-    else:
-        print(f"no path found: {res.reason} after {res.iterations} iterations, tree "
-              f"{res.tree_size}, {res.solve_time_s:.3f} s; nothing written to {args.out}")
-    return EXIT_OK if res.found else EXIT_NOT_FOUND
+    out = {"found": res.found, "solve_time_s": res.solve_time_s,
+           "iterations": res.iterations, "tree_size": res.tree_size, "reason": res.reason}
+    segments = len(res.plan.segments) if res.plan is not None else 0
+    return _finish(
+        args, hill, res.plan, out,
+        f"wrote {args.out}: {args.method}, {segments} segments, {res.iterations} "
+        f"iterations, tree {res.tree_size}, {res.solve_time_s:.3f} s",
+        f"no path found: {res.reason} after {res.iterations} iterations, tree "
+        f"{res.tree_size}, {res.solve_time_s:.3f} s")
