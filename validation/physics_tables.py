@@ -72,14 +72,18 @@ def _finding(claim: str, p: dict[str, Any]) -> dict[str, Any]:
     ps, ks = p["physics_share"], p["kinematic_share"]
     if ps is None or ks is None:
         status = "not measured"
-    elif ps > 0.5 and ks > 0.5:
-        status = "holds in physics"
-    elif ks > 0.5:
-        status = "holds only kinematically"
-    elif ps > 0.5:
-        status = "holds only in physics"
     else:
-        status = "holds in neither"
+        if ps > 0.5 and ks > 0.5:
+            status = "holds in physics"
+        elif ks > 0.5:
+            status = "holds only kinematically"
+        elif ps > 0.5:
+            status = "holds only in physics"
+        else:
+            status = "holds in neither"
+        wp = p["wilcoxon_p"]
+        status += (" (significant, p < 0.05)" if wp is not None and wp < 0.05
+                   else " (not significant at this n)")
     evidence = ("no paired trials" if ps is None else
                 f"physics share {ps:.2f}, kinematic {ks:.2f}, n = {p['n']}, Wilcoxon p = "
                 + ("n/a" if p["wilcoxon_p"] is None else f"{p['wilcoxon_p']:.3g}")
