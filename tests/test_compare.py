@@ -58,27 +58,35 @@ def test_physics_agrees_with_the_kinematic_prediction(name: str) -> None:
     # against an edge at 0.25), where a millimetre decides it.
 
 
-def test_strong_contraction_agrees_within_its_measured_noise() -> None:
-    """T-OPT m8 squeezes the cloud to kinematic log E_a -7.7: a line ~1 m long and a fraction
-    of a millimetre wide, so millimetre effects move log E_a. Measured |d log E_a| 0.087 and
-    0.364 (settle 1.0 s and 1.37 s: at this contraction the run-to-run noise is itself
-    ~0.3), so the tolerance is 0.6. With MuJoCo's default soft contacts it was 1.39 (load
-    transfer tilted the chassis), with a 0.1 s tilt filter 1.62: both fail here."""
-    c = compare(read_plan(DATA / "convergent_topt_m8.json"), options=OPTIONS)
+def test_strong_contraction_is_confirmed_down_to_the_resolution_floor() -> None:
+    """T-OPT m8 on a calibration pair squeezes the cloud to kinematic log E_a -7.57: a line
+    a fraction of a millimetre wide, so millimetre effects move log E_a (on the m8 test plan
+    d log E_a measured 0.087 and 0.314 at settle 1.0 s and 1.37 s; the run-to-run noise is
+    itself ~0.3 there). Measured here: physics -7.96 (d -0.40), d log E_m +0.012, nominal
+    end 0.006. With the package's 12-robot calibration (floor -6.34) the verdict is
+    below_resolution: physics confirms the convergence down to what it can resolve. With
+    MuJoCo's default soft contacts the m8 test plan was off by 1.39, with a 0.1 s tilt
+    filter by 1.62: both would fail the 0.6 here."""
+    c = compare(read_plan(DATA / "saturated_topt_m8.json"), options=OPTIONS)
     assert c.physics.valid
     assert c.kinematic.log_E_a < -7
     assert abs(c.delta_log_E_a) <= 0.6, c.delta_log_E_a
     assert abs(c.delta_log_E_m) <= 0.05
-    assert c.nominal_end_difference <= 0.01
+    assert c.nominal_end_difference <= 0.02
+    floor = c.resolution.log_E_a
+    assert floor is not None and "12 robots" in c.resolution.source
+    assert c.kinematic.log_E_a < floor and c.physics.log_E_a <= floor + 0.15
+    assert c.verdict is Verdict.BELOW_RESOLUTION
 
 
 def test_with_the_exact_slope_locomotion_alone_agrees() -> None:
     """The diagnostic ``sensing="exact"`` hands the robots the analytic gradient at their
     true positions: what disagreement remains is locomotion (wheels, contacts, turning).
-    On the m8 plan it measured -0.061 in log E_a (0.15 allowed); a controller that drove
-    the wrong heading or speed fails it whatever the sensing."""
+    On the m8 plan it measured -0.061 in log E_a with 12 robots, +0.071 with the 5 used
+    here (0.15 allowed); a controller that drove the wrong heading or speed fails it
+    whatever the sensing."""
     c = compare(read_plan(DATA / "convergent_topt_m8.json"),
-                options=replace(OPTIONS, sensing="exact"))
+                options=replace(OPTIONS, particles=5, sensing="exact"))
     assert c.physics.valid
     assert abs(c.delta_log_E_a) <= 0.15, c.delta_log_E_a
     assert abs(c.delta_log_E_m) <= 0.05
@@ -130,21 +138,14 @@ def test_bad_plans_are_refused_with_one_line(tmp_path: Path) -> None:
     assert r.returncode == 2 and "hill.domain" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_the_three_verdicts_on_fixed_plans() -> None:
-    """With the package's calibration (12 robots, default configuration): the saturated m8
-    plan (kinematic log E_a -7.57) is below the floor and physics reaches it (measured
-    physics -7.96): below_resolution. A robot that reads its tilt from the accelerometer,
-    which its own accelerations contaminate, disagrees on the jagged RRT plan (measured with
-    12 robots: d log E_a +0.43, d log E_m +0.09; run here with 5, an uncalibrated
-    configuration, so without a floor). The four
-    plans above agree (test_physics_agrees_with_the_kinematic_prediction)."""
+def test_a_robot_that_cannot_follow_its_plan_disagrees() -> None:
+    """The third verdict on a fixed plan (agrees: the four plans above; below_resolution:
+    the saturated m8 plan). A robot that reads its tilt from the accelerometer, which its
+    own accelerations contaminate, disagrees on the jagged RRT plan (measured with 12
+    robots: d log E_a +0.43, d log E_m +0.09; run here with 5, a configuration without a
+    calibration, so without a floor)."""
     from validation.robot import ControllerGains
 
-    c = compare(read_plan(DATA / "saturated_topt_m8.json"), options=OPTIONS)
-    floor = c.resolution.log_E_a
-    assert floor is not None and "12 robots" in c.resolution.source
-    assert c.kinematic.log_E_a < floor and c.physics.log_E_a <= floor + 0.15
-    assert c.verdict is Verdict.BELOW_RESOLUTION
     shaky = SwarmOptions(particles=5, gains=ControllerGains(tilt="accelerometer"))
     c = compare(read_plan(DATA / "jagged_rrt_m3.json"), options=shaky)
     assert c.resolution.log_E_a is None

@@ -9,8 +9,8 @@ from validation.demo import main
 
 
 def test_demo_runs_and_writes_readable_plans(tmp_path: Path, capsys) -> None:
-    # 8 robots instead of make demo's 40, for the suite's time budget; the same code path.
-    assert main(str(tmp_path), robots=8) == 0
+    # 4 robots instead of make demo's 40, for the suite's time budget; the same code path.
+    assert main(str(tmp_path), robots=4) == 0
     out = capsys.readouterr().out
     assert "T-OPT m2" in out and "B-RRT m3" in out and "no feasible plan" not in out
     names = sorted(p.name for p in tmp_path.glob("demo_*.json"))
@@ -18,7 +18,7 @@ def test_demo_runs_and_writes_readable_plans(tmp_path: Path, capsys) -> None:
     for p in tmp_path.glob("demo_*.json"):
         assert len(read_plan(p).segments) >= 1
     # The physics table, and the recordings (each well under the 50 MB target).
-    assert "physics (MuJoCo, 9 robots) against kinematic" in out
+    assert "physics (MuJoCo, 5 robots) against kinematic" in out
     assert "verdict" in out
     for name in ("demo.rrd", "demo_straight.rrd"):
         rrd = tmp_path / name

@@ -20,7 +20,7 @@ from validation.swarm import SwarmOptions
 
 # Seed 1608 draws two pairs 0.28-0.29 apart, well inside the map: short rollouts.
 CONFIG = ExperimentConfig(trials=2, seed=1608, methods=("m1", "m9"), extras=False)
-OPTIONS = SwarmOptions(particles=5, target_speed_mps=0.3)  # short rollouts
+OPTIONS = SwarmOptions(particles=5, target_speed_mps=0.6)  # short rollouts
 
 
 @pytest.fixture(scope="module")
@@ -84,14 +84,14 @@ def test_a_changed_plan_or_a_damaged_table_is_refused(folder: Path, tmp_path: Pa
     obj["meta"]["edited"] = True
     plan.write_text(json.dumps(obj))
     before = _digest(d / "physics")
-    assert main(["experiment", str(d), "--particles", "5"]) == 2
+    assert main(["experiment", str(d), "--particles", "5", "--speed", "0.6"]) == 2
     err = capsys.readouterr().err
     assert "changed since its physics row" in err and err.count("\n") == 1
     assert _digest(d / "physics") == before
     shutil.copy(folder / "plans" / "m1_0000.json", plan)
     (d / "physics" / "physics.csv").write_text("method,trial\nm1,0\n")
     before = _digest(d / "physics")
-    assert main(["experiment", str(d), "--particles", "5"]) == 2
+    assert main(["experiment", str(d), "--particles", "5", "--speed", "0.6"]) == 2
     err = capsys.readouterr().err
     assert "is not a physics table" in err and err.count("\n") == 1
     assert _digest(d / "physics") == before

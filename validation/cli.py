@@ -84,6 +84,8 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--particles", type=int, default=40, help="robots besides the nominal")
     exp.add_argument("--jobs", type=int, default=1, help="worker processes (1)")
     exp.add_argument("--threads", type=int, default=2, help="stepping threads per rollout (2)")
+    exp.add_argument("--speed", type=finite_number, default=None,
+                     help="speed of a plan's fastest segment [m/s] (0.15)")
     exp.add_argument("--executor", choices=["process", "dask"], default="process")
     exp.add_argument("--scheduler", default=None, help="dask scheduler address")
     exp.add_argument("--calibration", default=None, metavar="PATH",
@@ -216,6 +218,7 @@ def _verdict_line(cmp: Any) -> str:
 
 
 def _experiment(args: argparse.Namespace) -> int:
+    from dataclasses import replace
     from pathlib import Path
 
     from convnav.console import Progress
@@ -226,6 +229,8 @@ def _experiment(args: argparse.Namespace) -> int:
     methods = None if args.methods.strip() == "all" else [
         m.strip() for m in args.methods.split(",") if m.strip()]
     options = SwarmOptions(particles=args.particles, threads=args.threads)
+    if args.speed is not None:
+        options = replace(options, target_speed_mps=args.speed)
     resolution = _resolution(options, args.calibration)
     totals: dict[str, int] = {}
     for u in physics_units(Path(args.dir), methods, args.trials, options,
