@@ -37,9 +37,9 @@ def _f(v: float) -> str:
     return f"{v:+8.3f}" if math.isfinite(v) else f"{v!s:>8}"
 
 
-def main(out_dir: str = "logs", robots: int = 40) -> int:
-    """Plan, simulate, check in physics with the nominal robot and ``robots`` copies, and
-    record; returns the exit status."""
+def main(out_dir: str = "logs", robots: int = 40, speed_mps: float = 0.15) -> int:
+    """Plan, simulate, check in physics with the nominal robot and ``robots`` copies (the
+    fastest segment at ``speed_mps``), and record; returns the exit status."""
     hill = PaperHill()
     topt = Topt(hill)
     plans: list[tuple[str, Plan | None, float]] = [
@@ -73,7 +73,7 @@ def main(out_dir: str = "logs", robots: int = 40) -> int:
     for label, plan, _ in plans:
         if plan is None or label not in PHYSICS:
             continue
-        c = compare(plan, hill, SwarmOptions(particles=robots))
+        c = compare(plan, hill, SwarmOptions(particles=robots, target_speed_mps=speed_mps))
         floor = c.resolution.log_E_a
         k, p = c.kinematic, c.physics
         print(f"{label:<10} {_f(k.log_E_a):>11} {_f(p.log_E_a):>12} {_f(k.log_E_m):>11} "
