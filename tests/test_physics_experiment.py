@@ -95,3 +95,24 @@ def test_a_changed_plan_or_a_damaged_table_is_refused(folder: Path, tmp_path: Pa
     err = capsys.readouterr().err
     assert "is not a physics table" in err and err.count("\n") == 1
     assert _digest(d / "physics") == before
+
+
+def test_the_dask_executor_gives_the_process_pool_rows(folder: Path, tmp_path: Path) -> None:
+    import shutil
+
+    distributed = pytest.importorskip("distributed")
+    rows = {}
+    for name in ("process", "dask"):
+        d = tmp_path / name
+        shutil.copytree(folder, d, ignore=shutil.ignore_patterns("physics"))
+        if name == "dask":
+            with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                          dashboard_address=None) as cluster:
+                run_physics_experiment(d, methods=["m1"], trials=1, options=OPTIONS,
+                                       executor="dask", scheduler=cluster.scheduler_address)
+        else:
+            run_physics_experiment(d, methods=["m1"], trials=1, options=OPTIONS)
+        with open(d / "physics" / "physics.csv", newline="") as f:
+            rows[name] = [{k: v for k, v in r.items() if k not in ("wall_s", "realtime_factor")}
+                          for r in csv.DictReader(f)]
+    assert rows["dask"] == rows["process"] and len(rows["dask"]) == 1
