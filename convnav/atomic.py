@@ -32,8 +32,9 @@ def _nearest_existing(p: Path) -> Path:
     return a
 
 
-def _check_folder(folder: Path, name: str, target: Path) -> None:
-    """``folder`` (or the nearest of its ancestors that exists) must be a writable folder."""
+def _check_folder(folder: Path, name: str, target: Path, probe: bool = True) -> None:
+    """``folder`` (or the nearest of its ancestors that exists) must be a writable folder;
+    with ``probe``, one where a file can really be created."""
     base = _nearest_existing(folder)
     if base.is_symlink() and base != folder:
         base = base.resolve()
@@ -41,17 +42,21 @@ def _check_folder(folder: Path, name: str, target: Path) -> None:
         raise OutputError(f"`{name}` {target}: {base} is not a folder")
     if not os.access(base, os.W_OK | os.X_OK):
         raise OutputError(f"`{name}` {target}: cannot create files in {base}")
+    if not probe:
+        return
     try:  # some folders (/proc, read-only mounts) refuse new files whatever access() says
-        fd, probe = tempfile.mkstemp(prefix=".convnav-probe.", dir=base)
+        fd, probe_file = tempfile.mkstemp(prefix=".convnav-probe.", dir=base)
     except OSError as exc:
         raise OutputError(f"`{name}` {target}: cannot create files in {base} "
                           f"({exc.strerror or exc})") from None
     os.close(fd)
-    os.unlink(probe)
+    os.unlink(probe_file)
 
 
-def check_output_file(path: str | Path, name: str = "--out") -> Path:
-    """The output file path, checked (see the module docstring); OutputError otherwise."""
+def check_output_file(path: str | Path, name: str = "--out", *, probe: bool = True) -> Path:
+    """The output file path, checked (see the module docstring); OutputError otherwise.
+    ``probe`` creates and removes a file in its folder, for checks made before any work;
+    ``atomic_write_text`` skips it, since its own temporary file is the same test."""
     text = os.fspath(path)
     if not text:
         raise OutputError(f"`{name}` is empty; give a file name")
@@ -69,7 +74,7 @@ def check_output_file(path: str | Path, name: str = "--out") -> Path:
                               "socket); it is not replaced")
         if not os.access(p, os.W_OK):
             raise OutputError(f"`{name}` {p} is not writable")
-    _check_folder(p.parent, name, p)
+    _check_folder(p.parent, name, p, probe)
     return p
 
 
@@ -98,7 +103,7 @@ def _new_file_mode() -> int:
 
 def atomic_write_text(path: str | Path, text: str) -> Path:
     """Write UTF-8 text atomically (see the module docstring); OutputError on failure."""
-    p = check_output_file(path, "output")
+    p = check_output_file(path, "output", probe=False)
     mode = stat.S_IMODE(os.stat(p).st_mode) if p.exists() else _new_file_mode()
     try:
         p.parent.mkdir(parents=True, exist_ok=True)

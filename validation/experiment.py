@@ -204,26 +204,28 @@ def run_physics_experiment(exp_dir: str | Path, *, methods: Sequence[str] | None
     resolution = resolution_for(o, calibration)
     units = physics_units(d, methods, trials, o, resolution)
     store = PhysicsStore(d)
+    stored = {u.key: store.row(u.key) for u in units}
     for u in units:  # a changed plan is refused before anything runs or is written
-        row = store.row(u.key)
+        row = stored[u.key]
         if row is not None and row.get("plan_sha256") != u.plan_sha256:
             raise PhysicsExperimentError(
                 f"{u.plan_path} changed since its physics row {store.dir / u.key}.json was "
                 "written; move DIR/physics away to redo it (nothing was changed)")
     store.prepare({"format": FORMAT, "configuration": configuration(o),
                    "resolution": resolution.to_json()})
-    todo = [u for u in units if store.row(u.key) is None]
+    todo = [u for u in units if stored[u.key] is None]
     if on_unit is not None:
         for u in units:
-            row = store.row(u.key)
-            if row is not None:
-                on_unit(u, row, False)
+            done = stored[u.key]
+            if done is not None:
+                on_unit(u, done, False)
     t0 = time.perf_counter()
     for unit, row in map_units(run_physics_unit, todo, jobs=jobs, executor=executor,
                                scheduler=scheduler, key=lambda u: f"physics-{u.key}"):
         store.store(unit.key, row)
+        stored[unit.key] = row
         if on_unit is not None:
             on_unit(unit, row, True)
-    rows = [r for u in units if (r := store.row(u.key)) is not None]
+    rows = [r for u in units if (r := stored[u.key]) is not None]
     atomic_write_text(store.dir / "physics.csv", physics_csv(rows))
     return write_physics_tables(store.dir, rows, resolution, time.perf_counter() - t0)

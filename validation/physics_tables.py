@@ -198,7 +198,6 @@ def write_physics_tables(dir_: Path, rows: Sequence[dict[str, Any]], resolution:
     """summary.json, table.md and figures/ from the rows; returns the summary."""
     s = summarize_physics(rows, resolution)
     s["wall_s_last_run"] = wall_s
-    s["raw_stepping_note"] = "see README: rollout time against raw stepping"
     s["rollout_wall_s"] = float(sum(r["wall_s"] for r in rows))
     atomic_write_text(dir_ / "table.md", physics_table_md(s))
     atomic_write_text(dir_ / "summary.json", json.dumps(s, indent=2) + "\n")
