@@ -15,6 +15,10 @@
 | m11 | 11 CR-RRT* D_a < 0 | RRT*, (23) |
 | straight | - | straight line to the goal centre, p = 1 |
 | m3s | (sec. 4's conjecture) | B-RRT smoothed: m3's plan (same seed) as T-OPT m2's guess |
+| m5w, m6w, m7w | 5, 6, 7 as the paper checked them | D_m < 0 at waypoints / nodes only |
+
+m5, m6 and m7 require D_m < 0 along the whole executed path, and stop at once with a
+curvature certificate when the goal lies in another curvature cell (``convnav.contraction``).
 
 The parameters of each are those of :mod:`convnav.topt.presets` and
 :mod:`convnav.planners.presets`. :func:`plan_method` runs one and returns a
@@ -37,11 +41,14 @@ from convnav.planners.presets import RRT_DESCRIPTIONS, RRT_PRESETS
 from convnav.topt.presets import TOPT_DESCRIPTIONS, TOPT_PRESETS
 
 METHODS: tuple[str, ...] = tuple(f"m{i}" for i in range(1, 12))
-EXTRA_METHODS: tuple[str, ...] = ("m3s",)  # beyond the paper; not part of "all"
+# Beyond the paper, not part of "all": m3s, and the paper's waypoint-only D_m variants.
+EXTRA_METHODS: tuple[str, ...] = ("m3s", "m5w", "m6w", "m7w")
 DESCRIPTIONS: dict[str, str] = {**TOPT_DESCRIPTIONS, **RRT_DESCRIPTIONS,
                                 "m3s": "B-RRT smoothed by T-OPT (m3's plan as m2's guess)",
                                 "straight": "straight line to the goal centre, p = 1"}
-SEED_OF = {"m3s": "m3"}  # m3s replans m3's search, with m3's seed
+# Methods that reuse another's seed: m3s replans m3's search; the waypoint variants run the
+# same random search as their path-wise method, so the pair differs only in the check.
+SEED_OF = {"m3s": "m3", "m5w": "m5", "m6w": "m6", "m7w": "m7"}
 
 
 @dataclass(frozen=True)
@@ -61,7 +68,8 @@ def check_method(name: str) -> str:
     """``name`` if it is a known method, else InvalidParameterError listing them."""
     if name not in DESCRIPTIONS:
         raise InvalidParameterError(
-            f"method: unknown {name!r}; known: {', '.join([*METHODS, 'straight'])}")
+            f"method: unknown {name!r}; known: "
+            f"{', '.join([*METHODS, *EXTRA_METHODS, 'straight'])}")
     return name
 
 
@@ -82,17 +90,52 @@ def plan_method(name: str, hill: Hill, start: ArrayLike, goal: ArrayLike, *, see
         from convnav.topt import Topt
 
         solver = topt if topt is not None else Topt(hill)
-        res = solver.solve(start, goal, TOPT_PRESETS[name], method=name)
+        res, fallback = solve_topt(solver, start, goal, TOPT_PRESETS[name], seed=seed,
+                                   method=name)
         stats = {"iterations": res.iterations, "objective": res.objective,
-                 "max_violation": res.max_violation, "solver_status": res.solver_status}
+                 "max_violation": res.max_violation, "solver_status": res.solver_status,
+                 **fallback}
+        if res.certificate is not None:
+            stats["certificate"] = res.certificate.to_json()
         return MethodOutcome(name, res.feasible, res.plan if res.feasible else None,
-                             res.status.value, res.solve_time_s, stats)
+                             res.status.value, res.solve_time_s + fallback.get(
+                                 "rrt_time_s", 0.0), stats)
     from convnav.planners.search import plan_rrt
 
     rrt = plan_rrt(hill, start, goal, RRT_PRESETS[name], seed=seed, method=name)
     return MethodOutcome(name, rrt.found, rrt.plan if rrt.found else None,
                          "found" if rrt.found else rrt.reason, rrt.solve_time_s,
                          {"iterations": rrt.iterations, "tree_size": rrt.tree_size})
+
+
+def solve_topt(solver: Any, start: ArrayLike, goal: ArrayLike, options: Any, *,
+               seed: int = 0, method: str | None = None, **kwargs: Any) -> tuple[Any, dict]:
+    """T-OPT with these options; under the path-wise D_m rule with no initial guess
+    given, a failed solve that no certificate ended is retried once from a CR-RRT plan
+    (m6's search with the same power bounds and ``seed``, D_m < 0 along every action), a
+    guess inside the start's cell that meets the contracting headings. Returns the result
+    and what the fallback did ({} when it did not run; its time is ``rrt_time_s``)."""
+    from dataclasses import replace
+
+    from convnav.contraction import ContractionCheck
+    from convnav.planners.search import plan_rrt
+    from convnav.topt.problem import Mode
+
+    res = solver.solve(start, goal, options, method=method, **kwargs)
+    if (res.feasible or res.certificate is not None or kwargs.get("init") is not None
+            or options.mode is not Mode.DM or options.contraction is not ContractionCheck.PATH):
+        return res, {}
+    rrt_opts = replace(RRT_PRESETS["m6"], p_min=options.p_min, p_max=options.p_max,
+                       p_fixed=options.p_fixed)
+    rrt = plan_rrt(solver.hill, start, goal, rrt_opts, seed=seed, method="m6")
+    info: dict[str, Any] = {"fallback": "cr-rrt", "rrt_time_s": rrt.solve_time_s,
+                            "rrt_found": rrt.found, "first_status": res.status.value}
+    if rrt.plan is None:
+        return res, info
+    second = solver.solve(start, goal, options, method=method, init=rrt.plan, **kwargs)
+    second = replace(second, solve_time_s=second.solve_time_s + res.solve_time_s,
+                     iterations=second.iterations + res.iterations)
+    return second, info
 
 
 def _smoothed_rrt(hill: Hill, start: ArrayLike, goal: ArrayLike, seed: int,

@@ -22,7 +22,7 @@ GRID_FLAGS = ("n", "dt")
 TOPT_FLAGS = ("mode", "backend", "transcription", "init")
 RRT_FLAGS = ("constraint", "bias", "action_size", "rewire_radius", "candidates", "seed",
              "max_iter", "time_limit")
-POWER_FLAGS = ("p_min", "p_max", "p_fixed")
+POWER_FLAGS = ("p_min", "p_max", "p_fixed", "contraction")
 MAX_CANDIDATES = 1024
 MAX_ITERATIONS = 10_000_000
 MAX_TIME_LIMIT_S = 86_400.0
@@ -35,7 +35,7 @@ def add_plan_parser(sub: Any) -> None:
     from convnav.topt.presets import TOPT_DESCRIPTIONS
 
     described = {**TOPT_DESCRIPTIONS, **RRT_DESCRIPTIONS}
-    order = sorted(described, key=lambda k: int(k[1:]))
+    order = sorted(described, key=lambda k: (int(k[1:].rstrip("w")), k))
     presets = "; ".join(f"{k}: {described[k]}" for k in order)
     plan = sub.add_parser(
         "plan", help="plan a trajectory and write it as convnav-plan/1",
@@ -43,7 +43,8 @@ def add_plan_parser(sub: Any) -> None:
                     "line to the goal centre, p = 1), topt (trajectory optimization), kd-rrt, "
                     "b-rrt, cr-rrt, b-rrt-star, cr-rrt-star (the RRT family), and the paper's "
                     f"presets {presets}; m3s: B-RRT smoothed by T-OPT (m3's plan as m2's "
-                    "initial guess).")
+                    "initial guess). m5, m6, m7 require D_m < 0 along the whole path and stop "
+                    "with a curvature certificate when it is impossible.")
     plan.add_argument("--method", required=True,
                       choices=["shortest", "topt", *RRT_PLANNERS, *order, "m3s"],
                       help="planner or paper preset")
@@ -58,6 +59,9 @@ def add_plan_parser(sub: Any) -> None:
     plan.add_argument("--p-min", type=finite_number, default=None, help="lower bound on p (0)")
     plan.add_argument("--p-max", type=finite_number, default=None, help="upper bound on p (2)")
     plan.add_argument("--p-fixed", type=finite_number, default=None, help="fix p (e.g. 1)")
+    plan.add_argument("--contraction", choices=["path", "waypoints"], default=None,
+                      help="with D_m < 0: along the whole path (default) or at the waypoints / "
+                           "tree nodes only (the paper's check)")
     topt = plan.add_argument_group("T-OPT")
     topt.add_argument("--mode", choices=["none", "dm", "da"], default=None,
                       help="constraint: none, D_m < 0 (22) or D_a < 0 (23)")
@@ -124,9 +128,11 @@ def _grid(args: argparse.Namespace) -> Any:
 
 
 def _powers(args: argparse.Namespace) -> dict[str, Any]:
-    if args.p_fixed is not None:
-        return {"p_fixed": args.p_fixed}
     out: dict[str, Any] = {}
+    if args.contraction is not None:
+        out["contraction"] = args.contraction
+    if args.p_fixed is not None:
+        return {**out, "p_fixed": args.p_fixed}
     if args.p_min is not None or args.p_max is not None:
         out["p_fixed"] = None
     out.update({k: getattr(args, k) for k in ("p_min", "p_max") if getattr(args, k) is not None})
@@ -143,7 +149,15 @@ def topt_options(args: argparse.Namespace) -> Any:
     for name in ("mode", "transcription"):
         if getattr(args, name) is not None:
             changes[name] = getattr(args, name)
-    return replace(base, **changes)
+    options = replace(base, **changes)
+    _check_contraction(args, options.mode.value)
+    return options
+
+
+def _check_contraction(args: argparse.Namespace, constraint: str) -> None:
+    if args.contraction is not None and constraint != "dm":
+        raise UsageError(f"--contraction applies to D_m < 0 only; --method {args.method} "
+                         f"has constraint {constraint}")
 
 
 def rrt_options(args: argparse.Namespace) -> Any:
@@ -155,7 +169,9 @@ def rrt_options(args: argparse.Namespace) -> Any:
     for name in RRT_FLAGS:
         if name != "seed" and getattr(args, name) is not None:
             changes[name] = getattr(args, name)
-    return replace(base, **changes)
+    options = replace(base, **changes)
+    _check_contraction(args, options.constraint.value)
+    return options
 
 
 def _hill(args: argparse.Namespace) -> Any:
@@ -248,26 +264,32 @@ def _plan_smoothed(args: argparse.Namespace, hill: Any) -> int:
 
 
 def _plan_topt(args: argparse.Namespace, hill: Any) -> int:
+    from convnav.methods import solve_topt
     from convnav.planfile import read_plan
     from convnav.topt import Topt
 
     options = topt_options(args)
     init = read_plan(args.init) if args.init is not None else None
     backend = args.backend or "ipopt"
-    result = Topt(hill).solve(args.start, args.goal, options, backend=backend, init=init,
-                              method=args.method)
+    result, fallback = solve_topt(Topt(hill), args.start, args.goal, options, seed=0,
+                                  method=args.method, backend=backend, init=init)
     out = {"status": result.status.value, "objective": result.objective,
-           "solve_time_s": result.solve_time_s, "feasible": result.feasible,
-           "iterations": result.iterations, "max_violation": result.max_violation,
-           "terms": result.terms}
+           "solve_time_s": result.solve_time_s + fallback.get("rrt_time_s", 0.0),
+           "feasible": result.feasible, "iterations": result.iterations,
+           "max_violation": result.max_violation, "terms": result.terms,
+           "solver_status": result.solver_status, **fallback,
+           "certificate": (result.certificate.to_json() if result.certificate is not None
+                           else None)}
     return _finish(
         args, hill, result.plan if result.feasible else None, out,
         f"wrote {args.out}: {args.method} ({options.mode.value}, {backend}), status "
         f"{result.status.value}, objective {result.objective:.6g}, {result.iterations} "
         f"iterations, {result.solve_time_s:.3f} s",
+        f"no feasible plan: {result.certificate.status_text}, {out['solve_time_s']:.3f} s"
+        if result.certificate is not None else
         f"no feasible plan: status {result.status.value} ({result.solver_status}), max "
         f"violation {result.max_violation:.3g}, {result.iterations} iterations, "
-        f"{result.solve_time_s:.3f} s")
+        f"{out['solve_time_s']:.3f} s")
 
 
 def _plan_rrt(args: argparse.Namespace, hill: Any) -> int:
@@ -277,7 +299,9 @@ def _plan_rrt(args: argparse.Namespace, hill: Any) -> int:
     res = plan_rrt(hill, args.start, args.goal, options, seed=args.seed or 0,
                    method=args.method)
     out = {"found": res.found, "solve_time_s": res.solve_time_s,
-           "iterations": res.iterations, "tree_size": res.tree_size, "reason": res.reason}
+           "iterations": res.iterations, "tree_size": res.tree_size, "reason": res.reason,
+           "certificate": (res.certificate.to_json() if res.certificate is not None
+                           else None)}
     segments = len(res.plan.segments) if res.plan is not None else 0
     return _finish(
         args, hill, res.plan, out,

@@ -12,7 +12,12 @@ Figures (PLAN_FORMAT.md):
 * E_a = area(convex hull of the particles at the end) / (pi r^2);
 * E_m = max distance of a particle at the end from the nominal end / r;
 * goal_reached: the nominal end lies in the goal square;
-* path_length: the nominal's arc length, integrated as one more state, int |f| dt.
+* path_length: the nominal's arc length, integrated as one more state, int |f| dt;
+* path_max_D_m: the largest D_m of the executed nominal path at the plan's own speed
+  (each segment's theta, p, alpha), sampled at every accepted integrator step and at
+  ``PATH_SAMPLES_PER_STEP - 1`` interior points of each step (cubic Hermite between the
+  step's ends); ``path_contracting`` is path_max_D_m < 0 (D_m < 0 along the whole path, not
+  only at the waypoints).
 
 Linearized prediction: the state transition matrix Phi of the variational equation
 dPhi/dt = (df/dq)(q_nominal(t)) Phi, Phi(0) = I, is integrated alongside. To first order
@@ -31,6 +36,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
+from convnav.controller import power_field
+from convnav.divergence import divergence_heading
 from convnav.errors import ConvnavError, InvalidParameterError
 from convnav.formulas import rotate
 from convnav.geometry import convex_hull_area
@@ -114,7 +121,12 @@ class SimulationResult(ConvergenceLogs):
     linearized: LinearizedPrediction
     n_evaluations: int
     trajectories: Trajectories | None = None
+    path_max_D_m: float = math.nan
 
+    @property
+    def path_contracting(self) -> bool:
+        """D_m < 0 at every sampled point of the executed nominal path."""
+        return bool(self.path_max_D_m < 0.0)
 
 
 def circle_particles(center: NDArray[np.float64], radius: float, n: int) -> FloatArray:
@@ -187,6 +199,24 @@ EVALUATION_BUDGET_PER_SEGMENT = 2_000
 
 
 REACH_FRACTION = 0.25
+PATH_SAMPLES_PER_STEP = 4  # D_m samples per accepted integrator step (its start included)
+
+
+def _segment_max_dm(hill: Hill, t: FloatArray, q: FloatArray, theta: float, p: float,
+                    alpha: float) -> float:
+    """The largest D_m of one segment's nominal, at its accepted steps t (T,), q (T, 2)
+    and PATH_SAMPLES_PER_STEP - 1 interior points of each step, placed on the cubic
+    Hermite interpolant of the step's end points and the controller's velocity there
+    (fourth-order accurate, like the integrator's own dense output)."""
+    f = power_field(hill, q, theta, p, alpha)
+    h = np.diff(t)[:, None]
+    s = np.arange(1, PATH_SAMPLES_PER_STEP) / PATH_SAMPLES_PER_STEP
+    h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+    h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+    mid = (h00[None, :, None] * q[:-1, None] + h10[None, :, None] * (h * f[:-1])[:, None]
+           + h01[None, :, None] * q[1:, None] + h11[None, :, None] * (h * f[1:])[:, None])
+    pts = np.concatenate([q, mid.reshape(-1, 2)])
+    return float(np.max(divergence_heading(hill, pts, theta, p, alpha).maximum))
 
 
 def reach(hill: Hill) -> Domain:
@@ -292,6 +322,7 @@ def simulate(
         chunks.append((np.zeros(1), np.zeros(1, dtype=int), y[:, None].copy()))
     nfev = 0
     t0 = 0.0
+    path_dm = -math.inf
     leave = _leave_event(where, npos)
     for k in range(len(seg)):
         rhs = _budgeted(_segment_rhs(hill, npos, float(seg.theta[k]), float(seg.p[k]),
@@ -315,6 +346,11 @@ def simulate(
             )
         y = sol.y[:, -1]
         boundaries.append(y[:2].copy())
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            seg_dm = _segment_max_dm(hill, np.asarray(sol.t, dtype=float),
+                                     np.asarray(sol.y[:2].T, dtype=float), float(seg.theta[k]),
+                                     float(seg.p[k]), float(seg.alpha[k]))
+        path_dm = float(np.max([path_dm, seg_dm]))  # NaN (grad h = 0 on the way) stays NaN
         if record:
             ts = np.asarray(sol.t[1:], dtype=float)
             ys = np.asarray(sol.y[:, 1:], dtype=float)
@@ -355,4 +391,5 @@ def simulate(
         linearized=LinearizedPrediction(phi),
         n_evaluations=nfev,
         trajectories=traj,
+        path_max_D_m=path_dm,
     )

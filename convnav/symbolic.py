@@ -105,14 +105,43 @@ def segment_flow(
     fun: HillFunctions, q: Sym, v: Sym, p: Sym, dt: float, substeps: int
 ) -> Sym:
     """q(dt) under segment i's controller from q, by ``substeps`` classical RK4 steps."""
+    return segment_substeps(fun, q, v, p, dt, substeps)[-1]
+
+
+def segment_field(fun: HillFunctions, q: Sym, v: Sym, p: Sym) -> Sym:
+    """m = M(v, g(q)) |g(q)|^(p - 2), so that segment i's field is f(z) = m g(z) |g(z)|^-p
+    (alpha R(theta) = m: the heading and speed fixed by the velocity v at q)."""
     g0 = fun.grad(q)
-    m = m_matrix(v, g0) / ca.dot(g0, g0) ** (1.0 - 0.5 * p)
+    return m_matrix(v, g0) / ca.dot(g0, g0) ** (1.0 - 0.5 * p)
+
+
+def segment_substeps(
+    fun: HillFunctions, q: Sym, v: Sym, p: Sym, dt: float, substeps: int
+) -> list[Sym]:
+    """The states after each of the ``substeps`` RK4 steps of segment i's controller from
+    q over dt (the last is q(dt))."""
+    m = segment_field(fun, q, v, p)
 
     def f(z: Sym) -> tuple[Sym, float]:
         g = fun.grad(z)
         return m @ g * ca.dot(g, g) ** (-0.5 * p), 0.0
 
-    return rk4(f, q, dt / substeps, substeps)[0]
+    out, z = [], q
+    for _ in range(substeps):
+        z = rk4(f, z, dt / substeps, 1)[0]
+        out.append(z)
+    return out
+
+
+def segment_jacobian(fun: HillFunctions, m: Sym, z: Sym, p: Sym) -> tuple[Sym, Sym]:
+    """W = df/dq at z of the segment field f = m g |g|^-p (``segment_field``), and the
+    speed |f(z)|."""
+    g, hs = fun.grad_hess(z)
+    s = ca.dot(g, g)
+    scale = s ** (-0.5 * p)
+    w = m @ (ca.SX.eye(2) - p * (g @ g.T) / s) @ hs * scale
+    vel = m @ g * scale
+    return w, ca.sqrt(ca.sumsqr(vel))
 
 
 def arc_flow(fun: HillFunctions, q: Sym, theta: Sym, p: Sym, length: Sym,

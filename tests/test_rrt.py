@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from convnav.errors import InvalidParameterError
-from convnav.planners.compiled import CompiledKernels
+from convnav.planners.compiled import KERNEL_CODES, PATH_DM_CODE, CompiledKernels
 from convnav.planners.presets import RRT_PLANNERS, rrt_preset
 from convnav.planners.propagate import propagate, steer
 from convnav.planners.rrt import Constraint, RrtOptions, unit_speed_divergence
@@ -68,7 +68,9 @@ def test_edges_are_valid_actions_and_the_plan_replays_to_the_goal(
 
 
 def test_cr_rrt_dm_edges_meet_the_strict_constraint(kernels: CompiledKernels) -> None:
-    opts = replace(rrt_preset("m6"), max_iter=3000)
+    # The paper's node-only check (the pair is across curvature cells: the path-wise m6
+    # refuses it with a certificate, tests/test_contraction.py).
+    opts = replace(rrt_preset("m6w"), max_iter=3000)
     res = plan_rrt(PAPER, (0.2, 0.3), (0.6, 0.7), opts, seed=0, kernels=kernels,
                    keep_tree=True)
     tree = res.tree
@@ -124,7 +126,8 @@ def test_compiled_kernels_match_numpy_references(kernels: CompiledKernels) -> No
     q = np.array([0.3, 1.2])
     th, p = rng.uniform(-np.pi, np.pi, 16), rng.uniform(0, 2, 16)
     ends, integral, da, dm, score = kernels.candidates(q, th, p, 0.025, np.array([1.0, 1.0]),
-                                                       1.5, (-2, 2, 0, 2.5), Constraint.DM)
+                                                       1.5, (-2, 2, 0, 2.5),
+                                                       KERNEL_CODES[Constraint.DM])
     ref_end, ref_int = propagate(PAPER, np.broadcast_to(q, (16, 2)), th, p[:, None],
                                  np.full(16, 0.025))
     ref_da, ref_dm = unit_speed_divergence(PAPER, q, th, p)
@@ -135,6 +138,21 @@ def test_compiled_kernels_match_numpy_references(kernels: CompiledKernels) -> No
     expect = np.linalg.norm(ends - 1.0, axis=1) * np.exp(1.5 * da)
     expect[ref_dm >= 0] = np.inf
     np.testing.assert_allclose(score, expect, rtol=1e-12)
+    # Path-wise D_m: the largest of D_m at the start, the RK4 midpoint and the end.
+    qs = np.broadcast_to(q, (16, 2))
+    mid, _ = propagate(PAPER, qs, th, p[:, None], np.full(16, 0.0125), substeps=1)
+    ref_path = np.max([ref_dm, unit_speed_divergence(PAPER, mid, th, p)[1],
+                       unit_speed_divergence(PAPER, ref_end, th, p)[1]], axis=0)
+    *_, score_path = kernels.candidates(q, th, p, 0.025, np.array([1.0, 1.0]), 1.5,
+                                        (-2, 2, 0, 2.5), PATH_DM_CODE)
+    expect_path = np.linalg.norm(ends - 1.0, axis=1) * np.exp(1.5 * da)
+    expect_path[ref_path >= 0] = np.inf
+    np.testing.assert_allclose(score_path, expect_path, rtol=1e-12)
+    br_da, br_dm, br_path, br_int = kernels.branches(qs[:5].copy(), th[:5], np.full(5, 0.025),
+                                                     np.array([p[0], p[0], p[0]]))
+    ref_p0 = np.max([unit_speed_divergence(PAPER, z[:5], th[:5], p[0])[1]
+                     for z in (qs, mid, ref_end)], axis=0)
+    np.testing.assert_allclose(br_path[:, 0], ref_p0, atol=1e-12)
     nodes = q + rng.normal(scale=0.01, size=(11, 2))
     target = q + np.array([0.012, -0.004])
     th_c, ln_c, res_c = kernels.steer(nodes, target)

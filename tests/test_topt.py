@@ -90,12 +90,16 @@ def test_da_constraint_holds_at_every_waypoint(topt: Topt) -> None:
 
 
 def test_dm_constraint_holds_when_found(topt: Topt) -> None:
-    # A pair inside one curvature band, where D_m < 0 paths exist (found by the benchmark).
-    res = topt.solve((-0.434, 0.568), (1.561, 1.558), topt_preset("m5"))
+    # Trial 87 of the experiment: start and goal square in one curvature cell.
+    res = topt.solve((1.5204, 0.5570), (1.2493, 0.7046), topt_preset("m5"))
     assert res.feasible, res.solver_status
+    assert res.plan.meta["init"].startswith("cell_map")
     a = assess(res, PAPER, Mode.DM)
     d = divergence_velocity(PAPER, res.positions[:-1], res.velocities[:-1], res.powers[:-1])
-    assert np.all(d.maximum < 0.0) and a.success and a.simulation.E_m < 1.0
+    assert np.all(d.maximum < 0.0) and a.success
+    assert a.simulation.path_contracting and res.stats["path_max_D_m"] < 0.0
+    # D_m < 0 along the whole path bounds the linearized spread: sigma_max(Phi) < 1.
+    assert a.simulation.linearized.E_m < 1.0
 
 
 def test_dm_with_p_fixed_at_one_is_reported_infeasible_without_solving(topt: Topt) -> None:

@@ -5,11 +5,16 @@ reference (and what the tests compare these with); here the same formulas are bu
 per hill as CasADi functions, so one call evaluates all candidates of an iteration without
 Python overhead (``benchmarks/rrt.py`` measures the gain):
 
-* ``candidates(q, theta (C,), p (C,), length, sample, bias, box, constraint)`` -> ends
+* ``candidates(q, theta (C,), p (C,), length, sample, bias, box, code)`` -> ends
   (C, 2), I = int |g|^(p-1) ds (C,), D_a and D_m at unit speed (C,), and the selection
   score (C,);
-* ``branches(nodes (B, 2), theta (B,), length (B,), powers (3,))`` -> D_a, D_m and I of
-  each branch at each of the three powers, (B, 3) each;
+* ``branches(nodes (B, 2), theta (B,), length (B,), powers (3,))`` -> D_a, D_m, the
+  path-wise D_m and I of each branch at each of the three powers, (B, 3) each;
+
+The path-wise D_m of an action is the largest D_m of the action's controller at the action's
+start, at its RK4 midpoint (the state after the first of the two steps) and at its end: a
+zero-curvature curve crossed by the action is caught at its end, where Lemma 2 rules
+D_m < 0 out for the action's p.
 * ``steer(nodes (B, 2), target)`` -> theta (B,), arc length (B,), residual (B,): Newton on
   (theta, length) through the RK4 flow, with CasADi's exact Jacobian.
 
@@ -34,8 +39,17 @@ from convnav.symbolic import HillFunctions, arc_flow, unit_speed_jacobian
 
 NEWTON_STEPS = 6
 STAR_BRANCH_POWERS = (0.0, 1.0, 2.0)
-# How the compiled candidate function reads the constraint (one number of its input).
+# How the compiled candidate function reads the constraint (one number of its input):
+# none, D_m < 0 at the node, D_a < 0 at the node, D_m < 0 along the action.
 KERNEL_CODES = {Constraint.NONE: 0.0, Constraint.DM: 1.0, Constraint.DA: 2.0}
+PATH_DM_CODE = 3.0
+
+
+def kernel_code(constraint: Constraint, path_wise: bool) -> float:
+    """The candidate function's constraint code; ``path_wise`` applies to D_m only."""
+    if constraint is Constraint.DM and path_wise:
+        return PATH_DM_CODE
+    return KERNEL_CODES[constraint]
 STEER_SIZES = (4, 8, 16)  # branches per compiled steering call (inputs are padded)
 
 
@@ -59,6 +73,12 @@ class _Buffered:
         """Evaluate on the input already written into ``self.x``; a copy of the output."""
         self._trigger()
         return self.y.copy()
+
+
+def _unit_divergences(fun: HillFunctions, z: ca.SX, th: ca.SX, p: ca.SX) -> tuple[ca.SX, ...]:
+    """(D_a, D_m) at z of the action (theta, p) at unit speed."""
+    w = unit_speed_jacobian(fun, z, th, p)
+    return divergences(w[0, 0], w[0, 1], w[1, 0], w[1, 1])
 
 
 _CACHE: dict[str, CompiledKernels] = {}
@@ -85,10 +105,14 @@ class CompiledKernels:
         fun = HillFunctions(hill)
         q = ca.SX.sym("q", 2)
         th, p, a = ca.SX.sym("theta"), ca.SX.sym("p"), ca.SX.sym("a")
-        end, integral = arc_flow(fun, q, th, p, a, SUBSTEPS)
-        w = unit_speed_jacobian(fun, q, th, p)
-        da, dm = divergences(w[0, 0], w[0, 1], w[1, 0], w[1, 1])
-        one = ca.Function("cand", [q, th, p, a], [end, integral, da, dm])
+        assert SUBSTEPS == 2  # the midpoint below is the state after the first RK4 step
+        mid, i1 = arc_flow(fun, q, th, p, a / 2, 1)
+        end, i2 = arc_flow(fun, mid, th, p, a / 2, 1)
+        integral = i1 + i2
+        da, dm = _unit_divergences(fun, q, th, p)
+        dm_path = ca.fmax(dm, ca.fmax(_unit_divergences(fun, mid, th, p)[1],
+                                      _unit_divergences(fun, end, th, p)[1]))
+        one = ca.Function("cand", [q, th, p, a], [end, integral, da, dm, dm_path])
         self._one = one
         self._maps: dict[int, _Buffered] = {}
         # Steering: Newton on (theta, length) so that the flow from q ends at the target.
@@ -120,11 +144,11 @@ class CompiledKernels:
     def candidates(
         self, q: NDArray[np.float64], theta: NDArray[np.float64], p: NDArray[np.float64],
         length: float, sample: NDArray[np.float64], bias: float,
-        box: tuple[float, float, float, float], constraint: Constraint,
+        box: tuple[float, float, float, float], code: float,
     ) -> tuple[NDArray[np.float64], ...]:
         """For candidates from one node q (2,): ends (C, 2), I (C,), D_a (C,), D_m (C,) and
         the selection score |end - sample| exp(bias D_a), +inf where the end leaves ``box``
-        (x_min, x_max, y_min, y_max) or the ``constraint`` (D_m < 0 or D_a < 0) fails."""
+        (x_min, x_max, y_min, y_max) or the constraint of ``code`` (``kernel_code``) fails."""
         c = theta.size
         f = self._maps.get(c)
         if f is None:
@@ -137,7 +161,7 @@ class CompiledKernels:
         buf[3 + 2 * c:5 + 2 * c] = sample
         buf[5 + 2 * c] = bias
         buf[6 + 2 * c:10 + 2 * c] = box
-        buf[10 + 2 * c] = KERNEL_CODES[constraint]
+        buf[10 + 2 * c] = code
         out = f.run()
         return (out[: 2 * c].reshape(c, 2), out[2 * c:3 * c], out[3 * c:4 * c],
                 out[4 * c:5 * c], out[5 * c:])
@@ -148,13 +172,14 @@ class CompiledKernels:
         q, th, p, a = x[0:2], x[2:2 + c].T, x[2 + c:2 + 2 * c].T, x[2 + 2 * c]
         rest = x[3 + 2 * c:]
         sample, bias, box, mode = rest[0:2], rest[2], rest[3:7], rest[7]
-        end, integral, da, dm = self._one.map(c)(q, th, p, a)
+        end, integral, da, dm, dm_path = self._one.map(c)(q, th, p, a)
         dist = ca.sqrt((end[0, :] - sample[0]) ** 2 + (end[1, :] - sample[1]) ** 2)
         score = dist * ca.exp(bias * da)
         inside = (end[0, :] >= box[0]) * (end[0, :] <= box[1]) * (end[1, :] >= box[2]) \
             * (end[1, :] <= box[3])
         allowed = ca.if_else(mode == KERNEL_CODES[Constraint.DM], dm < 0,
-                             ca.if_else(mode == KERNEL_CODES[Constraint.DA], da < 0, 1))
+                             ca.if_else(mode == KERNEL_CODES[Constraint.DA], da < 0,
+                                        ca.if_else(mode == PATH_DM_CODE, dm_path < 0, 1)))
         score = ca.if_else(inside * allowed, score, np.inf)
         out = ca.vertcat(ca.vec(end), integral.T, da.T, dm.T, score.T)
         return _Buffered(ca.Function("cand_flat", [x], [ca.cse(out)]))
@@ -162,17 +187,16 @@ class CompiledKernels:
     def branches(
         self, nodes: NDArray[np.float64], theta: NDArray[np.float64],
         length: NDArray[np.float64], powers: NDArray[np.float64],
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """For branches (B,) and each of the 3 powers: D_a, D_m at unit speed and
-        I = int |g|^(p-1) ds, each shape (B, 3)."""
+    ) -> tuple[NDArray[np.float64], ...]:
+        """For branches (B,) and each of the 3 powers: D_a, D_m at unit speed, the
+        path-wise D_m and I = int |g|^(p-1) ds, each shape (B, 3)."""
         b = nodes.shape[0]
         size = next((n for n in STEER_SIZES if n >= b), None)
         if size is None:
             parts = [self.branches(nodes[i:i + STEER_SIZES[-1]], theta[i:i + STEER_SIZES[-1]],
                                    length[i:i + STEER_SIZES[-1]], powers)
                      for i in range(0, b, STEER_SIZES[-1])]
-            da_, dm_, int_ = zip(*parts, strict=True)
-            return np.concatenate(da_), np.concatenate(dm_), np.concatenate(int_)
+            return tuple(np.concatenate(col) for col in zip(*parts, strict=True))
         f = self._branch_maps.get(size)
         if f is None:
             x = ca.SX.sym("x", 4 * size + 3)
@@ -180,16 +204,16 @@ class CompiledKernels:
             th, ln, pw = x[2 * size:3 * size].T, x[3 * size:4 * size].T, x[4 * size:]
             outs = []
             for k in range(3):
-                _, integral, da, dm = self._one.map(size)(qs, th, pw[k], ln)
-                outs += [da.T, dm.T, integral.T]
+                _, integral, da, dm, dm_path = self._one.map(size)(qs, th, pw[k], ln)
+                outs += [da.T, dm.T, dm_path.T, integral.T]
             f = self._branch_maps[size] = _Buffered(
                 ca.Function("branch_flat", [x], [ca.cse(ca.vertcat(*outs))]))
         pad = size - b
         padded = np.vstack([nodes, np.repeat(nodes[:1], pad, 0)]).reshape(-1)
         out = f(np.concatenate([padded, np.pad(theta, (0, pad)),
                                 np.pad(length, (0, pad), constant_values=1e-3), powers]))
-        blocks = out.reshape(9, size)[:, :b]
-        return blocks[0::3].T.copy(), blocks[1::3].T.copy(), blocks[2::3].T.copy()
+        blocks = out.reshape(12, size)[:, :b]
+        return tuple(blocks[j::4].T.copy() for j in range(4))
 
     def steer(self, nodes: NDArray[np.float64], target: NDArray[np.float64]) -> tuple[
             NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:

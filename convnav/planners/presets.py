@@ -8,6 +8,10 @@
 | m7 | CR-RRT* | D_m < 0 | 0.005 | 0.025 |
 | m10 | CR-RRT | D_a < 0 | 0.025 | - |
 | m11 | CR-RRT* | D_a < 0 | 0.005 | 0.025 |
+| m6w, m7w | m6, m7 with the paper's waypoint-only D_m check | D_m < 0 at nodes | | |
+
+m6 and m7 require D_m < 0 along every action (``contraction="path"``); m6w and m7w are the
+paper's reading, D_m < 0 at the tree nodes only, kept for the comparison with its numbers.
 
 All have p in [0, 2], bias b = 1.5, 16 candidate actions per extension and, for RRT*, the
 goal sampled 5% of the time and k = 300 iterations of rewiring after the goal is first
@@ -21,6 +25,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from convnav.contraction import ContractionCheck
 from convnav.errors import InvalidParameterError
 from convnav.planners.rrt import Constraint, RrtOptions
 
@@ -36,6 +41,8 @@ RRT_PRESETS: dict[str, RrtOptions] = {
     "m10": replace(_RRT, constraint=Constraint.DA),
     "m11": replace(_STAR, constraint=Constraint.DA),
 }
+RRT_PRESETS["m6w"] = replace(RRT_PRESETS["m6"], contraction=ContractionCheck.WAYPOINTS)
+RRT_PRESETS["m7w"] = replace(RRT_PRESETS["m7"], contraction=ContractionCheck.WAYPOINTS)
 
 RRT_DESCRIPTIONS = {
     "m3": "B-RRT, p in [0, 2]",
@@ -44,6 +51,8 @@ RRT_DESCRIPTIONS = {
     "m7": "CR-RRT* with D_m < 0",
     "m10": "CR-RRT with D_a < 0",
     "m11": "CR-RRT* with D_a < 0",
+    "m6w": "CR-RRT with D_m < 0 at the nodes only (the paper's check)",
+    "m7w": "CR-RRT* with D_m < 0 at the nodes only (the paper's check)",
 }
 
 # The planner names of the CLI, each a base configuration that flags then adjust.
@@ -57,7 +66,7 @@ RRT_PLANNERS: dict[str, RrtOptions] = {
 
 
 def rrt_preset(name: str) -> RrtOptions:
-    """The options of the paper's RRT method ``name`` (m3, m4, m6, m7, m10, m11)."""
+    """The options of the RRT method ``name`` (m3, m4, m6, m7, m10, m11, m6w, m7w)."""
     try:
         return RRT_PRESETS[name]
     except KeyError:

@@ -12,7 +12,11 @@ sample, the distance scaled by exp(bias * D_a) for B-RRT.
 Divergence in the bias is taken at unit speed: D_a of the action with alpha = |g|^(p - 1),
 in 1 / plan unit. D_a scales with speed, and the time scale of a plan is arbitrary, so this
 makes b = 1.5 mean the same thing whatever the segment durations. The sign used by the CR
-constraints does not depend on speed.
+constraints does not depend on speed. With ``contraction="path"`` (the default) the D_m
+constraint holds along each action, not only at its node: at the action's start, RK4
+midpoint and end (``convnav.planners.compiled``); ``"waypoints"`` is the paper's reading.
+Under the path rule a pair whose goal lies in another curvature cell than the start is
+refused at once with a certificate (``convnav.contraction``).
 
 RRT* (B-RRT*, CR-RRT*) extends like KD-RRT: the candidate nearest the sample wins,
 unbiased (CR-RRT* still drops candidates that break its constraint, so every edge meets it);
@@ -43,6 +47,7 @@ from enum import StrEnum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from convnav.contraction import Certificate, ContractionCheck, contraction_check
 from convnav.controller import power_bounds
 from convnav.divergence import divergence_heading
 from convnav.errors import InvalidParameterError, check_integer, check_number
@@ -70,6 +75,7 @@ class RrtOptions:
     star: bool = False
     bias: float = 0.0
     constraint: Constraint = Constraint.NONE
+    contraction: ContractionCheck = ContractionCheck.PATH
     action_size: float = 0.025
     rewire_radius: float = 0.025
     rewire_neighbors: int = 8
@@ -90,6 +96,7 @@ class RrtOptions:
             raise InvalidParameterError(
                 f"`constraint` must be one of {[c.value for c in Constraint]}, "
                 f"got {self.constraint!r}") from None
+        object.__setattr__(self, "contraction", contraction_check(self.contraction))
         check_number("bias", self.bias)
         check_number("action_size", self.action_size, low=0.0, strict=True)
         check_number("rewire_radius", self.rewire_radius, low=0.0)
@@ -109,6 +116,11 @@ class RrtOptions:
         """(lower, upper) bounds on every edge's p."""
         return power_bounds(self.p_min, self.p_max, self.p_fixed)
 
+    @property
+    def path_wise(self) -> bool:
+        """D_m < 0 is required along every action (not only at the nodes)."""
+        return self.constraint is Constraint.DM and self.contraction is ContractionCheck.PATH
+
 
 @dataclass(frozen=True)
 class RrtResult:
@@ -127,6 +139,7 @@ class RrtResult:
     cost_history: list[tuple[int, float]] = field(default_factory=list)
     tree: Tree | None = None
     build_time_s: float = 0.0
+    certificate: Certificate | None = None
 
     def summary(self) -> dict[str, object]:
         """The search statistics as a JSON-ready object."""
@@ -135,7 +148,9 @@ class RrtResult:
                 "build_time_s": self.build_time_s,
                 "best_cost": self.best_cost if math.isfinite(self.best_cost) else None,
                 "goal_nodes": self.goal_nodes,
-                "first_found_iteration": self.first_found_iteration}
+                "first_found_iteration": self.first_found_iteration,
+                "certificate": (self.certificate.to_json() if self.certificate is not None
+                                else None)}
 
 
 def unit_speed_divergence(

@@ -4,15 +4,17 @@ from __future__ import annotations
 
 import math
 import time
-from typing import NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from convnav.contraction import certify, curvature_cells
 from convnav.errors import InvalidParameterError
 from convnav.hill import Domain, Hill
 from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan, Segments
-from convnav.planners.compiled import CompiledKernels, kernels_for
+from convnav.planners.compiled import CompiledKernels, kernel_code, kernels_for
 from convnav.planners.rrt import (
     STAR_POWERS,
     Constraint,
@@ -22,6 +24,8 @@ from convnav.planners.rrt import (
 )
 from convnav.planners.tree import Tree
 from convnav.planning import PlanningProblem
+
+T = TypeVar("T")
 
 
 class Edge(NamedTuple):
@@ -33,6 +37,13 @@ class Edge(NamedTuple):
     integral: float
     length: float
     cost: float
+
+
+def _timed(build: Callable[[], T]) -> tuple[T, float]:
+    """build() and the seconds it took."""
+    t = time.perf_counter()
+    out = build()
+    return out, time.perf_counter() - t
 
 
 def _rng(seed: int | np.random.Generator | None) -> np.random.Generator:
@@ -97,6 +108,18 @@ def plan_rrt(
     dom = hill.domain
     lo, hi = options.p_bounds
     tree = Tree(q0)
+    if options.path_wise:
+        cells, cell_build = _timed(lambda: curvature_cells(hill))
+        build += cell_build
+        t0 = time.perf_counter()
+        cert = certify(hill, q0, q1, problem.goal_half_width, (lo, hi), cells)
+        if cert is not None:
+            return RrtResult(found=False, plan=None, reason=cert.status_text, iterations=0,
+                             tree_size=1, solve_time_s=time.perf_counter() - t0,
+                             best_cost=math.inf, goal_nodes=0, first_found_iteration=None,
+                             tree=tree if keep_tree else None, build_time_s=build,
+                             certificate=cert)
+    code = kernel_code(options.constraint, options.path_wise)
     star_powers = np.array([p for p in STAR_POWERS if lo <= p <= hi] or [lo])
     t0 = time.perf_counter()
     draws = _Draws(rng, dom, options.candidates, lo, hi)
@@ -119,8 +142,7 @@ def plan_rrt(
         # RRT* extends like KD-RRT (nearest end wins); its bias acts in the rewiring.
         extension_bias = 0.0 if options.star else options.bias
         ends, integral, da, _, score = kern.candidates(qi, theta, powers, options.action_size,
-                                                       sample, extension_bias, box,
-                                                       options.constraint)
+                                                       sample, extension_bias, box, code)
         b = int(score.argmin())
         if not math.isfinite(score[b]):
             continue
@@ -182,9 +204,10 @@ def _best_parent(
     if near.size == 0:
         return nearest, edge
     branch_powers = np.resize(star_powers, 3)  # the 3 powers the kernel tries
-    da, dm, integral = kern.branches(tree.pos[near], th, length, branch_powers)
+    da, dm, dm_path, integral = kern.branches(tree.pos[near], th, length, branch_powers)
     cost = length[:, None] * np.exp(options.bias * da)
-    cost[~constraint_allows(options.constraint, da, dm)] = np.inf
+    cost[~constraint_allows(options.constraint, da,
+                            dm_path if options.path_wise else dm)] = np.inf
     pick = np.argmin(cost, axis=1)
     nb = near.size
     total = tree.cost[near] + cost[np.arange(nb), pick]
@@ -215,10 +238,11 @@ def _rewire(kern: CompiledKernels, tree: Tree, options: RrtOptions, k: int,
     if near.size == 0:
         return
     branch_powers = np.resize(star_powers, 3)  # the 3 powers the kernel tries
-    da, dm, integral = kern.branches(np.broadcast_to(new, (near.size, 2)).copy(), th, length,
-                                     branch_powers)
+    da, dm, dm_path, integral = kern.branches(np.broadcast_to(new, (near.size, 2)).copy(), th,
+                                              length, branch_powers)
     cost = length[:, None] * np.exp(options.bias * da)
-    cost[~constraint_allows(options.constraint, da, dm)] = np.inf
+    cost[~constraint_allows(options.constraint, da,
+                            dm_path if options.path_wise else dm)] = np.inf
     pick = np.argmin(cost, axis=1)
     through = tree.cost[k] + cost[np.arange(near.size), pick]
     for j in np.flatnonzero(through < tree.cost[near] - 1e-12):
@@ -240,6 +264,7 @@ def _plan_from_tree(
             else ("b-" if options.bias else "kd-"))
     name += "rrt-star" if options.star else "rrt"
     meta = {"planner": name, "bias": options.bias, "constraint": options.constraint.value,
+            "contraction": options.contraction.value,
             "action_size": options.action_size, "rewire_radius": options.rewire_radius,
             "candidates": options.candidates, "p_bounds": list(options.p_bounds),
             "star": options.star, "extra_iterations": options.extra_iterations,

@@ -26,10 +26,18 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from convnav.contraction import ContractionCheck
 from convnav.divergence import divergence_velocity
 from convnav.hill import Hill
 from convnav.planning import PlanningProblem
-from convnav.symbolic import HillFunctions, segment_flow, sym_entries, velocity_jacobian
+from convnav.symbolic import (
+    HillFunctions,
+    segment_field,
+    segment_jacobian,
+    segment_substeps,
+    sym_entries,
+    velocity_jacobian,
+)
 from convnav.topt.problem import Guess, Mode, Objective, ToptOptions, Transcription
 
 NZ = 5
@@ -85,13 +93,19 @@ class ToptNlp:
 
         # Dynamics: the executed flow (exact) or the paper's Euler step (20).
         nxt = []
+        inner: list[list[ca.SX]] = []  # RK4 substep states inside each segment (exact)
         for i in range(k):
             if options.transcription is Transcription.EXACT:
-                nxt.append(q[:, i + 1] - segment_flow(hill_funs, q[:, i], v[:, i], p[i], dt,
-                                                      options.rk4_substeps))
+                pts = segment_substeps(hill_funs, q[:, i], v[:, i], p[i], dt,
+                                       options.rk4_substeps)
+                nxt.append(q[:, i + 1] - pts[-1])
+                inner.append(pts[:-1])
             else:
                 nxt.append(q[:, i + 1] - q[:, i] - v[:, i] * dt)
+                inner.append([])
         add("dynamics", ca.horzcat(*nxt), 0.0, 0.0)
+        path_wise = (options.mode is Mode.DM
+                     and options.contraction is ContractionCheck.PATH)
 
         da_terms, e1, e2, m1, m2 = [], [], [], [], []
         for i in range(k):
@@ -114,6 +128,19 @@ class ToptNlp:
         if s is not None:
             add("epigraph_trace", ca.vertcat(*e1), 0.0, inf)
             add("epigraph_det", ca.vertcat(*e2), 0.0, inf)
+        if path_wise:
+            # D_m < 0 inside every segment too, under that segment's own controller: at
+            # its RK4 substep states and at its end q_{i+1} (a segment that crosses a
+            # zero-curvature curve breaks it at its end, whatever happens at waypoints).
+            for i in range(k):
+                m = segment_field(hill_funs, q[:, i], v[:, i], p[i])
+                for z in [*inner[i], q[:, i + 1]]:
+                    w_z, speed = segment_jacobian(hill_funs, m, z, p[i])
+                    a, b, c = sym_entries(w_z)
+                    speed = ca.sqrt(speed**2 + SPEED_FLOOR**2)
+                    an, bn, cn = a / speed, b / speed, c / speed
+                    m1.append(an + bn + 2.0 * margin)
+                    m2.append((an + margin) * (bn + margin) - cn * cn)
         if options.mode is Mode.DM:
             add("dm_trace", ca.vertcat(*m1), -inf, 0.0)
             add("dm_det", ca.vertcat(*m2), 0.0, inf)

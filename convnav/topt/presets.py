@@ -7,6 +7,10 @@
 | m5 | 5 T-OPT Dm<0 | [0, 2] | D_m < 0 (22) | cost (19) |
 | m8 | 8 T-OPT Da<0 | [0, 2] | D_a < 0 (23) | cost (19) |
 | m9 | 9 T-OPT Da<0 | 1 | D_a < 0 (23) | cost (19) |
+| m5w | 5, the paper's check | [0, 2] | D_m < 0 at the waypoints only | cost (19) |
+
+m5 requires D_m < 0 along the whole executed path (``contraction="path"``, see
+``convnav.topt.problem``); m5w is the paper's waypoint-only reading.
 
 All use the paper's weights (sigma 30, nu 2, gamma 1e5, rho 1e4, epsilon 1), eta = 0.05 and
 convnav's default grid (N = 50, dt = 50 s).
@@ -14,6 +18,7 @@ convnav's default grid (N = 50, dt = 50 s).
 
 from __future__ import annotations
 
+from convnav.contraction import ContractionCheck
 from convnav.errors import InvalidParameterError
 from convnav.topt.problem import Mode, Objective, ToptOptions
 
@@ -23,6 +28,7 @@ TOPT_PRESETS: dict[str, ToptOptions] = {
     "m5": ToptOptions(mode=Mode.DM),
     "m8": ToptOptions(mode=Mode.DA),
     "m9": ToptOptions(mode=Mode.DA, p_fixed=1.0),
+    "m5w": ToptOptions(mode=Mode.DM, contraction=ContractionCheck.WAYPOINTS),
 }
 
 TOPT_DESCRIPTIONS = {
@@ -31,6 +37,7 @@ TOPT_DESCRIPTIONS = {
     "m5": "T-OPT with D_m < 0, p in [0, 2]",
     "m8": "T-OPT with D_a < 0, p in [0, 2]",
     "m9": "T-OPT with D_a < 0, p = 1",
+    "m5w": "T-OPT with D_m < 0 at the waypoints only (the paper's check)",
 }
 
 

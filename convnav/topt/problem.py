@@ -19,7 +19,10 @@ q_i inside the map; p in [p_min, p_max] or fixed.
 
 Constraint modes at every segment start i < N - 1: none; D_m <= -margin (22), written as
 F_i + margin I negative semidefinite; D_a <= -margin (23). ``margin`` turns the strict
-inequalities into closed ones.
+inequalities into closed ones. With ``contraction="path"`` (the default) the D_m mode also
+holds inside every segment, under the segment's own controller, at its RK4 substep states
+and its end; ``"waypoints"`` is the paper's reading (segment starts only), under which a
+plan may cross a zero-curvature curve between waypoints (``convnav.contraction``).
 
 Transcription: ``exact`` (default) makes q_{i+1} the controller's flow from q_i over dt,
 integrated by ``rk4_substeps`` classical RK4 steps, so the optimized path is the path the
@@ -34,6 +37,7 @@ from enum import StrEnum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from convnav.contraction import ContractionCheck, contraction_check
 from convnav.controller import clip_power, power_bounds, power_field
 from convnav.discretization import Discretization
 from convnav.errors import InvalidParameterError, check_integer, check_number
@@ -100,6 +104,7 @@ class ToptOptions:
     """
 
     mode: Mode = Mode.NONE
+    contraction: ContractionCheck = ContractionCheck.PATH
     objective: Objective = Objective.CONVERGENT
     p_min: float = 0.0
     p_max: float = 2.0
@@ -125,6 +130,7 @@ class ToptOptions:
                 raise InvalidParameterError(
                     f"`{name}` must be one of {allowed}, got {value!r}"
                 ) from None
+        object.__setattr__(self, "contraction", contraction_check(self.contraction))
         power_bounds(self.p_min, self.p_max, self.p_fixed)
         if not isinstance(self.weights, Weights):
             raise InvalidParameterError("`weights` must be a Weights object")
@@ -151,8 +157,9 @@ class ToptOptions:
     @property
     def shape_key(self) -> tuple[object, ...]:
         """What the compiled NLP depends on; start, goal, bounds and weights are inputs."""
+        path = self.mode is Mode.DM and self.contraction is ContractionCheck.PATH
         return (self.grid.n, self.grid.dt, self.mode, self.objective, self.transcription,
-                self.rk4_substeps)
+                self.rk4_substeps, path)
 
 
 @dataclass(frozen=True)

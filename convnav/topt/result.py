@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from convnav.contraction import Certificate
 from convnav.plan import Plan
 
 
@@ -55,6 +56,7 @@ class ToptResult:
     initial_objective: float
     initial_violation: float
     stats: dict[str, Any] = field(default_factory=dict)
+    certificate: Certificate | None = None
 
     @property
     def converged(self) -> bool:

@@ -17,11 +17,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from convnav.cellpath import cell_map_path, resample_polyline
+from convnav.contraction import ContractionCheck, CurvatureCells, certify, curvature_cells
 from convnav.divergence import strict_contraction_possible
 from convnav.errors import InvalidParameterError
 from convnav.hill import Hill
 from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan
 from convnav.planning import PlanningProblem
+from convnav.simulate import simulate
 from convnav.symbolic import HillFunctions
 from convnav.topt.backend import Backend, BackendOutput
 from convnav.topt.backends import REGISTRY
@@ -39,6 +42,7 @@ from convnav.topt.result import Status, ToptResult, solve_summary
 from convnav.waypoints import segments_from_waypoints
 
 BACKENDS = tuple(REGISTRY)
+PHASE1_MAX_ITER = 400
 
 
 class Topt:
@@ -111,14 +115,44 @@ class Topt:
             )
         guess = Guess(np.vstack([q0, guess.positions[1:]]), guess.velocities, guess.powers,
                       guess.source)
-        reason = self._impossible(q0, options)
-        if reason is not None:
-            return self._solve_once(problem, options, backend, guess, method,
-                                    skip=(Status.INFEASIBLE, reason))
-        if (init is None and options.mode is Mode.DM
-                and options.objective is Objective.CONVERGENT):
-            return self._solve_dm_two_phase(problem, options, backend, guess, method)
-        return self._solve_once(problem, options, backend, guess, method)
+        if path_wise(options):
+            t0 = time.perf_counter()
+            cells = curvature_cells(self.hill)  # cached per hill: built once per process
+            t1 = time.perf_counter()
+            cert = certify(self.hill, q0, problem.goal, problem.goal_half_width,
+                           options.p_bounds, cells)
+            if cert is not None:
+                return replace(
+                    self._solve_once(problem, options, backend, guess, method,
+                                     skip=(Status.INFEASIBLE, cert.status_text),
+                                     extra_time=(time.perf_counter() - t1, t1 - t0)),
+                    certificate=cert)
+            if init is None:
+                guess = cell_map_guess(self.hill, problem, options, cells) or guess
+        else:
+            reason = self._impossible(q0, options)
+            if reason is not None:
+                return self._solve_once(problem, options, backend, guess, method,
+                                        skip=(Status.INFEASIBLE, reason))
+        if options.mode is Mode.DM and options.objective is Objective.CONVERGENT:
+            return self._checked(self._solve_dm_two_phase(problem, options, backend, guess,
+                                                          method), options)
+        return self._checked(self._solve_once(problem, options, backend, guess, method),
+                             options)
+
+    def _checked(self, result: ToptResult, options: ToptOptions) -> ToptResult:
+        """Under the path-wise D_m rule, a feasible result whose executed path is not
+        contracting everywhere (the simulator's dense check, ``path_max_D_m``) is reported
+        as failed, with the figure."""
+        if not (path_wise(options) and result.feasible):
+            return result
+        sim = simulate(result.plan, self.hill, particles=3)
+        stats = {**result.stats, "path_max_D_m": sim.path_max_D_m}
+        if sim.path_contracting:
+            return replace(result, stats=stats)
+        return replace(result, status=Status.FAILED, stats=stats,
+                       solver_status=f"{result.solver_status}; the dense path check finds "
+                                     f"D_m = {sim.path_max_D_m:.3g} >= 0 between waypoints")
 
     def _impossible(self, q0: NDArray[np.float64], options: ToptOptions) -> str | None:
         """A proof of infeasibility that needs no solve, or None.
@@ -141,15 +175,23 @@ class Topt:
         self, problem: PlanningProblem, options: ToptOptions, backend: str, guess: Guess,
         method: str | None,
     ) -> ToptResult:
-        """D_m < 0 from the straight line: first find a feasible path (the path term alone
-        under the same constraints, p at the contraction-seeking side of 1), then minimize
-        the full cost from it. From the straight line directly IPOPT rarely converges on
-        this problem (measured: 0 of 12 pairs at 1000 iterations; two phases: 3 of 20)."""
+        """D_m < 0: first find a feasible path (the path term alone under the same
+        constraints, p at the contraction-seeking side of 1), then minimize the full cost
+        from it. From the straight line directly IPOPT rarely converges on this problem
+        (measured: 0 of 12 pairs at 1000 iterations; two phases: 3 of 20).
+
+        The feasibility phase gets at most PHASE1_MAX_ITER iterations (measured over the
+        200 trials: every feasibility phase that converged did so within 262). When the
+        cost phase then fails from a feasible point, the result is the feasibility phase's
+        plan (it meets every constraint; its objective is the path term alone), with
+        ``solver_status`` and ``stats["cost_phase"]`` saying so."""
         guess = Guess(guess.positions, guess.velocities,
                       contraction_seeking_powers(self.hill, guess.positions, options),
-                      "straight_line_dm_powers")
-        first = self._solve_once(problem, replace(options, objective=Objective.SHORTEST),
-                                 backend, guess, method)
+                      f"{guess.source}_dm_powers")
+        first = self._solve_once(
+            problem, replace(options, objective=Objective.SHORTEST,
+                             max_iter=min(options.max_iter, PHASE1_MAX_ITER)),
+            backend, guess, method)
         found = Guess(first.positions, first.velocities, first.powers, "dm_feasibility_phase")
         skip = None
         if not first.feasible:
@@ -157,21 +199,36 @@ class Topt:
             status = Status.FAILED if first.status.converged else first.status
             skip = (status, f"feasibility phase ended {first.status.value}: "
                             f"{first.solver_status}")
-        return self._solve_once(problem, options, backend, found, method, skip=skip,
-                                phase1=first)
+        second = self._solve_once(problem, options, backend, found, method, skip=skip,
+                                  phase1=first)
+        if second.feasible or not first.feasible:
+            return second
+        digest = {"status": second.status.value, "solver_status": second.solver_status,
+                  "iterations": second.iterations - first.iterations,
+                  "max_violation": second.max_violation}
+        return replace(
+            first, iterations=second.iterations, solve_time_s=second.solve_time_s,
+            build_time_s=second.build_time_s, stats={**first.stats, "cost_phase": digest},
+            solver_status=f"{first.solver_status}; the cost phase ended "
+                          f"{second.status.value}, so the plan is the feasibility phase's "
+                          "(path term only)")
 
     def _solve_once(
         self, problem: PlanningProblem, options: ToptOptions, backend: str, guess: Guess,
         method: str | None, *,
         skip: tuple[Status, str] | None = None, phase1: ToptResult | None = None,
+        extra_time: tuple[float, float] = (0.0, 0.0),
     ) -> ToptResult:
         """One backend run from ``guess``. ``skip`` = (status, reason) reports the guess
-        with that status instead of running; ``phase1`` adds a feasibility phase's effort."""
+        with that status instead of running; ``phase1`` adds a feasibility phase's effort;
+        ``extra_time`` = (solve, build) seconds spent before (a certificate's check and the
+        cell map's construction)."""
         nlp, build_time = self.nlp(options)
+        build_time += extra_time[1]
         lbx, ubx = nlp.bounds(problem, options)
         w0 = np.clip(nlp.pack(self.hill, guess, options), lbx, ubx)
         prm = nlp.parameters(options)
-        solve_time = 0.0
+        solve_time = extra_time[0]
         if skip is not None:
             out = BackendOutput(w=w0, status=skip[0], solver_status=skip[1], iterations=0,
                                 stats={})
@@ -225,6 +282,27 @@ class Topt:
             build_time_s=build_time, plan=plan, positions=pos, velocities=vel, powers=powers,
             initial_objective=init_obj, initial_violation=init_viol, stats=out.stats,
         )
+
+
+def path_wise(options: ToptOptions) -> bool:
+    """D_m < 0 is required along the whole executed path."""
+    return options.mode is Mode.DM and options.contraction is ContractionCheck.PATH
+
+
+def cell_map_guess(hill: Hill, problem: PlanningProblem, options: ToptOptions,
+                   cells: CurvatureCells) -> Guess | None:
+    """m5's initial guess: the contracting path on the curvature-cell map
+    (``convnav.cellpath``) resampled to the grid at constant speed, or None when the map
+    has none."""
+    path = cell_map_path(hill, problem.start, problem.goal, problem.goal_half_width,
+                         options.p_bounds, cells=cells)
+    if path is None:
+        return None
+    pos = resample_polyline(path, options.grid.n)
+    vel = np.empty_like(pos)
+    vel[:-1] = np.diff(pos, axis=0) / options.grid.dt
+    vel[-1] = vel[-2]
+    return Guess(pos, vel, contraction_seeking_powers(hill, pos, options), "cell_map")
 
 
 def violation_report(

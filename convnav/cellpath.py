@@ -1,0 +1,142 @@
+"""A path on the curvature-cell map along which D_m < 0 can hold: T-OPT m5's initial guess.
+
+The search graph is the cell lattice (``convnav.contraction``) thinned to ``spacing``,
+restricted to the start's cell. Each node moves to the lattice nodes up to 3 steps away
+that have a direction of their own (32 directions). A move is allowed when its direction,
+taken as the heading relative to the local gradient, lies in the open interval of
+contracting headings (``divergence.contracting_headings``, eq. 13) at both of its ends,
+for one of the powers on the side of 1 that Lemma 2 needs in this cell (a quarter, half,
+three quarters and all of the way from 1 to p_min where K > 0, to p_max where K < 0).
+Dijkstra's shortest such path from the start to a node of the cell inside the goal square
+is the guess: it lies in the start's cell and its every step heads where the controller
+can contract. The robot's real path under a constant heading bends with the gradient, so
+the guess is only a starting point; T-OPT's constraints decide feasibility.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from convnav.contraction import CurvatureCells, curvature_cells
+from convnav.divergence import contracting_headings
+from convnav.hill import Hill
+
+FloatArray = NDArray[np.float64]
+DEFAULT_MAP_SPACING = 0.02  # plan units
+RING = 3  # moves to every lattice node up to 3 steps away in x and y with a direction of
+# its own: 32 directions, at most ~18 degrees apart
+MOVES = np.array([(dx, dy) for dx in range(-RING, RING + 1) for dy in range(-RING, RING + 1)
+                  if (dx or dy) and math.gcd(dx, dy) == 1])
+
+
+def _allowed(hill: Hill, pts: FloatArray, direction: FloatArray, p: float) -> NDArray:
+    """Where heading along ``direction`` (angle, world frame) contracts at pts for p."""
+    g = hill.gradient(pts)
+    theta = direction - np.arctan2(g[..., 1], g[..., 0])
+    return contracting_headings(hill, pts, np.full(pts.shape[:-1], p)).contains(theta)
+
+
+POWER_FRACTIONS = (0.25, 0.5, 0.75, 1.0)  # of the way from 1 to the bound, on the cell's side
+
+
+def _cell_powers(sign: int, lo: float, hi: float) -> tuple[float, ...]:
+    """The powers a move may use in a cell of this sign: between 1 and the bound on the
+    side Lemma 2 needs (the contracting interval's width varies with p)."""
+    bound = lo if sign > 0 else hi
+    return tuple(1.0 + f * (bound - 1.0) for f in POWER_FRACTIONS)
+
+
+def _any_power(hill: Hill, a: FloatArray, b: FloatArray, direction: FloatArray,
+               powers: tuple[float, ...]) -> NDArray:
+    """Where one of ``powers`` contracts heading along ``direction`` at both a and b."""
+    out = np.zeros(a.shape[0], dtype=bool)
+    for p in powers:
+        out |= _allowed(hill, a, direction, p) & _allowed(hill, b, direction, p)
+    return out
+
+
+def cell_map_path(hill: Hill, start: ArrayLike, goal: ArrayLike, goal_half_width: float,
+                  p_bounds: tuple[float, float], *, cells: CurvatureCells | None = None,
+                  spacing: float = DEFAULT_MAP_SPACING) -> FloatArray | None:
+    """The polyline (M, 2) from ``start`` to a point of the goal square (shrunk to 0.8 of
+    its half width), inside the start's curvature cell, every step contracting; None when
+    the start's cell is unresolved, needs a p outside the bounds, or no such path exists."""
+    cells = cells or curvature_cells(hill)
+    q0 = np.asarray(start, dtype=float).reshape(2)
+    gl = np.asarray(goal, dtype=float).reshape(2)
+    c0 = cells.cell_of(hill, q0)
+    if c0 <= 0:
+        return None
+    sign = int(cells.cell_sign[c0])
+    lo, hi = p_bounds
+    if (sign > 0 and not lo < 1.0) or (sign < 0 and not hi > 1.0):
+        return None
+    powers = _cell_powers(sign, lo, hi)
+    stride = max(1, round(spacing / cells.spacing))
+    xs, ys = cells.x[::stride], cells.y[::stride]
+    inside = cells.labels[::stride, ::stride] == c0
+    ny, nx = inside.shape
+    index = -np.ones((ny, nx), dtype=np.int64)
+    iy, ix = np.nonzero(inside)
+    n = iy.size
+    if n == 0:
+        return None
+    index[iy, ix] = np.arange(n)
+    pts = np.stack([xs[ix], ys[iy]], -1)
+    rows, cols, weights = [], [], []
+    for dx, dy in MOVES:
+        jx, jy = ix + dx, iy + dy
+        ok = (jx >= 0) & (jx < nx) & (jy >= 0) & (jy < ny)
+        ok[ok] = inside[jy[ok], jx[ok]]
+        src = np.flatnonzero(ok)
+        dst = index[jy[src], jx[src]]
+        step = pts[dst] - pts[src]
+        ang = np.arctan2(step[:, 1], step[:, 0])
+        keep = _any_power(hill, pts[src], pts[dst], ang, powers)
+        rows.append(src[keep])
+        cols.append(dst[keep])
+        weights.append(np.hypot(step[keep, 0], step[keep, 1]))
+    # The start joins the lattice through nodes within 2.5 spacings that it can head to.
+    near = np.flatnonzero(np.hypot(pts[:, 0] - q0[0], pts[:, 1] - q0[1])
+                          < 2.5 * stride * cells.spacing)
+    step = pts[near] - q0
+    ang = np.arctan2(step[:, 1], step[:, 0])
+    keep = (_any_power(hill, np.broadcast_to(q0, (near.size, 2)).copy(), pts[near], ang,
+                       powers) & (np.hypot(step[:, 0], step[:, 1]) > 0))
+    rows.append(np.full(int(keep.sum()), n))
+    cols.append(near[keep])
+    weights.append(np.hypot(step[keep, 0], step[keep, 1]))
+    graph = coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))),
+                       shape=(n + 1, n + 1)).tocsr()
+    dist, pred = dijkstra(graph, directed=True, indices=n, return_predecessors=True)
+    half = 0.8 * goal_half_width
+    in_goal = np.flatnonzero((np.abs(pts[:, 0] - gl[0]) <= half)
+                             & (np.abs(pts[:, 1] - gl[1]) <= half) & np.isfinite(dist[:n]))
+    if in_goal.size == 0:
+        return None
+    node = int(in_goal[np.argmin(dist[in_goal])])
+    path = []
+    while node != n:
+        path.append(pts[node])
+        node = int(pred[node])
+    return np.vstack([q0, *reversed(path)])
+
+
+def resample_polyline(path: FloatArray, n: int) -> FloatArray:
+    """n points equally spaced by arc length along the polyline ``path`` (M, 2)."""
+    seg = np.hypot(*np.diff(path, axis=0).T)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    target = np.linspace(0.0, arc[-1], n)
+    return np.stack([np.interp(target, arc, path[:, 0]), np.interp(target, arc, path[:, 1])],
+                    -1)
+
+
+def path_length(path: FloatArray) -> float:
+    """Arc length of a polyline (M, 2)."""
+    return float(np.sum(np.hypot(*np.diff(path, axis=0).T))) if len(path) > 1 else 0.0
+
