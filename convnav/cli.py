@@ -99,6 +99,8 @@ def _simulate(args: argparse.Namespace) -> int:
             "end": res.end.tolist(),
             "path_length": res.path_length,
             "linearized": {"E_a": res.linearized.E_a, "E_m": res.linearized.E_m},
+            "path_max_D_m": json_number(res.path_max_D_m),
+            "path_contracting": res.path_contracting,
         }
         print(json.dumps(out))
     else:
@@ -111,6 +113,8 @@ def _simulate(args: argparse.Namespace) -> int:
         print(f"J_accel      {j_accel:.6g}")
         print(f"path length  {res.path_length:.6g}")
         print(f"goal_reached {res.goal_reached}")
+        print(f"path max D_m {res.path_max_D_m:.6g} 1/s   (contracting along the whole path: "
+              f"{res.path_contracting})")
         print(f"end          [{res.end[0]:.6f}, {res.end[1]:.6f}]")
     return EXIT_OK
 

@@ -55,7 +55,7 @@ class ContractionCheck(StrEnum):
     WAYPOINTS = "waypoints"
 
 
-def contraction_check(value: object) -> ContractionCheck:
+def contraction_check(value: str) -> ContractionCheck:
     """``value`` as a ContractionCheck, or InvalidParameterError naming the field."""
     try:
         return ContractionCheck(value)

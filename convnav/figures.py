@@ -11,6 +11,7 @@ experiment stored: its rows, plans and Pareto sweep. Plans are re-simulated (det
 | fig2_p.png | paper Fig. 2 (d): p per waypoint for T-OPT and the B-RRTs |
 | log_ea_distribution.png | log E_a per method over successful trials |
 | price_of_convergence.png | mean path length against mean log E_a as rho sweeps |
+| curvature_cells.png | the curvature cells (sign of K, numbered), with the D_m < 0 plans |
 """
 
 from __future__ import annotations
@@ -226,4 +227,42 @@ def draw_all(dir_: str | Path) -> list[Path]:
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7)
         save(fig, "price_of_convergence.png")
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    draw_cells(ax, hill)
+    dm_plans = [p for p in (_plan(d, r["method"], r["trial"]) for r in ok
+                            if r["method"] in ("m5", "m6", "m7")) if p is not None]
+    for i, plan in enumerate(dm_plans):
+        tr = simulate(plan, hill, particles=3, keep_trajectories=True).trajectories
+        assert tr is not None
+        ax.plot(tr.nominal[:, 0], tr.nominal[:, 1], color="k", lw=0.9,
+                label="D_m < 0 plans (m5, m6, m7)" if i == 0 else None)
+    if dm_plans:
+        ax.legend(fontsize=7, loc="lower right")
+    save(fig, "curvature_cells.png")
     return written
+
+
+def draw_cells(ax: Any, hill: Any) -> None:
+    """The curvature cells of ``hill`` on ``ax``: red where K > 0 (D_m < 0 needs p < 1),
+    blue where K < 0 (p > 1), each cell numbered as ``convnav.contraction`` numbers it."""
+    from matplotlib.colors import ListedColormap
+
+    from convnav.contraction import curvature_cells
+
+    cells = curvature_cells(hill)
+    ax.pcolormesh(cells.x, cells.y, cells.sign, cmap=ListedColormap(["#9ecae1", "white",
+                                                                     "#fcbba1"]),
+                  vmin=-1, vmax=1, shading="nearest", rasterized=True)
+    ax.contour(cells.x, cells.y, cells.sign, levels=[-0.5, 0.5], colors="0.3",
+               linewidths=0.6)
+    for c in range(1, cells.n_cells + 1):
+        iy, ix = np.nonzero(cells.labels == c)
+        k = int(np.argmin(np.hypot(ix - ix.mean(), iy - iy.mean())))  # a node of the cell
+        ax.annotate(str(c), (cells.x[ix[k]], cells.y[iy[k]]), fontsize=7, ha="center")
+    d = hill.domain
+    ax.set_aspect("equal")
+    ax.set_xlim(d.x_min, d.x_max)
+    ax.set_ylim(d.y_min, d.y_max)
+    ax.set_title(f"curvature cells ({cells.n_cells}): red K > 0 (p < 1), blue K < 0 (p > 1)",
+                 fontsize=9)

@@ -72,9 +72,14 @@ def test_tables_agree_with_trials_csv(reference: Path) -> None:
         line = next(x for x in table1.splitlines() if x.startswith(f"| {m} "))
         cells = [c.strip() for c in line.split("|")[1:-1]]
         assert cells[1].startswith(f"{pct:.1f} ({len(ok)}/{len(mine)})")
+        if m in ("m5", "m6", "m7"):
+            along = [r for r in ok if r["path_contracting"]]
+            assert cells[2] == f"{100.0 * len(along) / len(mine):.1f} ({len(along)}/{len(mine)})"
+        else:
+            assert cells[2] == "-"
         if ok:
             ea = np.array([r["log_Ea"] for r in ok])
-            assert cells[2] == f"{ea.mean():+.3f} ± {ea.std():.3f}"
+            assert cells[3] == f"{ea.mean():+.3f} ± {ea.std():.3f}"
     # Table 2, recomputed: share of jointly successful trials with the smaller E_a.
     summary = json.loads((reference / "summary.json").read_text())
     ea = {(r["method"], r["trial"]): r["log_Ea"] for r in rows if r["success"]}

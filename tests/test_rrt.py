@@ -153,6 +153,9 @@ def test_compiled_kernels_match_numpy_references(kernels: CompiledKernels) -> No
     ref_p0 = np.max([unit_speed_divergence(PAPER, z[:5], th[:5], p[0])[1]
                      for z in (qs, mid, ref_end)], axis=0)
     np.testing.assert_allclose(br_path[:, 0], ref_p0, atol=1e-12)
+    np.testing.assert_allclose(br_da[:, 0], unit_speed_divergence(PAPER, qs[:5], th[:5], p[0])[0],
+                               atol=1e-12)
+    assert np.all(br_dm <= br_path) and br_int.shape == (5, 3)
     nodes = q + rng.normal(scale=0.01, size=(11, 2))
     target = q + np.array([0.012, -0.004])
     th_c, ln_c, res_c = kernels.steer(nodes, target)

@@ -97,7 +97,8 @@ def run_unit(unit: Unit) -> dict[str, Any]:
                            "start_x": unit.start[0], "start_y": unit.start[1],
                            "goal_x": unit.goal[0], "goal_y": unit.goal[1], "success": False,
                            "log_Ea": None, "log_Em": None, "J_accel": None, "time_s": None,
-                           "path_length": None, "goal_reached": False, "reason": ""}
+                           "path_length": None, "goal_reached": False, "path_max_D_m": None,
+                           "path_contracting": None, "reason": ""}
     if unit.kind == "pareto":
         row["rho"] = unit.rho
     plan_text = None
@@ -122,7 +123,9 @@ def run_unit(unit: Unit) -> dict[str, Any]:
             row.update(log_Ea=json_number(sim.log_E_a), log_Em=json_number(sim.log_E_m),
                        J_accel=json_number(acceleration_cost(plan, sim.boundaries, hill)),
                        path_length=sim.path_length, goal_reached=bool(sim.goal_reached),
-                       success=bool(sim.goal_reached))
+                       success=bool(sim.goal_reached),
+                       path_max_D_m=json_number(sim.path_max_D_m),
+                       path_contracting=sim.path_contracting)
             row["reason"] = "" if sim.goal_reached else "plan does not end in the goal square"
     except Exception as exc:  # a planner crash is a failed trial, not a failed run
         last = traceback.extract_tb(exc.__traceback__)[-1]

@@ -186,8 +186,8 @@ def read_trials_csv(path: str | Path) -> list[dict[str, Any]]:
                     row[k] = v
                 elif k == "trial":
                     row[k] = int(v)
-                elif k in ("success", "goal_reached"):
-                    row[k] = v == "1"
+                elif k in ("success", "goal_reached", "path_contracting"):
+                    row[k] = None if v == "" else v == "1"
                 else:
                     row[k] = float(v) if v != "" else None
             out.append(row)

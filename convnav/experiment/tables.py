@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from convnav.experiment.config import FORMAT
+from convnav.experiment.config import DM_METHODS, FORMAT
 from convnav.experiment.findings import findings
 from convnav.methods import DESCRIPTIONS
 from convnav.paper import PAPER_TABLE2, TABLE1, TABLE2_ORDER
@@ -79,6 +79,9 @@ def summarize(rows: Sequence[dict[str, Any]], methods: Sequence[str],
             "time_s": _stats([r["time_s"] for r in rs if r["time_s"] is not None]),
             "path_length": _stats([r["path_length"] for r in ok]),
             "E_m_below_1": sum(1 for r in ok if r["log_Em"] is not None and r["log_Em"] < 0),
+            # successes whose executed path keeps D_m < 0 throughout (None: not recorded)
+            "path_successes": (sum(1 for r in ok if r.get("path_contracting"))
+                               if all("path_contracting" in r for r in ok) else None),
             "failures": {r["trial"]: r["reason"] for r in rs if not r["success"]},
         }
 
@@ -127,15 +130,23 @@ def table1_md(s: dict[str, Any]) -> str:
              "Ours: success in %, then mean ± one standard deviation over successful trials "
              "(time over all trials). Paper: the same columns from its Table 1. J_accel is "
              "defined as in convnav.metrics (the paper's scaling is not given; compare "
-             "ratios between methods, not absolute values).", "",
-             "| method | S % | log E_a | log E_m | J_accel | time s | path length | "
-             "paper S % | paper log E_a | paper log E_m | paper J_accel | paper time s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "ratios between methods, not absolute values). For the D_m < 0 methods, "
+             "path-wise S % also requires D_m < 0 along the whole executed path "
+             "(`path_contracting`); S % is the paper's count (the goal reached, D_m < 0 "
+             "checked where the planner checks it).", "",
+             "| method | S % | path-wise S % | log E_a | log E_m | J_accel | time s | "
+             "path length | paper S % | paper log E_a | paper log E_m | paper J_accel | "
+             "paper time s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for m, r in s["table1"].items():
-        p = TABLE1.get(m)
+        p = TABLE1.get(m.removesuffix("w"))  # m5w etc.: the paper's own m5 row
         sp = f"{r['success_pct']:.1f}" if r["success_pct"] is not None else "n/a"
+        ps = r.get("path_successes")
+        path_cell = (f"{100.0 * ps / r['trials']:.1f} ({ps}/{r['trials']})"
+                     if m in DM_METHODS and ps is not None and r["trials"] else "-")
         ours = (f"| {m} {r['description']} | {sp} ({r['successes']}/{r['trials']}) | "
-                f"{_cell(r['log_Ea'])} | {_cell(r['log_Em'])} | {_gcell(r['J_accel'])} | "
+                f"{path_cell} | {_cell(r['log_Ea'])} | {_cell(r['log_Em'])} | "
+                f"{_gcell(r['J_accel'])} | "
                 f"{_gcell(r['time_s'])} | {_gcell(r['path_length'])} |")
         if p is None:
             lines.append(ours + " - | - | - | - | - |")
