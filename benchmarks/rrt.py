@@ -21,7 +21,7 @@ import numpy as np
 from convnav.hill import PaperHill
 from convnav.metrics import acceleration_cost
 from convnav.paper import TABLE1, mean_sd
-from convnav.planners.compiled import CompiledKernels
+from convnav.planners.compiled import KERNEL_CODES, CompiledKernels
 from convnav.planners.presets import rrt_preset
 from convnav.planners.rrt import Constraint
 from convnav.planners.search import plan_rrt
@@ -141,7 +141,7 @@ def compare_with_ompl(hill: PaperHill, kernels: CompiledKernels, pairs: np.ndarr
 
     ou.setLogLevel(ou.LOG_WARN)
     kernels.candidates(pairs[0, 0], np.zeros(8), np.ones(8), 0.025, pairs[0, 1], 0.0,
-                       (-2.0, 2.0, 0.0, 2.5), Constraint.NONE)
+                       (-2.0, 2.0, 0.0, 2.5), KERNEL_CODES[Constraint.NONE])
     opts = replace(rrt_preset("m3"), bias=0.0, p_fixed=1.0, goal_sample_rate=0.05, candidates=8)
     ours, theirs, found_ours, found_theirs = [], [], 0, 0
     for i, (start, goal) in enumerate(pairs):

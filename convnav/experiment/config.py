@@ -51,7 +51,12 @@ def preset_parameters(method: str) -> dict[str, Any]:
     if method == "m3s":
         return {"rrt": preset_parameters("m3"), "topt": preset_parameters("m2")}
     opts = TOPT_PRESETS.get(method) or RRT_PRESETS.get(method)
-    return dict(_jsonable(opts)) if opts is not None else {}
+    if opts is None:
+        return {}
+    out = dict(_jsonable(opts))
+    if "dm" not in (out.get("mode"), out.get("constraint")):
+        out.pop("contraction", None)  # applies to D_m < 0 only
+    return out
 
 
 @dataclass(frozen=True)
