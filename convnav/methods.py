@@ -16,6 +16,7 @@
 | straight | - | straight line to the goal centre, p = 1 |
 | m3s | (sec. 4's conjecture) | B-RRT smoothed: m3's plan (same seed) as T-OPT m2's guess |
 | m5w, m6w, m7w | 5, 6, 7 as the paper checked them | D_m < 0 at waypoints / nodes only |
+| m2e, m8e | (beyond the paper) | T-OPT m2 / m8 with the end-point spread objective |
 
 m5, m6 and m7 require D_m < 0 along the whole executed path, and stop at once with a
 curvature certificate when the goal lies in another curvature cell (``convnav.contraction``).
@@ -42,13 +43,13 @@ from convnav.topt.presets import TOPT_DESCRIPTIONS, TOPT_PRESETS
 
 METHODS: tuple[str, ...] = tuple(f"m{i}" for i in range(1, 12))
 # Beyond the paper, not part of "all": m3s, and the paper's waypoint-only D_m variants.
-EXTRA_METHODS: tuple[str, ...] = ("m3s", "m5w", "m6w", "m7w")
+EXTRA_METHODS: tuple[str, ...] = ("m3s", "m5w", "m6w", "m7w", "m2e", "m8e")
 DESCRIPTIONS: dict[str, str] = {**TOPT_DESCRIPTIONS, **RRT_DESCRIPTIONS,
                                 "m3s": "B-RRT smoothed by T-OPT (m3's plan as m2's guess)",
                                 "straight": "straight line to the goal centre, p = 1"}
 # Methods that reuse another's seed: m3s replans m3's search; the waypoint variants run the
 # same random search as their path-wise method, so the pair differs only in the check.
-SEED_OF = {"m3s": "m3", "m5w": "m5", "m6w": "m6", "m7w": "m7"}
+SEED_OF = {"m3s": "m3", "m5w": "m5", "m6w": "m6", "m7w": "m7", "m2e": "m2", "m8e": "m8"}
 
 
 @dataclass(frozen=True)

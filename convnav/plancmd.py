@@ -19,7 +19,7 @@ from convnav.console import EXIT_NOT_FOUND, EXIT_OK, UsageError, finite_number
 from convnav.errors import json_number
 
 GRID_FLAGS = ("n", "dt")
-TOPT_FLAGS = ("mode", "backend", "transcription", "init")
+TOPT_FLAGS = ("mode", "backend", "transcription", "init", "objective")
 RRT_FLAGS = ("constraint", "bias", "action_size", "rewire_radius", "candidates", "seed",
              "max_iter", "time_limit")
 POWER_FLAGS = ("p_min", "p_max", "p_fixed", "contraction")
@@ -35,7 +35,7 @@ def add_plan_parser(sub: Any) -> None:
     from convnav.topt.presets import TOPT_DESCRIPTIONS
 
     described = {**TOPT_DESCRIPTIONS, **RRT_DESCRIPTIONS}
-    order = sorted(described, key=lambda k: (int(k[1:].rstrip("w")), k))
+    order = sorted(described, key=lambda k: (int(k[1:].rstrip("ew")), k))
     presets = "; ".join(f"{k}: {described[k]}" for k in order)
     plan = sub.add_parser(
         "plan", help="plan a trajectory and write it as convnav-plan/1",
@@ -70,6 +70,10 @@ def add_plan_parser(sub: Any) -> None:
     topt.add_argument("--transcription", choices=["exact", "euler"], default=None,
                       help="exact (default) or euler")
     topt.add_argument("--init", default=None, help="initial guess: a plan file")
+    topt.add_argument("--objective", choices=["paper", "endpoint"], default=None,
+                      help="paper: cost (19) (default); endpoint: its divergence terms "
+                           "replaced by log sigma_max and log det of the plan's transition "
+                           "matrix")
     rrt = plan.add_argument_group("RRT family")
     rrt.add_argument("--constraint", choices=["dm", "da"], default=None,
                      help="CR-RRT constraint: D_m < 0 (22) or D_a < 0 (23)")
@@ -142,13 +146,19 @@ def _powers(args: argparse.Namespace) -> dict[str, Any]:
 def topt_options(args: argparse.Namespace) -> Any:
     """T-OPT options from the method (``topt`` or a preset) and the flags."""
     from convnav.topt.presets import topt_preset
-    from convnav.topt.problem import ToptOptions
+    from convnav.topt.problem import Objective, ToptOptions
 
     base = ToptOptions() if args.method == "topt" else topt_preset(args.method)
     changes: dict[str, Any] = {"grid": _grid(args), **_powers(args)}
     for name in ("mode", "transcription"):
         if getattr(args, name) is not None:
             changes[name] = getattr(args, name)
+    if args.objective is not None:
+        if base.objective is Objective.SHORTEST:
+            raise UsageError(f"--objective does not apply to --method {args.method} (the "
+                             "shortest path)")
+        changes["objective"] = {"paper": Objective.CONVERGENT,
+                                "endpoint": Objective.ENDPOINT}[args.objective]
     options = replace(base, **changes)
     _check_contraction(args, options.mode.value)
     return options

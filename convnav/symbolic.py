@@ -133,6 +133,20 @@ def segment_substeps(
     return out
 
 
+def transition_function(fun: HillFunctions, dt: float, substeps: int) -> ca.Function:
+    """(q, m (2 x 2), p) -> J = d q(dt) / d q(0) of segment i's RK4 map with its controller
+    m = alpha R(theta) held fixed (``segment_field``): the discrete variational equation,
+    whose product over the segments is the plan's state transition matrix Phi."""
+    z0, m, p = ca.SX.sym("z0", 2), ca.SX.sym("m", 2, 2), ca.SX.sym("p")
+
+    def f(z: Sym) -> tuple[Sym, float]:
+        g = fun.grad(z)
+        return m @ g * ca.dot(g, g) ** (-0.5 * p), 0.0
+
+    end = rk4(f, z0, dt / substeps, substeps)[0]
+    return ca.Function("transition", [z0, m, p], [ca.jacobian(end, z0)])
+
+
 def segment_jacobian(fun: HillFunctions, m: Sym, z: Sym, p: Sym) -> tuple[Sym, Sym]:
     """W = df/dq at z of the segment field f = m g |g|^-p (``segment_field``), and the
     speed |f(z)|."""

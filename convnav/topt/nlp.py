@@ -5,6 +5,18 @@ and s_i = T times the epigraph slack of max(D_m, -epsilon), where T = (N - 1) dt
 horizon (see ``convnav.topt.problem`` for the cost, bounds and constraints). The slacks
 exist for the convergent objective only.
 
+The end-point objective instead carries Phi_1 .. Phi_{N-1} (4 entries each, column-major),
+the state transition matrix after each segment, tied by Phi_{i+1} = J_i Phi_i with J_i the
+exact Jacobian of segment i's RK4 map (its controller held fixed): the NLP stays sparse
+(each J_i depends on z_i alone), where the product of the J_i written as one expression
+made IPOPT ~30x slower. Its cost replaces the divergence terms of (19) by
+w_max log sigma_max(Phi_{N-1}) + w_det sum_i log det J_i (= log det Phi), with
+
+    sigma_max^2 = (F + sqrt(F^2 - 4 D^2 + (kappa F)^2)) / 2,   F = |Phi|_F^2, D = det Phi,
+
+the closed form made smooth where the singular values meet (kappa = 1e-4: sigma_max^2 is
+over-estimated by at most kappa F / 2 there, and exact to ~1e-12 once they differ).
+
 Scaling. Velocities are ~L / T and divergences ~|v| |H| / |g|, both tiny when dt is large
 (at the default dt they are ~1e-3), which leaves IPOPT's tolerances and barrier badly
 scaled. The solver therefore works with the velocities times T (~ path length, O(1)) and
@@ -36,13 +48,24 @@ from convnav.symbolic import (
     segment_jacobian,
     segment_substeps,
     sym_entries,
+    transition_function,
     velocity_jacobian,
 )
 from convnav.topt.problem import Guess, Mode, Objective, ToptOptions, Transcription
 
 NZ = 5
 SPEED_FLOOR = 1e-9  # plan units / s; keeps |v| smooth at v = 0
-TERM_NAMES = ("J_Da", "J_Dm", "J_accel", "J_path")
+TERM_NAMES = ("J_Da", "J_Dm", "J_accel", "J_path")  # endpoint: J_Da, J_Dm are its two logs
+SIGMA_SMOOTHING = 1e-4
+N_PRM = 7
+
+
+def log_sigma_max(phi: ca.SX) -> ca.SX:
+    """log of the largest singular value of a 2 x 2 matrix, in smoothed closed form."""
+    f = ca.sumsqr(phi)
+    d = phi[0, 0] * phi[1, 1] - phi[0, 1] * phi[1, 0]
+    disc = ca.sqrt(f * f - 4.0 * d * d + (SIGMA_SMOOTHING * f) ** 2)
+    return 0.5 * ca.log(0.5 * (f + disc))
 
 
 @dataclass(frozen=True)
@@ -64,16 +87,18 @@ class ToptNlp:
         self.n = n
         self.shape_key = options.shape_key
         self.has_slack = options.objective is Objective.CONVERGENT
-        nw = NZ * n + (k if self.has_slack else 0)
+        self.has_phi = options.objective is Objective.ENDPOINT
+        self.phi_start = NZ * n + (k if self.has_slack else 0)
+        nw = self.phi_start + (4 * k if self.has_phi else 0)
         self.nw = nw
         w = ca.SX.sym("w", nw)
-        prm = ca.SX.sym("prm", 5)
-        sigma, nu, gamma, rho, margin = (prm[i] for i in range(5))
+        prm = ca.SX.sym("prm", N_PRM)
+        sigma, nu, gamma, rho, margin, w_max, w_det = (prm[i] for i in range(N_PRM))
         horizon = options.grid.horizon
         self.horizon = horizon
         z = ca.reshape(w[: NZ * n], NZ, n)  # column i is z_i
         q, v, p = z[0:2, :], z[2:4, :] / horizon, z[4, :]
-        s = w[NZ * n:] / horizon if self.has_slack else None
+        s = w[NZ * n:self.phi_start] / horizon if self.has_slack else None
         t1, t2 = horizon, horizon**2
 
         g_parts: list[ca.SX] = []
@@ -147,10 +172,30 @@ class ToptNlp:
         elif options.mode is Mode.DA:
             add("da", ca.vertcat(*m1), -inf, 0.0)
 
+        jacs: list[ca.SX] = []
+        if self.has_phi:
+            transition = transition_function(hill_funs, dt, options.rk4_substeps)
+            phis = [ca.reshape(w[self.phi_start + 4 * i:self.phi_start + 4 * i + 4], 2, 2)
+                    for i in range(k)]  # phis[i] = Phi after segment i
+            prev = ca.SX.eye(2)
+            chain = []
+            for i in range(k):
+                jac = transition(q[:, i], segment_field(hill_funs, q[:, i], v[:, i], p[i]),
+                                 p[i])
+                jacs.append(jac)
+                chain.append(ca.vec(phis[i] - jac @ prev))
+                prev = phis[i]
+            add("variational", ca.vertcat(*chain), 0.0, 0.0)
+
         dv = v[:, 1:] - v[:, :-1]
         j_accel = gamma * ca.sumsqr(dv) / k
         j_path = rho * ca.sumsqr(v[:, :-1]) / k
-        if options.objective is Objective.CONVERGENT:
+        if self.has_phi:
+            log_det = ca.sum1(ca.vertcat(*[ca.log(ca.det(j)) for j in jacs]))
+            j_da = w_det * log_det
+            j_dm = w_max * log_sigma_max(phis[-1])
+            f = j_da + j_dm + j_accel + j_path
+        elif options.objective is Objective.CONVERGENT:
             j_da = sigma * ca.sum1(ca.vertcat(*da_terms)) / k
             assert s is not None
             j_dm = nu * ca.sum1(s) / k
@@ -171,6 +216,9 @@ class ToptNlp:
         self.f_g = ca.Function("g", [w, prm], [gvec])
         self.f_jac_g = ca.Function("jac_g", [w, prm], [gvec, ca.jacobian(gvec, w)])
         self.f_da = ca.Function("da", [w], [ca.vertcat(*da_terms)])
+        self.f_transitions = (ca.Function("transitions", [w], [ca.horzcat(*[ca.vec(j)
+                                                                             for j in jacs])])
+                              if self.has_phi else None)
         self._hess_lagrangian: ca.Function | None = None
         jac_sp = ca.jacobian(gvec, w).sparsity()
         rows, cols = jac_sp.get_triplet()
@@ -183,6 +231,8 @@ class ToptNlp:
             idx = list(range(NZ * i, NZ * i + NZ))
             if self.has_slack and i < self.n - 1:
                 idx.append(NZ * self.n + i)
+            if self.has_phi and i > 0:  # Phi after segment i - 1
+                idx.extend(range(self.phi_start + 4 * (i - 1), self.phi_start + 4 * i))
             out.append(np.asarray(idx, dtype=int))
         return out
 
@@ -200,7 +250,8 @@ class ToptNlp:
     def parameters(self, options: ToptOptions) -> NDArray[np.float64]:
         """prm for these options (weights and margin)."""
         wt = options.weights
-        return np.array([wt.sigma, wt.nu, wt.gamma, wt.rho, options.margin])
+        return np.array([wt.sigma, wt.nu, wt.gamma, wt.rho, options.margin, wt.endpoint_max,
+                         wt.endpoint_det])
 
     def bounds(
         self, problem: PlanningProblem, options: ToptOptions
@@ -224,19 +275,42 @@ class ToptNlp:
         if self.has_slack:
             lo = np.concatenate([lo, np.full(n - 1, -o.weights.epsilon * self.horizon)])
             hi = np.concatenate([hi, np.full(n - 1, np.inf)])
+        if self.has_phi:
+            lo = np.concatenate([lo, np.full(4 * (n - 1), -np.inf)])
+            hi = np.concatenate([hi, np.full(4 * (n - 1), np.inf)])
         return lo, hi
 
     def pack(self, hill: Hill, guess: Guess, options: ToptOptions) -> NDArray[np.float64]:
         """w from a guess; the slacks start at max(D_m, -epsilon), feasible for them."""
         z = np.column_stack([guess.positions, guess.velocities * self.horizon, guess.powers])
         w = np.asarray(z.reshape(-1), dtype=float)
-        if not self.has_slack:
-            return w
-        dm = divergence_velocity(
-            hill, guess.positions[:-1], guess.velocities[:-1], guess.powers[:-1]
-        ).maximum
-        s = np.maximum(dm, -options.weights.epsilon)
-        return np.concatenate([w, s * self.horizon])
+        if self.has_slack:
+            dm = divergence_velocity(
+                hill, guess.positions[:-1], guess.velocities[:-1], guess.powers[:-1]
+            ).maximum
+            s = np.maximum(dm, -options.weights.epsilon)
+            w = np.concatenate([w, s * self.horizon])
+        if self.has_phi:
+            w = np.concatenate([w, self.transitions_chain(w)])
+        return w
+
+    def transitions_chain(self, w: ArrayLike) -> NDArray[np.float64]:
+        """The Phi variables consistent with the waypoints in w: the running products of
+        the segment transitions J_i, column-major, (4 (N - 1),)."""
+        assert self.f_transitions is not None
+        padded = np.zeros(self.nw)
+        padded[: min(self.nw, np.size(w))] = np.asarray(w, dtype=float)[: self.nw]
+        jac = np.asarray(self.f_transitions(padded), dtype=float)
+        out, phi = [], np.eye(2)
+        for i in range(jac.shape[1]):
+            phi = jac[:, i].reshape(2, 2, order="F") @ phi
+            out.append(phi.reshape(-1, order="F"))
+        return np.concatenate(out)
+
+    def end_transition(self, w: ArrayLike) -> NDArray[np.float64]:
+        """Phi after the last segment (2, 2), as the NLP's variables hold it."""
+        last = np.asarray(w, dtype=float)[self.nw - 4:self.nw]
+        return last.reshape(2, 2, order="F")
 
     def unpack(self, w: ArrayLike) -> tuple[NDArray[np.float64], ...]:
         """(positions (N, 2), velocities (N, 2), powers (N,)) from w."""

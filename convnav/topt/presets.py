@@ -8,6 +8,8 @@
 | m8 | 8 T-OPT Da<0 | [0, 2] | D_a < 0 (23) | cost (19) |
 | m9 | 9 T-OPT Da<0 | 1 | D_a < 0 (23) | cost (19) |
 | m5w | 5, the paper's check | [0, 2] | D_m < 0 at the waypoints only | cost (19) |
+| m2e | beyond the paper | [0, 2] | none | end-point spread (``objective="endpoint"``) |
+| m8e | beyond the paper | [0, 2] | D_a < 0 (23) | end-point spread |
 
 m5 requires D_m < 0 along the whole executed path (``contraction="path"``, see
 ``convnav.topt.problem``); m5w is the paper's waypoint-only reading.
@@ -29,6 +31,8 @@ TOPT_PRESETS: dict[str, ToptOptions] = {
     "m8": ToptOptions(mode=Mode.DA),
     "m9": ToptOptions(mode=Mode.DA, p_fixed=1.0),
     "m5w": ToptOptions(mode=Mode.DM, contraction=ContractionCheck.WAYPOINTS),
+    "m2e": ToptOptions(mode=Mode.NONE, objective=Objective.ENDPOINT),
+    "m8e": ToptOptions(mode=Mode.DA, objective=Objective.ENDPOINT),
 }
 
 TOPT_DESCRIPTIONS = {
@@ -38,6 +42,8 @@ TOPT_DESCRIPTIONS = {
     "m8": "T-OPT with D_a < 0, p in [0, 2]",
     "m9": "T-OPT with D_a < 0, p = 1",
     "m5w": "T-OPT with D_m < 0 at the waypoints only (the paper's check)",
+    "m2e": "T-OPT unconstrained, end-point spread objective, p in [0, 2]",
+    "m8e": "T-OPT with D_a < 0, end-point spread objective, p in [0, 2]",
 }
 
 

@@ -63,10 +63,21 @@ class Transcription(StrEnum):
 
 
 class Objective(StrEnum):
-    """``convergent``: cost (18)-(19). ``shortest``: the path term alone (method 1)."""
+    """``convergent``: cost (18)-(19). ``shortest``: the path term alone (method 1).
+    ``endpoint``: the divergence terms of (19) replaced by the linearized end spread itself,
+    w_max log sigma_max(Phi) + w_det log det(Phi), Phi the plan's state transition matrix
+    (``convnav.topt.nlp``); the path and acceleration terms are the paper's."""
 
     CONVERGENT = "convergent"
     SHORTEST = "shortest"
+    ENDPOINT = "endpoint"
+
+
+# The end-point objective's weights on log sigma_max(Phi) and log det(Phi) (dimensionless,
+# since the logs are). The paper's sigma term is about sigma / (2 T) log det(Phi) on the
+# default grid (T = 2450 s): 0.006; the sweep in the README chose these.
+ENDPOINT_MAX_WEIGHT = 0.02
+ENDPOINT_DET_WEIGHT = 0.006
 
 
 @dataclass(frozen=True)
@@ -78,9 +89,11 @@ class Weights:
     gamma: float = 1e5
     rho: float = 1e4
     epsilon: float = 1.0
+    endpoint_max: float = ENDPOINT_MAX_WEIGHT
+    endpoint_det: float = ENDPOINT_DET_WEIGHT
 
     def __post_init__(self) -> None:
-        for name in ("sigma", "nu", "gamma", "rho"):
+        for name in ("sigma", "nu", "gamma", "rho", "endpoint_max", "endpoint_det"):
             check_number(name, getattr(self, name), low=0.0)
         check_number("epsilon", self.epsilon, low=0.0, strict=True)
 

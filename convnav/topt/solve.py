@@ -92,6 +92,9 @@ class Topt:
         ``goal_half_width`` around ``goal``. Never raises for an infeasible problem: the
         result's status says what happened. Raises InvalidParameterError for bad input."""
         options = options or ToptOptions()
+        if options.objective is Objective.ENDPOINT and init is None:
+            return self._solve_endpoint(start, goal, options, backend, method,
+                                        goal_half_width)
         if backend not in BACKENDS:
             raise InvalidParameterError(f"`backend` must be one of {list(BACKENDS)}, "
                                         f"got {backend!r}")
@@ -134,11 +137,40 @@ class Topt:
             if reason is not None:
                 return self._solve_once(problem, options, backend, guess, method,
                                         skip=(Status.INFEASIBLE, reason))
-        if options.mode is Mode.DM and options.objective is Objective.CONVERGENT:
+        if options.mode is Mode.DM and options.objective is not Objective.SHORTEST:
             return self._checked(self._solve_dm_two_phase(problem, options, backend, guess,
                                                           method), options)
         return self._checked(self._solve_once(problem, options, backend, guess, method),
                              options)
+
+    def _solve_endpoint(self, start: ArrayLike, goal: ArrayLike, options: ToptOptions,
+                        backend: str, method: str | None,
+                        goal_half_width: float) -> ToptResult:
+        """The end-point objective from the paper cost's solution (same mode and bounds):
+        a good guess of the geometry, from which IPOPT converges where it often does not
+        from the straight line (measured on 12 pairs at w_max 0.03: 12 of 12 against 8).
+        When that fails, once more from the straight line. The time is all solves'."""
+        paper = self.solve(start, goal, replace(options, objective=Objective.CONVERGENT),
+                           backend=backend, method=method, goal_half_width=goal_half_width)
+        if paper.certificate is not None or not paper.feasible:
+            return paper if paper.certificate is not None else self._endpoint_retry(
+                start, goal, options, backend, method, goal_half_width, [paper])
+        warm = Guess(paper.positions, paper.velocities, paper.powers, "paper_cost_solution")
+        res = self.solve(start, goal, options, backend=backend, init=warm, method=method,
+                         goal_half_width=goal_half_width)
+        if res.feasible:
+            return _with_effort(res, [paper])
+        return self._endpoint_retry(start, goal, options, backend, method, goal_half_width,
+                                    [paper, res])
+
+    def _endpoint_retry(self, start: ArrayLike, goal: ArrayLike, options: ToptOptions,
+                        backend: str, method: str | None, goal_half_width: float,
+                        before: list[ToptResult]) -> ToptResult:
+        problem = PlanningProblem(self.hill, start, goal, goal_half_width)
+        res = self.solve(start, goal, options, backend=backend, method=method,
+                         init=straight_line_guess(problem, options),
+                         goal_half_width=goal_half_width)
+        return _with_effort(res, before)
 
     def _checked(self, result: ToptResult, options: ToptOptions) -> ToptResult:
         """Under the path-wise D_m rule, a feasible result whose executed path is not
@@ -284,6 +316,19 @@ class Topt:
         )
 
 
+def _with_effort(result: ToptResult, before: list[ToptResult]) -> ToptResult:
+    """``result`` with the iterations and solve time of the solves before it added, and
+    their statuses in ``stats["earlier_solves"]``."""
+    return replace(result, iterations=result.iterations + sum(r.iterations for r in before),
+                   solve_time_s=result.solve_time_s + sum(r.solve_time_s for r in before),
+                   build_time_s=result.build_time_s + sum(r.build_time_s for r in before),
+                   stats={**result.stats, "earlier_solves": [
+                       {"objective": r.plan.meta["options"]["objective"],
+                        "init": r.plan.meta["init"], "status": r.status.value,
+                        "iterations": r.iterations, "solve_time_s": r.solve_time_s}
+                       for r in before]})
+
+
 def path_wise(options: ToptOptions) -> bool:
     """D_m < 0 is required along the whole executed path."""
     return options.mode is Mode.DM and options.contraction is ContractionCheck.PATH
@@ -327,5 +372,6 @@ def options_summary(options: ToptOptions) -> dict[str, Any]:
         "transcription": options.transcription.value, "rk4_substeps": options.rk4_substeps,
         "margin": options.margin, "goal_tolerance": options.goal_tolerance,
         "weights": {"sigma": wt.sigma, "nu": wt.nu, "gamma": wt.gamma, "rho": wt.rho,
-                    "epsilon": wt.epsilon},
+                    "epsilon": wt.epsilon, "endpoint_max": wt.endpoint_max,
+                    "endpoint_det": wt.endpoint_det},
     }
