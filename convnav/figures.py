@@ -204,28 +204,32 @@ def draw_all(dir_: str | Path) -> list[Path]:
 
     front = [f for f in summary.get("pareto", []) if f["log_Ea"] is not None]
     if front or methods:
-        fig, ax = plt.subplots(figsize=(6.5, 4.5))
-        if front:
-            ax.plot([f["log_Ea"] for f in front], [f["path_length"] for f in front], "o-",
-                    color="tab:blue", label="T-OPT m2, rho swept")
-            for f in front:
-                ax.annotate(f"rho={f['rho']:g}", (f["log_Ea"], f["path_length"]), fontsize=6)
         from convnav.experiment import PARETO_TRIALS
 
-        # The methods over the same trials as the sweep, so that the points compare.
-        for m in methods:
-            sub = [r for r in ok if r["method"] == m and r["trial"] < PARETO_TRIALS]
-            if sub:
-                x = float(np.mean([r["log_Ea"] for r in sub]))
-                y = float(np.mean([r["path_length"] for r in sub]))
-                ax.scatter(x, y, marker="s", s=18, color="0.3",
-                           label="methods (first trials)" if m == methods[0] else None)
-                ax.annotate(m, (x, y), fontsize=7)
-        ax.set_xlabel("mean log E_a")
-        ax.set_ylabel("mean path length [plan units]")
-        ax.set_title("the price of convergence")
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=7)
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+        for ax, key, label in ((axes[0], "log_Ea", "mean log E_a"),
+                               (axes[1], "log_Em", "mean log E_m")):
+            pts = [f for f in front if f.get(key) is not None]
+            if pts:
+                ax.plot([f[key] for f in pts], [f["path_length"] for f in pts], "o-",
+                        color="tab:blue", label="T-OPT m2, rho swept")
+                for f in pts:
+                    ax.annotate(f"rho={f['rho']:g}", (f[key], f["path_length"]), fontsize=6)
+            # The methods over the same trials as the sweep, so that the points compare.
+            for m in methods:
+                sub = [r for r in ok if r["method"] == m and r["trial"] < PARETO_TRIALS
+                       and r.get(key) is not None]
+                if sub:
+                    x = float(np.mean([r[key] for r in sub]))
+                    y = float(np.mean([r["path_length"] for r in sub]))
+                    ax.scatter(x, y, marker="s", s=18, color="0.3",
+                               label="methods (first trials)" if m == methods[0] else None)
+                    ax.annotate(m, (x, y), fontsize=7)
+            ax.set_xlabel(label)
+            ax.set_ylabel("mean path length [plan units]")
+            ax.set_title(f"the price of convergence: {label[5:]}")
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(fontsize=7)
         save(fig, "price_of_convergence.png")
 
     fig, ax = plt.subplots(figsize=(7, 4.5))

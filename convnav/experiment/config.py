@@ -56,6 +56,9 @@ def preset_parameters(method: str) -> dict[str, Any]:
     out = dict(_jsonable(opts))
     if "dm" not in (out.get("mode"), out.get("constraint")):
         out.pop("contraction", None)  # applies to D_m < 0 only
+    if out.get("objective") not in (None, "endpoint"):
+        for key in ("endpoint_max", "endpoint_det"):  # weights of the end-point cost only
+            out["weights"].pop(key, None)
     return out
 
 

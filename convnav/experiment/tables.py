@@ -100,7 +100,8 @@ def summarize(rows: Sequence[dict[str, Any]], methods: Sequence[str],
         ok = [r for r in rs if r["success"]]
         front.append({"rho": rho, "trials": len(rs), "successes": len(ok),
                       "path_length": _stats([r["path_length"] for r in ok])["mean"],
-                      "log_Ea": _stats([r["log_Ea"] for r in ok])["mean"]})
+                      "log_Ea": _stats([r["log_Ea"] for r in ok])["mean"],
+                      "log_Em": _stats([r["log_Em"] for r in ok])["mean"]})
     summary: dict[str, Any] = {"format": FORMAT, "methods": list(methods), "table1": table1,
                                "table2_order": order,
                                "table2": {a: {b: v[0] for b, v in r.items()}

@@ -212,17 +212,19 @@ class Topt:
         from it. From the straight line directly IPOPT rarely converges on this problem
         (measured: 0 of 12 pairs at 1000 iterations; two phases: 3 of 20).
 
-        The feasibility phase gets at most PHASE1_MAX_ITER iterations (measured over the
-        200 trials: every feasibility phase that converged did so within 262). When the
+        Under the path-wise rule the feasibility phase gets at most PHASE1_MAX_ITER
+        iterations (measured over the 200 trials: every one that converged did so within
+        262); the paper's waypoint rule keeps ``max_iter`` (its straight-line phase needs
+        more: 18 successes of 200 with the cap against 22 without). When the
         cost phase then fails from a feasible point, the result is the feasibility phase's
         plan (it meets every constraint; its objective is the path term alone), with
         ``solver_status`` and ``stats["cost_phase"]`` saying so."""
         guess = Guess(guess.positions, guess.velocities,
                       contraction_seeking_powers(self.hill, guess.positions, options),
                       f"{guess.source}_dm_powers")
+        cap = min(options.max_iter, PHASE1_MAX_ITER) if path_wise(options) else options.max_iter
         first = self._solve_once(
-            problem, replace(options, objective=Objective.SHORTEST,
-                             max_iter=min(options.max_iter, PHASE1_MAX_ITER)),
+            problem, replace(options, objective=Objective.SHORTEST, max_iter=cap),
             backend, guess, method)
         found = Guess(first.positions, first.velocities, first.powers, "dm_feasibility_phase")
         skip = None
