@@ -21,7 +21,7 @@ from convnav.errors import json_number
 GRID_FLAGS = ("n", "dt")
 TOPT_FLAGS = ("mode", "backend", "transcription", "init", "objective")
 RRT_FLAGS = ("constraint", "bias", "action_size", "rewire_radius", "candidates", "seed",
-             "max_iter", "time_limit")
+             "max_iter", "time_limit", "star_extension", "rewire")
 POWER_FLAGS = ("p_min", "p_max", "p_fixed", "contraction")
 MAX_CANDIDATES = 1024
 MAX_ITERATIONS = 10_000_000
@@ -88,6 +88,11 @@ def add_plan_parser(sub: Any) -> None:
                      help=f"iteration budget (at most {MAX_ITERATIONS})")
     rrt.add_argument("--time-limit", type=finite_number, default=None,
                      help=f"time budget [s] (at most {MAX_TIME_LIMIT_S:g})")
+    rrt.add_argument("--star-extension", choices=["nearest", "biased"], default=None,
+                     help="RRT*: extend to the candidate nearest the sample (default) or with "
+                          "B-RRT's biased selection (the paper's reading)")
+    rrt.add_argument("--no-rewire", dest="rewire", action="store_const", const=False,
+                     default=None, help="RRT*: choose parents but skip the neighbour rewiring")
     plan.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -181,6 +186,10 @@ def rrt_options(args: argparse.Namespace) -> Any:
             changes[name] = getattr(args, name)
     options = replace(base, **changes)
     _check_contraction(args, options.constraint.value)
+    for name in ("star_extension", "rewire"):
+        if getattr(args, name) is not None and not options.star:
+            raise UsageError(f"{_flag(name) if name != 'rewire' else '--no-rewire'} applies "
+                             f"to RRT* only, not to --method {args.method}")
     return options
 
 

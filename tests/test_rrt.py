@@ -180,3 +180,20 @@ def test_kernels_are_built_once_per_process_outside_the_timed_region() -> None:
     assert again is first and seconds < 0.05
     res = plan_rrt(PAPER, (-1.5, 0.3), (-1.2, 0.6), rrt_preset("m3"), seed=1)
     assert res.build_time_s < 0.05  # already built: nothing is compiled inside the search
+
+
+def test_tree_index_matches_brute_force_as_it_grows() -> None:
+    from convnav.planners.tree import Tree
+
+    rng = np.random.default_rng(11)
+    tree = Tree(np.zeros(2))
+    for n in (100, 600, 2500, 9000):
+        while tree.size < n:
+            tree.add(rng.uniform(-2, 2, 2), int(rng.integers(tree.size)), 0.0, 1.0, 0.0, 1.0,
+                     0.0, 0.0)
+        pts = tree.positions
+        for q in rng.uniform(-2.2, 2.2, (40, 2)):
+            d = np.linalg.norm(pts - q, axis=1)
+            assert tree.nearest(q) == int(np.argmin(d))
+            assert sorted(tree.within(q, 0.1).tolist()) == np.flatnonzero(d <= 0.1).tolist()
+    assert len(tree._blocks) < 8  # the logarithmic method: few blocks, not one per 512

@@ -18,9 +18,12 @@ midpoint and end (``convnav.planners.compiled``); ``"waypoints"`` is the paper's
 Under the path rule a pair whose goal lies in another curvature cell than the start is
 refused at once with a certificate (``convnav.contraction``).
 
-RRT* (B-RRT*, CR-RRT*) extends like KD-RRT: the candidate nearest the sample wins,
-unbiased (CR-RRT* still drops candidates that break its constraint, so every edge meets it);
-the bias of B-RRT* acts in the rewiring. Before the new node is added, every node within
+RRT* (B-RRT*, CR-RRT*) extends like KD-RRT by default (``star_extension="nearest"``): the
+candidate nearest the sample wins, unbiased (CR-RRT* still drops candidates that break its
+constraint, so every edge meets it); the bias of B-RRT* acts in the rewiring. With
+``star_extension="biased"`` it extends with B-RRT's biased (and CR-RRT's constrained)
+selection instead, the paper's reading, and the extension's own nearest node also competes
+in the choice of parent. Before the new node is added, every node within
 ``rewire_radius`` (the ``rewire_neighbors`` = 8 nearest of them when there are more, which
 bounds the work per iteration in dense trees) grows an exact branch to it (``steer``: the
 heading and arc length that reach it; the robot can head anywhere), with p from {0, 1, 2}
@@ -28,7 +31,8 @@ heading and arc length that reach it; the robot can head anywhere), with p from 
 exp(bias * D_a) for B-RRT*; CR-RRT* keeps only branches that meet its constraint. The
 branch with the least cost from the start becomes the new node's edge. Then, as in RRT*,
 the near nodes that are cheaper to reach through the new node are rewired to it (an exact
-branch, same cost and constraint), and their subtrees' costs follow. After the first
+branch, same cost and constraint), and their subtrees' costs follow (``rewire=False``
+skips this step and keeps the choice of parent only). After the first
 node reaches the goal, ``extra_iterations`` (k) more iterations run, and the cheapest goal
 node is returned.
 
@@ -67,6 +71,15 @@ class Constraint(StrEnum):
     DA = "da"
 
 
+class StarExtension(StrEnum):
+    """How RRT* picks the extension's candidate: ``nearest`` (the end nearest the sample,
+    unbiased; CR-RRT* still drops the candidates that break its constraint) or ``biased``
+    (the same biased, constrained selection as B-RRT / CR-RRT, the paper's reading)."""
+
+    NEAREST = "nearest"
+    BIASED = "biased"
+
+
 @dataclass(frozen=True)
 class RrtOptions:
     """Parameters of one RRT-family planner. The defaults are KD-RRT's (no bias, no
@@ -85,6 +98,8 @@ class RrtOptions:
     p_fixed: float | None = None
     goal_sample_rate: float = 0.0
     extra_iterations: int = 300
+    star_extension: StarExtension = StarExtension.NEAREST
+    rewire: bool = True
     max_iter: int = 20000
     time_limit: float = 30.0
     seconds_per_unit: float = SECONDS_PER_UNIT
@@ -97,6 +112,14 @@ class RrtOptions:
                 f"`constraint` must be one of {[c.value for c in Constraint]}, "
                 f"got {self.constraint!r}") from None
         object.__setattr__(self, "contraction", contraction_check(self.contraction))
+        try:
+            object.__setattr__(self, "star_extension", StarExtension(self.star_extension))
+        except ValueError:
+            raise InvalidParameterError(
+                f"`star_extension` must be one of {[c.value for c in StarExtension]}, "
+                f"got {self.star_extension!r}") from None
+        if not isinstance(self.rewire, bool):
+            raise InvalidParameterError(f"`rewire` must be True or False, got {self.rewire!r}")
         check_number("bias", self.bias)
         check_number("action_size", self.action_size, low=0.0, strict=True)
         check_number("rewire_radius", self.rewire_radius, low=0.0)

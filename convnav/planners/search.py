@@ -20,6 +20,7 @@ from convnav.planners.rrt import (
     Constraint,
     RrtOptions,
     RrtResult,
+    StarExtension,
     constraint_allows,
 )
 from convnav.planners.tree import Tree
@@ -139,8 +140,10 @@ def plan_rrt(
             sample = q1
         i = tree.nearest(sample)
         qi = tree.pos[i]
-        # RRT* extends like KD-RRT (nearest end wins); its bias acts in the rewiring.
-        extension_bias = 0.0 if options.star else options.bias
+        # RRT* extends like KD-RRT (nearest end wins, its bias acts in the branch costs)
+        # unless asked to extend with the biased selection (the paper's reading).
+        extension_bias = (options.bias if not options.star
+                          or options.star_extension is StarExtension.BIASED else 0.0)
         ends, integral, da, _, score = kern.candidates(qi, theta, powers, options.action_size,
                                                        sample, extension_bias, box, code)
         b = int(score.argmin())
@@ -155,7 +158,7 @@ def plan_rrt(
         duration = edge.length * options.seconds_per_unit
         k = tree.add(new, parent, edge.theta, edge.p, edge.integral / duration, duration,
                      edge.length, edge.cost)
-        if options.star:
+        if options.star and options.rewire:
             _rewire(kern, tree, options, k, star_powers)
         if problem.in_goal(new):
             goal_nodes.append(k)
@@ -190,12 +193,16 @@ def _best_parent(
     new: NDArray[np.float64], edge: Edge, star_powers: NDArray[np.float64],
 ) -> tuple[int, Edge]:
     """RRT*'s choice of parent for the candidate: the cheapest exact branch from a node
-    within r."""
+    within r, or the candidate's own edge when none is cheaper. With the biased extension
+    the extension's nearest node competes too (its exact branch may take another p than
+    the sampled candidate); with the nearest-end extension it does not."""
     near = tree.within(new, options.rewire_radius)
     near = near[near != nearest]
     if near.size > options.rewire_neighbors:
         d = np.sum((tree.pos[near] - new) ** 2, axis=1)
         near = near[np.argpartition(d, options.rewire_neighbors)[: options.rewire_neighbors]]
+    if options.star_extension is StarExtension.BIASED:
+        near = np.append(near, nearest)  # the paper's reading: the nearest node competes
     if near.size == 0:
         return nearest, edge
     th, length, residual = kern.steer(tree.pos[near], new)
@@ -268,6 +275,7 @@ def _plan_from_tree(
             "action_size": options.action_size, "rewire_radius": options.rewire_radius,
             "candidates": options.candidates, "p_bounds": list(options.p_bounds),
             "star": options.star, "extra_iterations": options.extra_iterations,
+            "star_extension": options.star_extension.value, "rewire": options.rewire,
             "seconds_per_unit": options.seconds_per_unit,
             "tree_size": tree.size, "iterations": iterations, "solve_time_s": elapsed,
             "cost": float(tree.cost[node])}

@@ -6,7 +6,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-REINDEX = 512  # nodes added before the k-d tree is rebuilt
+REINDEX = 512  # nodes searched by brute force before they get a k-d tree of their own
+MERGE = 4  # blocks of one size merged into one k-d tree (the logarithmic method)
 
 
 class Tree:
@@ -18,7 +19,9 @@ class Tree:
 
     def __init__(self, root: NDArray[np.float64], capacity: int = 1024) -> None:
         self.size = 0
-        self._kd: cKDTree | None = None
+        # k-d trees over consecutive blocks of nodes [start, stop), oldest first; block
+        # sizes are REINDEX * MERGE^j, at most MERGE - 1 blocks of each size
+        self._blocks: list[tuple[int, int, cKDTree]] = []
         self._indexed = 0
         self.children: list[list[int]] = []
         self._alloc(capacity)
@@ -77,37 +80,49 @@ class Tree:
         """The nodes' positions, shape (size, 2) (a view)."""
         return self.pos[: self.size]
 
-    def _index(self) -> tuple[cKDTree | None, int]:
-        """A k-d tree over the first ``indexed`` nodes, rebuilt when the unindexed tail
-        grows past REINDEX (the tail is searched by brute force, vectorized)."""
+    def _index(self) -> int:
+        """Index the tail once it passes REINDEX nodes, by the logarithmic method: the tail
+        becomes a block with a k-d tree of its own, and MERGE blocks of one size are merged
+        into one. Each node is re-indexed O(log n) times, so the cost per added node grows
+        only with log n (a single tree rebuilt every REINDEX nodes costs O(n) per node);
+        a query visits O(log n) trees. Returns how many nodes the blocks cover."""
         if self.size - self._indexed > REINDEX:
-            self._kd = cKDTree(self.pos[: self.size])
+            start = self._indexed
+            while (len(self._blocks) >= MERGE - 1 and all(
+                    b[1] - b[0] == self._blocks[-1][1] - self._blocks[-1][0]
+                    for b in self._blocks[-(MERGE - 1):])
+                    and self._blocks[-1][1] - self._blocks[-1][0] <= self.size - start):
+                start = self._blocks[-(MERGE - 1)][0]
+                del self._blocks[-(MERGE - 1):]
+            self._blocks.append((start, self.size, cKDTree(self.pos[start:self.size])))
             self._indexed = self.size
-        return self._kd, self._indexed
+        return self._indexed
 
     def nearest(self, q: NDArray[np.float64]) -> int:
         """Index of the node nearest to q (Euclidean)."""
-        kd, m = self._index()
+        m = self._index()
         best_i, best_d = -1, np.inf
         if m < self.size:
             tail = self.pos[m: self.size] - q
             d2 = np.einsum("ij,ij->i", tail, tail)
             j = int(d2.argmin())
-            best_i, best_d = m + j, float(d2[j])
-        if kd is not None:
-            d, j = kd.query(q)
-            if d * d < best_d:
-                best_i = int(j)
+            best_i, best_d = m + j, float(np.sqrt(d2[j]))
+        for start, _, kd in self._blocks:
+            d, j = kd.query(q, distance_upper_bound=best_d)
+            if d < best_d:
+                best_i, best_d = start + int(j), float(d)
         return best_i
 
     def within(self, q: NDArray[np.float64], radius: float) -> NDArray[np.int_]:
         """Indices of the nodes within ``radius`` of q."""
-        kd, m = self._index()
+        m = self._index()
         tail = self.pos[m: self.size] - q
-        near = m + np.flatnonzero(np.einsum("ij,ij->i", tail, tail) <= radius * radius)
-        if kd is None:
-            return near
-        return np.concatenate([np.asarray(kd.query_ball_point(q, radius), dtype=int), near])
+        parts = [m + np.flatnonzero(np.einsum("ij,ij->i", tail, tail) <= radius * radius)]
+        for start, _, kd in self._blocks:
+            found = kd.query_ball_point(q, radius)
+            if found:
+                parts.append(start + np.asarray(found, dtype=int))
+        return np.concatenate(parts) if len(parts) > 1 else parts[0]
 
     def path_to(self, i: int) -> NDArray[np.int_]:
         """Node indices from the root to node i."""
