@@ -56,6 +56,11 @@ def preset_parameters(method: str) -> dict[str, Any]:
     out = dict(_jsonable(opts))
     if "dm" not in (out.get("mode"), out.get("constraint")):
         out.pop("contraction", None)  # applies to D_m < 0 only
+    if out.get("star_extension") == "nearest" and out.get("rewire") is True:
+        # RRT*'s behaviour before these options existed: recorded as before, so that
+        # stored experiment folders stay resumable
+        out.pop("star_extension")
+        out.pop("rewire")
     if out.get("objective") not in (None, "endpoint"):
         for key in ("endpoint_max", "endpoint_det"):  # weights of the end-point cost only
             out["weights"].pop(key, None)
