@@ -215,7 +215,7 @@ class Topt:
         Under the path-wise rule the feasibility phase gets at most PHASE1_MAX_ITER
         iterations (measured over the 200 trials: every one that converged did so within
         262); the paper's waypoint rule keeps ``max_iter`` (its straight-line phase needs
-        more: 18 successes of 200 with the cap against 22 without). When the
+        more: 18 successes of 200 with the cap against 23 without). When the
         cost phase then fails from a feasible point, the result is the feasibility phase's
         plan (it meets every constraint; its objective is the path term alone), with
         ``solver_status`` and ``stats["cost_phase"]`` saying so."""
