@@ -132,16 +132,18 @@ class Topt:
                     certificate=cert)
             if init is None:
                 guess = cell_map_guess(self.hill, problem, options, cells) or guess
+            before = time.perf_counter() - t1  # the check and the guess are solve time
         else:
             reason = self._impossible(q0, options)
             if reason is not None:
                 return self._solve_once(problem, options, backend, guess, method,
                                         skip=(Status.INFEASIBLE, reason))
+            before = 0.0
         if options.mode is Mode.DM and options.objective is not Objective.SHORTEST:
-            return self._checked(self._solve_dm_two_phase(problem, options, backend, guess,
-                                                          method), options)
-        return self._checked(self._solve_once(problem, options, backend, guess, method),
-                             options)
+            res = self._solve_dm_two_phase(problem, options, backend, guess, method)
+        else:
+            res = self._solve_once(problem, options, backend, guess, method)
+        return self._checked(replace(res, solve_time_s=res.solve_time_s + before), options)
 
     def _solve_endpoint(self, start: ArrayLike, goal: ArrayLike, options: ToptOptions,
                         backend: str, method: str | None,
@@ -175,11 +177,13 @@ class Topt:
     def _checked(self, result: ToptResult, options: ToptOptions) -> ToptResult:
         """Under the path-wise D_m rule, a feasible result whose executed path is not
         contracting everywhere (the simulator's dense check, ``path_max_D_m``) is reported
-        as failed, with the figure."""
+        as failed, with the figure. The check counts as solve time."""
         if not (path_wise(options) and result.feasible):
             return result
+        t = time.perf_counter()
         sim = simulate(result.plan, self.hill, particles=3)
         stats = {**result.stats, "path_max_D_m": sim.path_max_D_m}
+        result = replace(result, solve_time_s=result.solve_time_s + time.perf_counter() - t)
         if sim.path_contracting:
             return replace(result, stats=stats)
         return replace(result, status=Status.FAILED, stats=stats,
