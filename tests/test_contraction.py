@@ -32,7 +32,8 @@ from convnav.topt.result import Status
 from tests.problems import PAPER
 
 CROSS = ((0.547847, 0.50542), (-0.920853, 2.34476))  # trial 0: start and goal in other cells
-SAME = ((1.520392, 0.556979), (1.249342, 0.704570))  # trial 87: one cell
+SAME = ((1.520392485216279, 0.5569785888211304),
+        (1.249341592445016, 0.7045702658368145))  # trial 87: one cell
 
 
 def _paper_bands() -> np.ndarray:
