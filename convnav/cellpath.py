@@ -16,6 +16,7 @@ the guess is only a starting point; T-OPT's constraints decide feasibility.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -23,7 +24,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from convnav.contraction import CurvatureCells, curvature_cells
-from convnav.divergence import contracting_headings
+from convnav.divergence import HeadingInterval, contracting_headings
 from convnav.hill import Hill
 
 FloatArray = NDArray[np.float64]
@@ -34,11 +35,27 @@ MOVES = np.array([(dx, dy) for dx in range(-RING, RING + 1) for dy in range(-RIN
                   if (dx or dy) and math.gcd(dx, dy) == 1])
 
 
-def _allowed(hill: Hill, pts: FloatArray, direction: FloatArray, p: float) -> NDArray:
-    """Where heading along ``direction`` (angle, world frame) contracts at pts for p."""
-    g = hill.gradient(pts)
-    theta = direction - np.arctan2(g[..., 1], g[..., 0])
-    return contracting_headings(hill, pts, np.full(pts.shape[:-1], p)).contains(theta)
+@dataclass(frozen=True)
+class _Headings:
+    """At a set of points: the gradient's angle and, for each power, the interval of
+    contracting headings (eq. 13), computed once for all the moves that use them."""
+
+    angle: FloatArray
+    intervals: tuple[HeadingInterval, ...]
+
+    @classmethod
+    def at(cls, hill: Hill, pts: FloatArray, powers: tuple[float, ...]) -> _Headings:
+        g = hill.gradient(pts)
+        return cls(np.arctan2(g[..., 1], g[..., 0]),
+                   tuple(contracting_headings(hill, pts, np.full(pts.shape[:-1], p))
+                         for p in powers))
+
+    def allows(self, k: int, idx: NDArray[np.int_], direction: FloatArray) -> NDArray:
+        """Where heading along ``direction`` (world frame) contracts at points idx for
+        power k."""
+        iv = self.intervals[k]
+        return HeadingInterval(iv.center[idx], iv.half_width[idx], iv.exists[idx]).contains(
+            direction - self.angle[idx])
 
 
 POWER_FRACTIONS = (0.25, 0.5, 0.75, 1.0)  # of the way from 1 to the bound, on the cell's side
@@ -51,12 +68,12 @@ def _cell_powers(sign: int, lo: float, hi: float) -> tuple[float, ...]:
     return tuple(1.0 + f * (bound - 1.0) for f in POWER_FRACTIONS)
 
 
-def _any_power(hill: Hill, a: FloatArray, b: FloatArray, direction: FloatArray,
-               powers: tuple[float, ...]) -> NDArray:
-    """Where one of ``powers`` contracts heading along ``direction`` at both a and b."""
-    out = np.zeros(a.shape[0], dtype=bool)
-    for p in powers:
-        out |= _allowed(hill, a, direction, p) & _allowed(hill, b, direction, p)
+def _any_power(a: _Headings, ia: NDArray[np.int_], b: _Headings, ib: NDArray[np.int_],
+               direction: FloatArray) -> NDArray:
+    """Where one power contracts heading along ``direction`` at both a[ia] and b[ib]."""
+    out = np.zeros(ia.shape[0], dtype=bool)
+    for k in range(len(a.intervals)):
+        out |= a.allows(k, ia, direction) & b.allows(k, ib, direction)
     return out
 
 
@@ -88,6 +105,7 @@ def cell_map_path(hill: Hill, start: ArrayLike, goal: ArrayLike, goal_half_width
         return None
     index[iy, ix] = np.arange(n)
     pts = np.stack([xs[ix], ys[iy]], -1)
+    heads = _Headings.at(hill, pts, powers)
     rows, cols, weights = [], [], []
     for dx, dy in MOVES:
         jx, jy = ix + dx, iy + dy
@@ -97,7 +115,7 @@ def cell_map_path(hill: Hill, start: ArrayLike, goal: ArrayLike, goal_half_width
         dst = index[jy[src], jx[src]]
         step = pts[dst] - pts[src]
         ang = np.arctan2(step[:, 1], step[:, 0])
-        keep = _any_power(hill, pts[src], pts[dst], ang, powers)
+        keep = _any_power(heads, src, heads, dst, ang)
         rows.append(src[keep])
         cols.append(dst[keep])
         weights.append(np.hypot(step[keep, 0], step[keep, 1]))
@@ -106,8 +124,8 @@ def cell_map_path(hill: Hill, start: ArrayLike, goal: ArrayLike, goal_half_width
                           < 2.5 * stride * cells.spacing)
     step = pts[near] - q0
     ang = np.arctan2(step[:, 1], step[:, 0])
-    keep = (_any_power(hill, np.broadcast_to(q0, (near.size, 2)).copy(), pts[near], ang,
-                       powers) & (np.hypot(step[:, 0], step[:, 1]) > 0))
+    keep = (_any_power(_Headings.at(hill, q0[None], powers), np.zeros(near.size, dtype=int),
+                       heads, near, ang) & (np.hypot(step[:, 0], step[:, 1]) > 0))
     rows.append(np.full(int(keep.sum()), n))
     cols.append(near[keep])
     weights.append(np.hypot(step[keep, 0], step[keep, 1]))
@@ -134,9 +152,3 @@ def resample_polyline(path: FloatArray, n: int) -> FloatArray:
     target = np.linspace(0.0, arc[-1], n)
     return np.stack([np.interp(target, arc, path[:, 0]), np.interp(target, arc, path[:, 1])],
                     -1)
-
-
-def path_length(path: FloatArray) -> float:
-    """Arc length of a polyline (M, 2)."""
-    return float(np.sum(np.hypot(*np.diff(path, axis=0).T))) if len(path) > 1 else 0.0
-

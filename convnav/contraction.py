@@ -55,16 +55,6 @@ class ContractionCheck(StrEnum):
     WAYPOINTS = "waypoints"
 
 
-def contraction_check(value: str) -> ContractionCheck:
-    """``value`` as a ContractionCheck, or InvalidParameterError naming the field."""
-    try:
-        return ContractionCheck(value)
-    except ValueError:
-        raise InvalidParameterError(
-            f"`contraction` must be one of {[c.value for c in ContractionCheck]}, "
-            f"got {value!r}") from None
-
-
 @dataclass(frozen=True)
 class CurvatureCells:
     """The curvature cells of a hill on a lattice.

@@ -8,6 +8,10 @@ the offending field, the value seen and what would be accepted.
 from __future__ import annotations
 
 import math
+from enum import Enum
+from typing import TypeVar
+
+E = TypeVar("E", bound=Enum)
 
 
 class ConvnavError(Exception):
@@ -47,6 +51,16 @@ def check_integer(name: str, value: object, *, low: int, high: int | None = None
     if high is not None and value > high:
         raise InvalidParameterError(f"`{name}` must be <= {high}, got {value!r}")
     return value
+
+
+def check_choice(name: str, value: object, enum: type[E]) -> E:
+    """``value`` as a member of ``enum``, or InvalidParameterError naming ``name`` and
+    listing the allowed values."""
+    try:
+        return enum(value)
+    except ValueError:
+        raise InvalidParameterError(
+            f"`{name}` must be one of {[m.value for m in enum]}, got {value!r}") from None
 
 
 def json_number(v: float | None) -> float | None:

@@ -118,13 +118,12 @@ def solve_topt(solver: Any, start: ArrayLike, goal: ArrayLike, options: Any, *,
     and what the fallback did ({} when it did not run; its time is ``rrt_time_s``)."""
     from dataclasses import replace
 
-    from convnav.contraction import ContractionCheck
     from convnav.planners.search import plan_rrt
-    from convnav.topt.problem import Mode
+    from convnav.topt.solve import with_effort
 
     res = solver.solve(start, goal, options, method=method, **kwargs)
     if (res.feasible or res.certificate is not None or kwargs.get("init") is not None
-            or options.mode is not Mode.DM or options.contraction is not ContractionCheck.PATH):
+            or not options.path_wise):
         return res, {}
     rrt_opts = replace(RRT_PRESETS["m6"], p_min=options.p_min, p_max=options.p_max,
                        p_fixed=options.p_fixed)
@@ -134,9 +133,7 @@ def solve_topt(solver: Any, start: ArrayLike, goal: ArrayLike, options: Any, *,
     if rrt.plan is None:
         return res, info
     second = solver.solve(start, goal, options, method=method, init=rrt.plan, **kwargs)
-    second = replace(second, solve_time_s=second.solve_time_s + res.solve_time_s,
-                     iterations=second.iterations + res.iterations)
-    return second, info
+    return with_effort(second, [res]), info
 
 
 def _smoothed_rrt(hill: Hill, start: ArrayLike, goal: ArrayLike, seed: int,

@@ -51,10 +51,10 @@ from enum import StrEnum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from convnav.contraction import Certificate, ContractionCheck, contraction_check
+from convnav.contraction import Certificate, ContractionCheck
 from convnav.controller import power_bounds
 from convnav.divergence import divergence_heading
-from convnav.errors import InvalidParameterError, check_integer, check_number
+from convnav.errors import InvalidParameterError, check_choice, check_integer, check_number
 from convnav.hill import Hill
 from convnav.plan import Plan
 from convnav.planners.tree import Tree
@@ -105,19 +105,9 @@ class RrtOptions:
     seconds_per_unit: float = SECONDS_PER_UNIT
 
     def __post_init__(self) -> None:
-        try:
-            object.__setattr__(self, "constraint", Constraint(self.constraint))
-        except ValueError:
-            raise InvalidParameterError(
-                f"`constraint` must be one of {[c.value for c in Constraint]}, "
-                f"got {self.constraint!r}") from None
-        object.__setattr__(self, "contraction", contraction_check(self.contraction))
-        try:
-            object.__setattr__(self, "star_extension", StarExtension(self.star_extension))
-        except ValueError:
-            raise InvalidParameterError(
-                f"`star_extension` must be one of {[c.value for c in StarExtension]}, "
-                f"got {self.star_extension!r}") from None
+        for name, enum in (("constraint", Constraint), ("contraction", ContractionCheck),
+                           ("star_extension", StarExtension)):
+            object.__setattr__(self, name, check_choice(name, getattr(self, name), enum))
         if not isinstance(self.rewire, bool):
             raise InvalidParameterError(f"`rewire` must be True or False, got {self.rewire!r}")
         check_number("bias", self.bias)

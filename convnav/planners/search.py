@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
-from typing import NamedTuple, TypeVar
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -26,8 +25,6 @@ from convnav.planners.rrt import (
 from convnav.planners.tree import Tree
 from convnav.planning import PlanningProblem
 
-T = TypeVar("T")
-
 
 class Edge(NamedTuple):
     """The edge a new node is added with: heading theta, power p, I = int |g|^(p-1) ds
@@ -38,13 +35,6 @@ class Edge(NamedTuple):
     integral: float
     length: float
     cost: float
-
-
-def _timed(build: Callable[[], T]) -> tuple[T, float]:
-    """build() and the seconds it took."""
-    t = time.perf_counter()
-    out = build()
-    return out, time.perf_counter() - t
 
 
 def _rng(seed: int | np.random.Generator | None) -> np.random.Generator:
@@ -110,8 +100,9 @@ def plan_rrt(
     lo, hi = options.p_bounds
     tree = Tree(q0)
     if options.path_wise:
-        cells, cell_build = _timed(lambda: curvature_cells(hill))
-        build += cell_build
+        t0 = time.perf_counter()
+        cells = curvature_cells(hill)  # cached per hill; its building is build time
+        build += time.perf_counter() - t0
         t0 = time.perf_counter()
         cert = certify(hill, q0, q1, problem.goal_half_width, (lo, hi), cells)
         if cert is not None:

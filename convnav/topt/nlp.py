@@ -38,7 +38,6 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from convnav.contraction import ContractionCheck
 from convnav.divergence import divergence_velocity
 from convnav.hill import Hill
 from convnav.planning import PlanningProblem
@@ -129,8 +128,6 @@ class ToptNlp:
                 nxt.append(q[:, i + 1] - q[:, i] - v[:, i] * dt)
                 inner.append([])
         add("dynamics", ca.horzcat(*nxt), 0.0, 0.0)
-        path_wise = (options.mode is Mode.DM
-                     and options.contraction is ContractionCheck.PATH)
 
         da_terms, e1, e2, m1, m2 = [], [], [], [], []
         for i in range(k):
@@ -153,7 +150,7 @@ class ToptNlp:
         if s is not None:
             add("epigraph_trace", ca.vertcat(*e1), 0.0, inf)
             add("epigraph_det", ca.vertcat(*e2), 0.0, inf)
-        if path_wise:
+        if options.path_wise:
             # D_m < 0 inside every segment too, under that segment's own controller: at
             # its RK4 substep states and at its end q_{i+1} (a segment that crosses a
             # zero-curvature curve breaks it at its end, whatever happens at waypoints).
@@ -298,9 +295,9 @@ class ToptNlp:
         """The Phi variables consistent with the waypoints in w: the running products of
         the segment transitions J_i, column-major, (4 (N - 1),)."""
         assert self.f_transitions is not None
-        padded = np.zeros(self.nw)
-        padded[: min(self.nw, np.size(w))] = np.asarray(w, dtype=float)[: self.nw]
-        jac = np.asarray(self.f_transitions(padded), dtype=float)
+        head = np.asarray(w, dtype=float)[: self.phi_start]  # the J_i depend on z alone
+        jac = np.asarray(self.f_transitions(np.pad(head, (0, self.nw - head.size))),
+                         dtype=float)
         out, phi = [], np.eye(2)
         for i in range(jac.shape[1]):
             phi = jac[:, i].reshape(2, 2, order="F") @ phi

@@ -37,10 +37,10 @@ from enum import StrEnum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from convnav.contraction import ContractionCheck, contraction_check
+from convnav.contraction import ContractionCheck
 from convnav.controller import clip_power, power_bounds, power_field
 from convnav.discretization import Discretization
-from convnav.errors import InvalidParameterError, check_integer, check_number
+from convnav.errors import InvalidParameterError, check_choice, check_integer, check_number
 from convnav.hill import Hill
 from convnav.plan import Plan
 from convnav.planning import PlanningProblem
@@ -134,16 +134,9 @@ class ToptOptions:
 
     def __post_init__(self) -> None:
         for name, enum in (("mode", Mode), ("objective", Objective),
-                           ("transcription", Transcription)):
-            value = getattr(self, name)
-            try:
-                object.__setattr__(self, name, enum(value))
-            except ValueError:
-                allowed = [m.value for m in enum]
-                raise InvalidParameterError(
-                    f"`{name}` must be one of {allowed}, got {value!r}"
-                ) from None
-        object.__setattr__(self, "contraction", contraction_check(self.contraction))
+                           ("transcription", Transcription),
+                           ("contraction", ContractionCheck)):
+            object.__setattr__(self, name, check_choice(name, getattr(self, name), enum))
         power_bounds(self.p_min, self.p_max, self.p_fixed)
         if not isinstance(self.weights, Weights):
             raise InvalidParameterError("`weights` must be a Weights object")
@@ -170,9 +163,13 @@ class ToptOptions:
     @property
     def shape_key(self) -> tuple[object, ...]:
         """What the compiled NLP depends on; start, goal, bounds and weights are inputs."""
-        path = self.mode is Mode.DM and self.contraction is ContractionCheck.PATH
         return (self.grid.n, self.grid.dt, self.mode, self.objective, self.transcription,
-                self.rk4_substeps, path)
+                self.rk4_substeps, self.path_wise)
+
+    @property
+    def path_wise(self) -> bool:
+        """D_m < 0 is required along the whole executed path (not only at waypoints)."""
+        return self.mode is Mode.DM and self.contraction is ContractionCheck.PATH
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from convnav.cellpath import cell_map_path, resample_polyline
-from convnav.contraction import ContractionCheck, CurvatureCells, certify, curvature_cells
+from convnav.contraction import CurvatureCells, certify, curvature_cells
 from convnav.divergence import strict_contraction_possible
 from convnav.errors import InvalidParameterError
 from convnav.hill import Hill
@@ -118,7 +118,7 @@ class Topt:
             )
         guess = Guess(np.vstack([q0, guess.positions[1:]]), guess.velocities, guess.powers,
                       guess.source)
-        if path_wise(options):
+        if options.path_wise:
             t0 = time.perf_counter()
             cells = curvature_cells(self.hill)  # cached per hill: built once per process
             t1 = time.perf_counter()
@@ -161,7 +161,7 @@ class Topt:
         res = self.solve(start, goal, options, backend=backend, init=warm, method=method,
                          goal_half_width=goal_half_width)
         if res.feasible:
-            return _with_effort(res, [paper])
+            return with_effort(res, [paper])
         return self._endpoint_retry(start, goal, options, backend, method, goal_half_width,
                                     [paper, res])
 
@@ -172,13 +172,13 @@ class Topt:
         res = self.solve(start, goal, options, backend=backend, method=method,
                          init=straight_line_guess(problem, options),
                          goal_half_width=goal_half_width)
-        return _with_effort(res, before)
+        return with_effort(res, before)
 
     def _checked(self, result: ToptResult, options: ToptOptions) -> ToptResult:
         """Under the path-wise D_m rule, a feasible result whose executed path is not
         contracting everywhere (the simulator's dense check, ``path_max_D_m``) is reported
         as failed, with the figure. The check counts as solve time."""
-        if not (path_wise(options) and result.feasible):
+        if not (options.path_wise and result.feasible):
             return result
         t = time.perf_counter()
         sim = simulate(result.plan, self.hill, particles=3)
@@ -226,7 +226,7 @@ class Topt:
         guess = Guess(guess.positions, guess.velocities,
                       contraction_seeking_powers(self.hill, guess.positions, options),
                       f"{guess.source}_dm_powers")
-        cap = min(options.max_iter, PHASE1_MAX_ITER) if path_wise(options) else options.max_iter
+        cap = min(options.max_iter, PHASE1_MAX_ITER) if options.path_wise else options.max_iter
         first = self._solve_once(
             problem, replace(options, objective=Objective.SHORTEST, max_iter=cap),
             backend, guess, method)
@@ -322,7 +322,7 @@ class Topt:
         )
 
 
-def _with_effort(result: ToptResult, before: list[ToptResult]) -> ToptResult:
+def with_effort(result: ToptResult, before: list[ToptResult]) -> ToptResult:
     """``result`` with the iterations and solve time of the solves before it added, and
     their statuses in ``stats["earlier_solves"]``."""
     return replace(result, iterations=result.iterations + sum(r.iterations for r in before),
@@ -333,11 +333,6 @@ def _with_effort(result: ToptResult, before: list[ToptResult]) -> ToptResult:
                         "init": r.plan.meta["init"], "status": r.status.value,
                         "iterations": r.iterations, "solve_time_s": r.solve_time_s}
                        for r in before]})
-
-
-def path_wise(options: ToptOptions) -> bool:
-    """D_m < 0 is required along the whole executed path."""
-    return options.mode is Mode.DM and options.contraction is ContractionCheck.PATH
 
 
 def cell_map_guess(hill: Hill, problem: PlanningProblem, options: ToptOptions,
