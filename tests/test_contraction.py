@@ -98,8 +98,9 @@ def test_grid_bowl_and_saddle_have_one_cell_each_with_opposite_powers(fun, sign)
     assert not contracting_headings(hill, q, wrong[0]).exists
 
 
-def test_cross_cell_pairs_get_a_certificate_at_once(tmp_path: Path, capsys) -> None:
-    res = Topt(PAPER).solve(*CROSS, topt_preset("m5"))
+def test_cross_cell_pairs_get_a_certificate_at_once(tmp_path: Path, capsys,
+                                                     topt: Topt) -> None:
+    res = topt.solve(*CROSS, topt_preset("m5"))
     assert res.status is Status.INFEASIBLE and res.certificate is not None
     assert res.certificate.reason == "cross_cell" and res.iterations == 0
     assert res.solve_time_s <= 0.05
@@ -123,11 +124,11 @@ def test_cross_cell_pairs_get_a_certificate_at_once(tmp_path: Path, capsys) -> N
     assert "infeasible" in text and "curvature" in text and not out.exists()
 
 
-def test_a_start_whose_cell_needs_p_outside_the_bounds_is_certified() -> None:
+def test_a_start_whose_cell_needs_p_outside_the_bounds_is_certified(topt: Topt) -> None:
     start, goal = SAME  # K < 0 at the start: D_m < 0 needs p > 1
     cells = curvature_cells(PAPER)
     assert cells.cell_sign[cells.cell_of(PAPER, start)] < 0
-    res = Topt(PAPER).solve(start, goal, replace(topt_preset("m5"), p_min=0.0, p_max=0.9))
+    res = topt.solve(start, goal, replace(topt_preset("m5"), p_min=0.0, p_max=0.9))
     assert res.status is Status.INFEASIBLE and res.certificate is not None
     assert res.certificate.reason == "no_power" and res.solve_time_s <= 0.05
     rrt = plan_rrt(PAPER, start, goal, replace(rrt_preset("m6"), p_max=0.9), seed=0)
@@ -159,8 +160,8 @@ def dense_max_dm(plan: Plan, per_segment: int = 400) -> float:
 
 
 @pytest.mark.parametrize("method", ["m5", "m6", "m7"])
-def test_dm_plans_contract_along_the_whole_path(method: str) -> None:
-    out = plan_method(method, PAPER, *SAME, seed=87)
+def test_dm_plans_contract_along_the_whole_path(method: str, topt: Topt) -> None:
+    out = plan_method(method, PAPER, *SAME, seed=87, topt=topt)
     assert out.success and out.plan is not None, out.status
     sim = simulate(out.plan, PAPER)
     ref = dense_max_dm(out.plan, per_segment=60 if method == "m5" else 12)

@@ -25,11 +25,6 @@ _M = ca.SX.sym("m", 2, 2)
 LOG_SMAX = ca.Function("log_smax", [_M], [log_sigma_max(_M), ca.gradient(log_sigma_max(_M), _M)])
 
 
-@pytest.fixture(scope="module")
-def topt() -> Topt:
-    return Topt(PAPER)
-
-
 def test_closed_form_sigma_max_matches_svd_and_stays_smooth() -> None:
     rng = np.random.default_rng(5)
     for _ in range(200):
@@ -84,7 +79,8 @@ def test_presets_and_flags(tmp_path: Path, capsys) -> None:
     assert topt_preset("m8e").mode.value == "da"
     assert parse_methods("all,m2e,m8e")[-2:] == ("m2e", "m8e")
     base = ["--start", "-1.5", "0.3", "--goal", "-1.2", "0.6", "--out", str(tmp_path / "x")]
-    assert main(["plan", "--method", "topt", "--objective", "endpoint", *base]) == 0
+    assert main(["plan", "--method", "topt", "--objective", "endpoint", "--n", "12",
+                 *base]) == 0
     assert "status converged" in capsys.readouterr().out
     for method in ("m1", "b-rrt"):
         assert main(["plan", "--method", method, "--objective", "endpoint", *base]) == 2

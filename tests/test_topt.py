@@ -23,11 +23,6 @@ PAIR = ((-0.6, 0.4), (0.5, 1.6))
 EASY = ((0.2, 1.0), (0.6, 1.3))
 
 
-@pytest.fixture(scope="module")
-def topt() -> Topt:
-    return Topt(PAPER)
-
-
 def _restore(nlp, prm, w, active_rows, fixed, targets, iters=20):
     """Newton projection back onto g[active] = targets with the variables in ``fixed`` held."""
     for _ in range(iters):
