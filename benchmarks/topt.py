@@ -3,7 +3,8 @@
 Prints, beside the paper's Table 1 rows: success (converged + constraints hold at every
 waypoint + executed robot in the goal square), mean log E_a and log E_m over successes,
 mean J_accel and path length, median IPOPT solve time and its ratio to the paper's mean
-time; the drift of both transcriptions (executed end vs optimized end); and the SCP and
+time; the drift of both transcriptions (executed end vs optimized end) and m2's median
+time against the paper's Euler transcription solved the same way; and the SCP and
 SLSQP backends' times and objectives beside IPOPT's on a subset.
 
     .venv/bin/python benchmarks/topt.py [--pairs 200] [--seed 0] [--methods m1,m2,m5,m8,m9]
@@ -69,21 +70,29 @@ def main() -> None:
               f"{(np.mean(lengths) if lengths else float('nan')):>7.3f} {med:>8.3f} "
               f"{row.time_s[0]:>8.3g} {row.time_s[0] / med:>8.0f}x {em_below:>3}/{ok:<3}")
 
-    print("\nTranscription drift, m2 (|executed end - optimized final waypoint|):")
+    print("\nTranscription drift, m2 (|executed end - optimized final waypoint|), and solve "
+          "time against the paper's Euler transcription (20) on the same pairs and grid:")
     base = topt_preset("m2")
+    medians = {}
     for tr in (Transcription.EXACT, Transcription.EULER):
         opts = replace(base, transcription=tr)
-        drifts, goals = [], 0
+        _, build = topt.nlp(opts)  # built once, outside the timing
+        drifts, goals, solve_times = [], 0, []
         for start, goal in pairs:
             res = topt.solve(start, goal, opts)
+            solve_times.append(res.solve_time_s)
             if not res.feasible:
                 continue
             a = assess(res, hill, opts.mode)
             drifts.append(a.drift)
             goals += a.goal_reached
+        medians[tr] = statistics.median(solve_times)
         print(f"  {tr.value:<6} median {np.median(drifts):.2e}, max {np.max(drifts):.2e}, "
               f"executed robot in goal {100 * goals / max(1, len(drifts)):.1f}% "
-              f"of {len(drifts)} converged")
+              f"of {len(drifts)} converged; median solve {medians[tr]:.3f} s "
+              f"(NLP build {build:.2f} s, once)")
+    print(f"  median m2 time / Euler transcription's: "
+          f"{medians[Transcription.EXACT] / medians[Transcription.EULER]:.2f} (target <= 3)")
 
     n_b = min(args.backend_pairs, len(pairs))
     print(f"\nBackends on the first {n_b} pairs, m2 (objective; solve time):")

@@ -16,7 +16,8 @@ from convnav.simulate import simulate
 from convnav.topt import Topt
 from convnav.topt.nlp import SIGMA_SMOOTHING, log_sigma_max
 from convnav.topt.presets import topt_preset
-from convnav.topt.problem import Guess, Objective
+from convnav.topt.problem import Guess, Mode, Objective
+from convnav.topt.solve import ENDPOINT_GUESS_ITERATIONS
 from tests.problems import PAPER
 
 PAIR = ((-1.5, 0.3), (1.2, 2.0))  # the principal direction rotates along m2's plan
@@ -71,6 +72,28 @@ def test_endpoint_objective_lowers_the_end_spread_where_the_direction_rotates(
     first = np.linalg.svd(traj.phi[len(traj.phi) // 4])[0][:, 0]
     last = np.linalg.svd(traj.phi[-1])[0][:, 0]
     assert abs(float(first @ last)) < 0.9
+
+
+def test_guess_solve_is_cut_off_only_without_divergence_constraints(
+        topt: Topt, monkeypatch) -> None:
+    seen: list[tuple[Objective, int, Mode]] = []
+    solve = Topt.solve
+
+    def spy(self: Topt, *args, **kwargs):  # type: ignore[no-untyped-def]
+        o = args[2]
+        seen.append((o.objective, o.max_iter, o.mode))
+        return solve(self, *args, **kwargs)
+
+    monkeypatch.setattr(Topt, "solve", spy)
+    for name in ("m2e", "m8e"):
+        seen.clear()
+        res = topt.solve(*PAIR, topt_preset(name))
+        assert res.feasible
+        guess = seen[1]  # seen[0] is the call above
+        assert guess[0] is Objective.CONVERGENT
+        want = ENDPOINT_GUESS_ITERATIONS if guess[2] is Mode.NONE else topt_preset(name).max_iter
+        assert guess[1] == want
+        assert seen[2][0] is Objective.ENDPOINT
 
 
 def test_presets_and_flags(tmp_path: Path, capsys) -> None:

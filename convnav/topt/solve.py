@@ -42,6 +42,14 @@ from convnav.topt.result import Status, ToptResult, solve_summary
 from convnav.waypoints import segments_from_waypoints
 
 BACKENDS = tuple(REGISTRY)
+
+# Iterations of the paper-cost solve that seeds the end-point objective when no divergence
+# constraint applies (mode none). Median m2e time on 60 pairs (seed 5): 0.380 s converged,
+# 0.314 s capped at 20, mean log E_m -0.256 / -0.265, 60 of 60 successes each; on the
+# experiment's 200 trials, m2e's median time / m2's 3.44 -> 2.99. Under D_a < 0 the cut-off
+# iterate is a worse guess: m8e lower than m10 in 60.3% (Wilcoxon p 0.032) of paired trials
+# converged, 59.3% (p 0.062) capped; so m8e's guess solve runs to convergence.
+ENDPOINT_GUESS_ITERATIONS = 20
 PHASE1_MAX_ITER = 400
 
 
@@ -151,10 +159,18 @@ class Topt:
         """The end-point objective from the paper cost's solution (same mode and bounds):
         a good guess of the geometry, from which IPOPT converges where it often does not
         from the straight line (measured on 12 pairs at w_max 0.03: 12 of 12 against 8).
-        When that fails, once more from the straight line. The time is all solves'."""
-        paper = self.solve(start, goal, replace(options, objective=Objective.CONVERGENT),
-                           backend=backend, method=method, goal_half_width=goal_half_width)
-        if paper.certificate is not None or not paper.feasible:
+        Without divergence constraints the guess solve stops after
+        ENDPOINT_GUESS_ITERATIONS; an iterate cut off there is used as it is (only its
+        geometry matters). When the guess or the solve from it
+        fails, once more from the straight line. The time is all solves'."""
+        cap = ENDPOINT_GUESS_ITERATIONS if options.mode is Mode.NONE else options.max_iter
+        guess_options = replace(options, objective=Objective.CONVERGENT,
+                                max_iter=min(options.max_iter, cap))
+        paper = self.solve(start, goal, guess_options, backend=backend, method=method,
+                           goal_half_width=goal_half_width)
+        usable = paper.feasible or (paper.status is Status.ITERATION_LIMIT
+                                    and bool(np.all(np.isfinite(paper.positions))))
+        if paper.certificate is not None or not usable:
             return paper if paper.certificate is not None else self._endpoint_retry(
                 start, goal, options, backend, method, goal_half_width, [paper])
         warm = Guess(paper.positions, paper.velocities, paper.powers, "paper_cost_solution")
