@@ -15,16 +15,19 @@ import math
 import statistics
 import time
 from dataclasses import replace
+from typing import Any, ClassVar
 
 import numpy as np
 
 from convnav.hill import PaperHill
 from convnav.metrics import acceleration_cost
 from convnav.paper import TABLE1, mean_sd
+from convnav.planners import search
 from convnav.planners.compiled import KERNEL_CODES, CompiledKernels
 from convnav.planners.presets import rrt_preset
 from convnav.planners.rrt import Constraint
 from convnav.planners.search import plan_rrt
+from convnav.planners.tree import Tree
 from convnav.simulate import simulate
 from convnav.trials import random_pairs
 
@@ -35,6 +38,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--methods", default="m3,m10,m6,m4,m11,m7")
     ap.add_argument("--ompl-pairs", type=int, default=20)
+    ap.add_argument("--scaling", action=argparse.BooleanOptionalAction, default=True,
+                    help="microseconds per iteration at 10k, 100k and 400k nodes")
     args = ap.parse_args()
     hill = PaperHill()
     kernels = CompiledKernels(hill)
@@ -67,6 +72,8 @@ def main() -> None:
               f"{(np.mean(jac) if jac else float('nan')):>9.3g} "
               f"{(np.mean(lengths) if lengths else float('nan')):>7.3f} {med:>8.3f} "
               f"{row.time_s[0]:>8.3g} {row.time_s[0] / med:>8.0f}x {em_below:>4}/{ok:<3}")
+    if args.scaling:
+        tree_scaling(hill, kernels)
     try:
         import ompl  # noqa: F401
     except ImportError:
@@ -74,6 +81,73 @@ def main() -> None:
               "pip install '.[bench]')")
         return
     compare_with_ompl(hill, kernels, random_pairs(hill, args.ompl_pairs, args.seed))
+
+
+class _Grown(Exception):
+    """The clocked tree reached the size the scaling run needs."""
+
+
+class _ClockedTree(Tree):
+    """The search's tree, with the clock read as it passes the sizes in ``marks``."""
+
+    marks: ClassVar[dict[int, list[float]]] = {}
+    stop = 0
+
+    def add(self, *args: Any) -> int:
+        i = super().add(*args)
+        for n, t in self.marks.items():
+            if self.size in (n, n + SCALING_WINDOW):
+                t.append(time.perf_counter())
+        if self.size >= self.stop:
+            raise _Grown
+        return i
+
+
+SCALING_SIZES = (10_000, 100_000, 400_000)
+SCALING_WINDOW = 2000
+
+
+def tree_scaling(hill: PaperHill, kernels: CompiledKernels) -> None:
+    """Cost per iteration as the tree grows: the tree's own queries (nearest, within r,
+    add) on random nodes, and whole B-RRT / B-RRT* iterations of a search whose goal is
+    never reached (a goal square of half width 1e-9), timed over SCALING_WINDOW
+    iterations after the tree has grown to each size."""
+    rng = np.random.default_rng(0)
+    dom = hill.domain
+    print(f"\nCost per iteration against tree size (mean over {SCALING_WINDOW} iterations "
+          "at each size):")
+    tree = Tree(np.zeros(2))
+    cells = []
+    for n in SCALING_SIZES:
+        while tree.size < n:
+            tree.add(dom.sample(rng, 1)[0], int(rng.integers(tree.size)), 0.0, 1.0, 0.0, 1.0,
+                     0.0, 0.0)
+        queries = dom.sample(rng, SCALING_WINDOW)
+        t = time.perf_counter()
+        for q in queries:
+            tree.nearest(q)
+            tree.within(q, 0.025)
+            tree.add(q, 0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0)
+        cells.append(f"{n // 1000}k: {1e6 * (time.perf_counter() - t) / SCALING_WINDOW:.1f}")
+    print("  tree queries (nearest + within r + add), us: " + ", ".join(cells))
+    start, goal = (-1.5, 0.3), (1.9, 2.4)
+    for name, sizes in (("m3", SCALING_SIZES), ("m4", SCALING_SIZES[:2])):
+        clock = _ClockedTree.marks = {n: [] for n in sizes}
+        last = sizes[-1] + SCALING_WINDOW
+        # seconds per added node between n and n + SCALING_WINDOW nodes of one search
+        base = replace(rrt_preset(name), time_limit=3600.0, max_iter=10 * last)
+        _ClockedTree.stop = last
+        vars(search)["Tree"] = _ClockedTree  # the search builds its tree from this name
+        try:
+            plan_rrt(hill, start, goal, base, seed=0, kernels=kernels, goal_half_width=1e-9)
+            raise AssertionError("the search ended before the tree reached its size")
+        except _Grown:
+            pass
+        finally:
+            vars(search)["Tree"] = Tree
+        cells = [f"{n // 1000}k: {1e6 * (t[1] - t[0]) / SCALING_WINDOW:.0f}"
+                 for n, t in clock.items()]
+        print(f"  {name} whole iterations per added node, us: " + ", ".join(cells))
 
 
 def _ompl_solve(start: np.ndarray, goal: np.ndarray, seconds: float) -> tuple[bool, float]:

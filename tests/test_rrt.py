@@ -197,3 +197,44 @@ def test_tree_index_matches_brute_force_as_it_grows() -> None:
             assert tree.nearest(q) == int(np.argmin(d))
             assert sorted(tree.within(q, 0.1).tolist()) == np.flatnonzero(d <= 0.1).tolist()
     assert len(tree._blocks) < 8  # the logarithmic method: few blocks, not one per 512
+
+
+def test_choose_parent_lets_the_nearest_node_compete_only_in_the_biased_extension(
+        kernels: CompiledKernels) -> None:
+    from convnav.planners.rrt import STAR_POWERS, StarExtension
+    from convnav.planners.search import Edge, _best_parent
+    from convnav.planners.tree import Tree
+
+    tree = Tree(np.asarray(START, dtype=float))
+    new = np.asarray(START) + np.array([0.004, 0.003])  # within r of the root only
+    dear = Edge(0.3, 1.3, 0.005, 0.005, 1e9)  # the extension's own edge, made expensive
+    powers = np.asarray(STAR_POWERS)
+    for extension, competes in ((StarExtension.BIASED, True), (StarExtension.NEAREST, False)):
+        o = replace(rrt_preset("m4"), star_extension=extension)
+        parent, edge = _best_parent(kernels, tree, o, 0, new, dear, powers)
+        assert parent == 0
+        if competes:  # the root's exact branch to `new` replaces the dear edge
+            assert edge.cost < dear.cost and edge.p in STAR_POWERS
+            # the branch is the exact arc (theta, length) from the root to `new`
+            end, _ = propagate(PAPER, np.array([START], dtype=float), np.array([edge.theta]),
+                               np.array([[edge.p]]), np.array([edge.length]))
+            np.testing.assert_allclose(end[0], new, atol=1e-8)
+        else:
+            assert edge == dear
+
+
+def test_bias_makes_the_search_more_convergent(kernels: CompiledKernels) -> None:
+    """B-RRT (b = 1.5) against KD-RRT (b = 0) on the same seeds: measured mean log E_a -2.78
+    against -0.17. (The biased RRT* needs 10-35k iterations of ~0.6 ms on such pairs: too
+    slow for the suite; benchmarks/rrt.py measures it.)"""
+    pairs = [((-1.5, 0.3), (-1.0, 0.9)), ((0.5, 0.4), (1.0, 1.0)), ((-0.5, 1.5), (0.1, 2.1))]
+
+    def mean_log_ea(options: RrtOptions) -> float:
+        out = []
+        for i, (s, g) in enumerate(pairs):
+            res = plan_rrt(PAPER, s, g, options, seed=i, kernels=kernels)
+            assert res.found and res.plan is not None
+            out.append(simulate(res.plan, PAPER).log_E_a)
+        return float(np.mean(out))
+
+    assert mean_log_ea(rrt_preset("m3")) < mean_log_ea(RRT_PLANNERS["kd-rrt"]) - 1.0
