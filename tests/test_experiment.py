@@ -232,6 +232,18 @@ def test_damaged_files_are_rebuilt_or_redone(reference: Path, tmp_path: Path,
     assert (out / "trials.csv").read_bytes() == before
 
 
+def test_paired_tests_on_hand_made_columns() -> None:
+    from convnav.experiment.tables import _paired
+
+    a = {0: -1.0, 1: -0.5, 2: 0.3, 3: -2.0, 7: 5.0}
+    b = {0: 0.0, 1: 0.0, 2: 0.0, 3: 0.0, 5: 1.0}  # trials 0-3 are joint
+    out = _paired(a, b)
+    assert out["n"] == 4 and out["share_lower"] == pytest.approx(0.75)
+    assert out["mean_difference"] == pytest.approx((-1.0 - 0.5 + 0.3 - 2.0) / 4)
+    assert 0.0 < out["wilcoxon_p"] <= 1.0
+    assert _paired({0: 1.0}, {0: 2.0})["share_lower"] is None  # too few to test
+
+
 def test_findings_on_hand_made_tables() -> None:
     """The smoothness finding compares the unconstrained and the D_a < 0 classes only (the
     paper's D_m < 0 class had too few successes): a rough m6 must not flip it."""

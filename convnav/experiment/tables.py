@@ -36,12 +36,13 @@ def _share(a: dict[int, float], b: dict[int, float]) -> tuple[float | None, int]
 
 def _paired(a: dict[int, float], b: dict[int, float]) -> dict[str, Any]:
     joint = sorted(set(a) & set(b))
-    out: dict[str, Any] = {"n": len(joint), "mean_difference": None, "wilcoxon_p": None,
-                           "t_p": None}
+    out: dict[str, Any] = {"n": len(joint), "mean_difference": None, "share_lower": None,
+                           "wilcoxon_p": None, "t_p": None}
     if len(joint) < 2:
         return out
     d = np.array([a[t] - b[t] for t in joint])
     out["mean_difference"] = float(d.mean())
+    out["share_lower"] = float(np.mean(d < 0))
     if np.all(d == 0):
         out["wilcoxon_p"] = out["t_p"] = 1.0
         return out
@@ -57,6 +58,9 @@ COMPARISONS = [
     ("log_Em", "m2", "m3"), ("log_Em", "m8", "m10"),
     ("J_accel", "m2", "m3"), ("J_accel", "m2", "m4"), ("J_accel", "m8", "m10"),
     ("J_accel", "m8", "m11"), ("J_accel", "m4", "m3"),
+    # the end-point objective (beyond the paper), where it was run
+    ("log_Em", "m2e", "m3"), ("log_Em", "m8e", "m10"), ("log_Ea", "m2e", "m2"),
+    ("log_Ea", "m8e", "m8"),
 ]
 
 
@@ -184,17 +188,19 @@ def table2_md(s: dict[str, Any]) -> str:
 def significance_md(s: dict[str, Any]) -> str:
     """significance.md: the paired-difference tests."""
     lines = ["# Paired-difference tests (sec. 3.2)", "",
-             "Over the trials in which both methods succeeded: mean of (a - b), the Wilcoxon "
-             "signed-rank p-value and the paired t-test p-value. p < 0.05 is significant.", "",
-             "| metric | a | b | n | mean (a - b) | Wilcoxon p | paired t p |",
-             "|---|---|---|---|---|---|---|"]
+             "Over the trials in which both methods succeeded: mean of (a - b), the share of "
+             "trials with a < b, the Wilcoxon signed-rank p-value and the paired t-test "
+             "p-value. p < 0.05 is significant.", "",
+             "| metric | a | b | n | mean (a - b) | share a < b | Wilcoxon p | paired t p |",
+             "|---|---|---|---|---|---|---|---|"]
 
     def f(v: Any, fmt: str) -> str:
         return "n/a" if v is None else format(v, fmt)
 
     for r in s["significance"]:
         lines.append(f"| {r['metric']} | {r['a']} | {r['b']} | {r['n']} | "
-                     f"{f(r['mean_difference'], '+.4g')} | {f(r['wilcoxon_p'], '.3g')} | "
+                     f"{f(r['mean_difference'], '+.4g')} | {f(r.get('share_lower'), '.3f')} | "
+                     f"{f(r['wilcoxon_p'], '.3g')} | "
                      f"{f(r['t_p'], '.3g')} |")
     return "\n".join(lines) + "\n"
 
