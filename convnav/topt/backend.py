@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
@@ -39,7 +40,10 @@ class BackendOutput:
 
 
 class SolverCache(Protocol):
-    """Where a backend keeps the solver objects it compiles (one per problem shape)."""
+    """Where a backend keeps the solver objects it compiles (one per problem shape), and
+    where compiled C libraries of them live (None: interpreted, ``convnav.topt.codegen``)."""
+
+    codegen_dir: Path | None
 
     def cached_solver(
         self, key: tuple[object, ...], build: Callable[[], Any]

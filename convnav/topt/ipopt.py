@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from convnav.topt.backend import BackendOutput, SolverCache
+from convnav.topt.codegen import compiled_nlpsol
 from convnav.topt.nlp import ToptNlp
 from convnav.topt.problem import ToptOptions
 from convnav.topt.result import Status
@@ -58,9 +59,14 @@ def solve_ipopt(
     """Minimize ``nlp`` with IPOPT from w0; the nlpsol object is cached per shape and limits."""
 
     key = ("ipopt", *o.shape_key, o.max_iter, o.time_limit)
-    solver, build_time = cache.cached_solver(
-        key, lambda: ca.nlpsol("topt", "ipopt", nlp.nlp, ipopt_options(o))
-    )
+    where = cache.codegen_dir
+
+    def build() -> Any:
+        if where is None:
+            return ca.nlpsol("topt", "ipopt", nlp.nlp, ipopt_options(o))
+        return compiled_nlpsol("topt", nlp.nlp, ipopt_options(o), where)
+
+    solver, build_time = cache.cached_solver(key, build)
     sol = solver(x0=w0, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg, p=prm)
     stats = solver.stats()
     raw = str(stats.get("return_status", "unknown"))

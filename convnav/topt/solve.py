@@ -12,6 +12,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -28,6 +29,7 @@ from convnav.simulate import simulate
 from convnav.symbolic import HillFunctions
 from convnav.topt.backend import Backend, BackendOutput
 from convnav.topt.backends import REGISTRY
+from convnav.topt.codegen import codegen_dir
 from convnav.topt.nlp import TERM_NAMES, ToptNlp
 from convnav.topt.problem import (
     Guess,
@@ -54,10 +56,13 @@ PHASE1_MAX_ITER = 400
 
 
 class Topt:
-    """T-OPT on one hill. Compiled problems are cached by shape and reused across solves."""
+    """T-OPT on one hill. Compiled problems are cached by shape and reused across solves.
+    ``codegen``: a directory for IPOPT's problem functions compiled to C (default: the
+    environment variable CONVNAV_TOPT_CODEGEN, else off; ``convnav.topt.codegen``)."""
 
-    def __init__(self, hill: Hill) -> None:
+    def __init__(self, hill: Hill, codegen: str | Path | None = None) -> None:
         self.hill = hill
+        self.codegen_dir = codegen_dir(codegen)
         self._funs: HillFunctions | None = None
         self._nlps: dict[tuple[object, ...], ToptNlp] = {}
         self._solvers: dict[tuple[object, ...], Any] = {}

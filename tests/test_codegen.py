@@ -1,0 +1,79 @@
+"""Opt-in compiled T-OPT (convnav.topt.codegen): same answers, built once, safe fallback."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import convnav.topt.codegen as codegen
+from convnav.discretization import Discretization
+from convnav.topt import Topt
+from convnav.topt.codegen import ENV, CodegenWarning, codegen_dir
+from convnav.topt.presets import topt_preset
+from tests.problems import PAPER
+
+PAIR = ((-1.5, 0.3), (-1.0, 0.9))
+# a small NLP, compiled without optimization, so that the test builds in about a second
+SMALL = replace(topt_preset("m1"), grid=Discretization(n=5, dt=500.0))
+
+
+@pytest.fixture
+def quick_flags(monkeypatch: pytest.MonkeyPatch) -> None:
+    if shutil.which(os.environ.get("CC") or "cc") is None:
+        pytest.skip("no C compiler on this machine (the fallback is tested below)")
+    monkeypatch.setattr(codegen, "FLAGS", ("-O0", "-fPIC", "-shared"))
+
+
+def test_compiled_functions_give_the_interpreted_solution_and_are_built_once(
+        tmp_path: Path, quick_flags: None, monkeypatch: pytest.MonkeyPatch) -> None:
+    plain = Topt(PAPER).solve(*PAIR, SMALL)
+    built = Topt(PAPER, codegen=tmp_path).solve(*PAIR, SMALL)
+    assert plain.converged and built.converged
+    assert built.objective == pytest.approx(plain.objective, rel=1e-10)
+    np.testing.assert_allclose(built.positions, plain.positions, atol=1e-10)
+    libraries = list(tmp_path.glob("topt-*.so"))
+    assert len(libraries) == 1 and not list(tmp_path.glob(".*tmp"))
+    stamp = libraries[0].stat().st_mtime_ns
+
+    def no_compiler(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a cached library was compiled again")
+
+    monkeypatch.setattr(subprocess, "run", no_compiler)
+    again = Topt(PAPER, codegen=tmp_path).solve(*PAIR, SMALL)  # another process's view
+    assert again.objective == pytest.approx(plain.objective, rel=1e-10)
+    assert libraries[0].stat().st_mtime_ns == stamp and len(list(tmp_path.iterdir())) == 1
+
+
+def test_without_a_compiler_it_warns_and_solves_interpreted(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("CC", "no-such-compiler-convnav")
+    with pytest.warns(CodegenWarning, match="no C compiler"):
+        res = Topt(PAPER, codegen=tmp_path).solve(*PAIR, SMALL)
+    assert res.converged
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_failing_compile_warns_and_leaves_no_library(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(codegen, "FLAGS", ("-fPIC", "-shared", "--no-such-flag-convnav"))
+    with pytest.warns(CodegenWarning, match="failed"):
+        res = Topt(PAPER, codegen=tmp_path).solve(*PAIR, SMALL)
+    assert res.converged
+    assert not list(tmp_path.glob("topt-*.so"))
+
+
+def test_the_cache_directory_comes_from_the_argument_or_the_environment(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv(ENV, raising=False)
+    assert codegen_dir(None) is None
+    monkeypatch.setenv(ENV, str(tmp_path / "env"))
+    assert codegen_dir(None) == tmp_path / "env"
+    assert codegen_dir(tmp_path / "arg") == tmp_path / "arg"
+    monkeypatch.setenv(ENV, "")
+    assert codegen_dir(None) is None
