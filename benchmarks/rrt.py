@@ -217,7 +217,7 @@ def compare_with_ompl(hill: PaperHill, kernels: CompiledKernels, pairs: np.ndarr
     kernels.candidates(pairs[0, 0], np.zeros(8), np.ones(8), 0.025, pairs[0, 1], 0.0,
                        (-2.0, 2.0, 0.0, 2.5), KERNEL_CODES[Constraint.NONE])
     opts = replace(rrt_preset("m3"), bias=0.0, p_fixed=1.0, goal_sample_rate=0.05, candidates=8)
-    ours, theirs, found_ours, found_theirs = [], [], 0, 0
+    ours, theirs, brrt, found_ours, found_theirs, found_brrt = [], [], [], 0, 0, 0
     for i, (start, goal) in enumerate(pairs):
         res = plan_rrt(hill, start, goal, opts, seed=i, kernels=kernels)
         ours.append(res.solve_time_s)
@@ -225,11 +225,16 @@ def compare_with_ompl(hill: PaperHill, kernels: CompiledKernels, pairs: np.ndarr
         ok, seconds = _ompl_solve(start, goal, 30.0)
         theirs.append(seconds)
         found_theirs += ok
-    mo, mt = statistics.median(ours), statistics.median(theirs)
+        res = plan_rrt(hill, start, goal, rrt_preset("m3"), seed=i, kernels=kernels)
+        brrt.append(res.solve_time_s)
+        found_brrt += res.found
+    mo, mt, mb = (statistics.median(x) for x in (ours, theirs, brrt))
     print(f"\nKD-RRT against OMPL 2.0 control::RRT ({len(pairs)} pairs, goal bias 0.05 both):")
     print(f"  convnav KD-RRT  median {mo:.4f} s, found {found_ours}/{len(pairs)}")
     print(f"  OMPL RRT        median {mt:.4f} s, found {found_theirs}/{len(pairs)}")
-    print(f"  ratio OMPL / convnav: {mt / mo:.2f}x")
+    print(f"  ratio OMPL / convnav: {mt / mo:.2f}x (target >= 1)")
+    print(f"  B-RRT (m3, the preset) median {mb:.4f} s, found {found_brrt}/{len(pairs)}; "
+          f"m3 / OMPL RRT: {mb / mt:.1f}x (target <= 20)")
 
 
 if __name__ == "__main__":
