@@ -8,7 +8,7 @@ time against the paper's Euler transcription solved the same way; and the SCP an
 SLSQP backends' times and objectives beside IPOPT's on a subset.
 
     .venv/bin/python benchmarks/topt.py [--pairs 200] [--seed 0] [--methods m1,m2,m5,m8,m9]
-                                        [--backend-pairs 10]
+                                        [--backend-pairs 10] [--codegen DIR]
 """
 
 from __future__ import annotations
@@ -35,6 +35,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--methods", default="m1,m2,m5,m8,m9")
     ap.add_argument("--backend-pairs", type=int, default=10)
+    ap.add_argument("--codegen", default=None, metavar="DIR",
+                    help="also time m2 with IPOPT's functions compiled into DIR")
     args = ap.parse_args()
     hill = PaperHill()
     topt = Topt(hill)
@@ -93,6 +95,21 @@ def main() -> None:
               f"(NLP build {build:.2f} s, once)")
     print(f"  median m2 time / Euler transcription's: "
           f"{medians[Transcription.EXACT] / medians[Transcription.EULER]:.2f} (target <= 3)")
+    if args.codegen:
+        compiled = Topt(hill, codegen=args.codegen)
+        print(f"\nCompiled IPOPT functions (cache {args.codegen}), m2 on the same pairs:")
+        fast = {}
+        for tr in (Transcription.EXACT, Transcription.EULER):
+            opts = replace(base, transcription=tr)
+            t = time.perf_counter()
+            compiled.solve(pairs[0][0], pairs[0][1], opts)  # builds or loads: not timed
+            build = time.perf_counter() - t
+            fast[tr] = statistics.median(compiled.solve(s, g, opts).solve_time_s
+                                         for s, g in pairs)
+            print(f"  {tr.value:<6} median solve {fast[tr]:.4f} s against {medians[tr]:.4f} s "
+                  f"interpreted ({medians[tr] / fast[tr]:.2f}x); first call {build:.1f} s")
+        print(f"  compiled m2 / compiled Euler: "
+              f"{fast[Transcription.EXACT] / fast[Transcription.EULER]:.2f}")
 
     n_b = min(args.backend_pairs, len(pairs))
     print(f"\nBackends on the first {n_b} pairs, m2 (objective; solve time):")
