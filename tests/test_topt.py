@@ -214,3 +214,16 @@ def test_cost_terms_recomputed_independently_from_the_waypoints(topt: Topt) -> N
     swapped = nu * float(np.sum(d.average)) / k + sigma * float(
         np.sum(np.maximum(d.maximum, -eps))) / k
     assert abs(swapped - expect["J_Da"] - expect["J_Dm"]) > 1e-3 * scale
+
+
+def test_a_claimed_infeasibility_at_a_feasible_iterate_is_solved_again(topt: Topt) -> None:
+    """Experiment trial 52 (random_pairs(PaperHill(), 200, 0)[52]): IPOPT stops m2 with
+    Infeasible_Problem_Detected at an iterate that meets every constraint (1.8e-12)."""
+    start = (-0.9354789108308297, 0.030253539180481737)
+    goal = (0.15573763048874767, 1.2075210335844981)
+    res = topt.solve(start, goal, topt_preset("m2"))
+    assert res.feasible, res.solver_status
+    earlier = res.stats["earlier_solves"]
+    assert [e["status"] for e in earlier] == ["infeasible"]
+    assert res.plan.meta["init"] == "feasible iterate of a claimed infeasibility"
+    assert res.iterations > earlier[0]["iterations"]  # both solves' effort is counted

@@ -40,7 +40,7 @@ from convnav.topt.problem import (
     guess_from_plan,
     straight_line_guess,
 )
-from convnav.topt.result import Status, ToptResult, solve_summary
+from convnav.topt.result import FEASIBILITY_TOL, Status, ToptResult, solve_summary
 from convnav.waypoints import segments_from_waypoints
 
 BACKENDS = tuple(REGISTRY)
@@ -156,7 +156,22 @@ class Topt:
             res = self._solve_dm_two_phase(problem, options, backend, guess, method)
         else:
             res = self._solve_once(problem, options, backend, guess, method)
+            if res.status is Status.INFEASIBLE and res.max_violation <= FEASIBILITY_TOL:
+                res = self._from_feasible_point(problem, options, backend, res, method)
         return self._checked(replace(res, solve_time_s=res.solve_time_s + before), options)
+
+    def _from_feasible_point(self, problem: PlanningProblem, options: ToptOptions,
+                             backend: str, claimed: ToptResult,
+                             method: str | None) -> ToptResult:
+        """A solver that declares the problem infeasible at an iterate meeting every
+        constraint has proved nothing (IPOPT's restoration phase can stop so): solve once
+        more from that iterate. Seen on 1 of 200 m2 pairs (experiment trial 52: violation
+        1.8e-12 at "Infeasible_Problem_Detected"; converged from its own iterate). The
+        claim stays in ``stats["earlier_solves"]`` and its effort is counted."""
+        point = Guess(claimed.positions, claimed.velocities, claimed.powers,
+                      "feasible iterate of a claimed infeasibility")
+        again = self._solve_once(problem, options, backend, point, method)
+        return with_effort(again, [claimed])
 
     def _solve_endpoint(self, start: ArrayLike, goal: ArrayLike, options: ToptOptions,
                         backend: str, method: str | None,
