@@ -206,8 +206,11 @@ def test_choose_parent_lets_the_nearest_node_compete_only_in_the_biased_extensio
     from convnav.planners.tree import Tree
 
     tree = Tree(np.asarray(START, dtype=float))
-    new = np.asarray(START) + np.array([0.004, 0.003])  # within r of the root only
-    dear = Edge(0.3, 1.3, 0.005, 0.005, 1e9)  # the extension's own edge, made expensive
+    # the extension's own edge from the root (theta 0.3, p 1.3, a = 0.005), made expensive
+    ends, integral = propagate(PAPER, np.array([START], dtype=float), np.array([0.3]),
+                               np.array([[1.3]]), np.array([0.005]))
+    new = ends[0]
+    dear = Edge(0.3, 1.3, float(integral[0, 0]), 0.005, 1e9)
     powers = np.asarray(STAR_POWERS)
     for extension, competes in ((StarExtension.BIASED, True), (StarExtension.NEAREST, False)):
         o = replace(rrt_preset("m4"), star_extension=extension)

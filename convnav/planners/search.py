@@ -192,13 +192,20 @@ def _best_parent(
     if near.size > options.rewire_neighbors:
         d = np.sum((tree.pos[near] - new) ** 2, axis=1)
         near = near[np.argpartition(d, options.rewire_neighbors)[: options.rewire_neighbors]]
+    # A branch costs more than nothing: a node already dearer than the candidate's edge
+    # cannot win, so it is not steered to (the choice is the same, at less cost).
+    near = near[tree.cost[near] < edge.cost]
+    if near.size:
+        th, length, residual = kern.steer(tree.pos[near], new)
+        ok = residual < 1e-9
+        near, th, length = near[ok], th[ok], length[ok]
+    else:
+        th = length = np.zeros(0)
     if options.star_extension is StarExtension.BIASED:
-        near = np.append(near, nearest)  # the paper's reading: the nearest node competes
-    if near.size == 0:
-        return nearest, edge
-    th, length, residual = kern.steer(tree.pos[near], new)
-    ok = residual < 1e-9
-    near, th, length = near[ok], th[ok], length[ok]
+        # the paper's reading: the nearest node competes; its arc to the candidate is the
+        # extension's own (the arc-length flow does not depend on p), so it needs no steering
+        near = np.append(near, nearest)
+        th, length = np.append(th, edge.theta), np.append(length, edge.length)
     if near.size == 0:
         return nearest, edge
     branch_powers = np.resize(star_powers, 3)  # the 3 powers the kernel tries
@@ -227,6 +234,8 @@ def _rewire(kern: CompiledKernels, tree: Tree, options: RrtOptions, k: int,
     if near.size > options.rewire_neighbors:
         d = np.sum((tree.pos[near] - new) ** 2, axis=1)
         near = near[np.argpartition(d, options.rewire_neighbors)[: options.rewire_neighbors]]
+    # only a node dearer than k can get cheaper through k: the others are not steered to
+    near = near[tree.cost[near] > tree.cost[k]]
     if near.size == 0:
         return
     th, length, residual = kern.steer(np.broadcast_to(new, (near.size, 2)).copy(),
