@@ -33,11 +33,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import StrEnum
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from convnav.contraction import ContractionCheck
+from convnav.cellpath import cell_map_path, resample_polyline
+from convnav.contraction import ContractionCheck, CurvatureCells
 from convnav.controller import clip_power, power_bounds, power_field
 from convnav.discretization import Discretization
 from convnav.errors import InvalidParameterError, check_choice, check_integer, check_number
@@ -236,3 +238,33 @@ def guess_from_plan(plan: Plan, hill: Hill, options: ToptOptions) -> Guess:
     powers = seg.p[np.minimum(traj.segment[seg_of], len(seg) - 1)]
     pos[0] = plan.start
     return Guess(pos, vel, np.clip(powers, lo, hi), "plan_resampled")
+
+
+def cell_map_guess(hill: Hill, problem: PlanningProblem, options: ToptOptions,
+                   cells: CurvatureCells) -> Guess | None:
+    """m5's initial guess: the contracting path on the curvature-cell map
+    (``convnav.cellpath``) resampled to the grid at constant speed, or None when the map
+    has none."""
+    path = cell_map_path(hill, problem.start, problem.goal, problem.goal_half_width,
+                         options.p_bounds, cells=cells)
+    if path is None:
+        return None
+    pos = resample_polyline(path, options.grid.n)
+    vel = np.empty_like(pos)
+    vel[:-1] = np.diff(pos, axis=0) / options.grid.dt
+    vel[-1] = vel[-2]
+    return Guess(pos, vel, contraction_seeking_powers(hill, pos, options), "cell_map")
+
+
+def options_summary(options: ToptOptions) -> dict[str, Any]:
+    """The options as a JSON-ready object."""
+    wt = options.weights
+    return {
+        "mode": options.mode.value, "objective": options.objective.value,
+        "p_bounds": list(options.p_bounds), "n": options.grid.n, "dt": options.grid.dt,
+        "transcription": options.transcription.value, "rk4_substeps": options.rk4_substeps,
+        "margin": options.margin, "goal_tolerance": options.goal_tolerance,
+        "weights": {"sigma": wt.sigma, "nu": wt.nu, "gamma": wt.gamma, "rho": wt.rho,
+                    "epsilon": wt.epsilon, "endpoint_max": wt.endpoint_max,
+                    "endpoint_det": wt.endpoint_det},
+    }

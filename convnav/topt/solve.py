@@ -18,8 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from convnav.cellpath import cell_map_path, resample_polyline
-from convnav.contraction import CurvatureCells, certify, curvature_cells
+from convnav.contraction import certify, curvature_cells
 from convnav.divergence import strict_contraction_possible
 from convnav.errors import InvalidParameterError
 from convnav.hill import Hill
@@ -36,8 +35,10 @@ from convnav.topt.problem import (
     Mode,
     Objective,
     ToptOptions,
+    cell_map_guess,
     contraction_seeking_powers,
     guess_from_plan,
+    options_summary,
     straight_line_guess,
 )
 from convnav.topt.result import FEASIBILITY_TOL, Status, ToptResult, solve_summary
@@ -371,22 +372,6 @@ def with_effort(result: ToptResult, before: list[ToptResult]) -> ToptResult:
                        for r in before]})
 
 
-def cell_map_guess(hill: Hill, problem: PlanningProblem, options: ToptOptions,
-                   cells: CurvatureCells) -> Guess | None:
-    """m5's initial guess: the contracting path on the curvature-cell map
-    (``convnav.cellpath``) resampled to the grid at constant speed, or None when the map
-    has none."""
-    path = cell_map_path(hill, problem.start, problem.goal, problem.goal_half_width,
-                         options.p_bounds, cells=cells)
-    if path is None:
-        return None
-    pos = resample_polyline(path, options.grid.n)
-    vel = np.empty_like(pos)
-    vel[:-1] = np.diff(pos, axis=0) / options.grid.dt
-    vel[-1] = vel[-2]
-    return Guess(pos, vel, contraction_seeking_powers(hill, pos, options), "cell_map")
-
-
 def violation_report(
     nlp: ToptNlp, w: NDArray[np.float64], lbx: NDArray[np.float64],
     ubx: NDArray[np.float64], prm: NDArray[np.float64],
@@ -398,17 +383,3 @@ def violation_report(
     bound = np.maximum(w - ubx, 0.0) + np.maximum(lbx - w, 0.0)
     out["bounds"] = float(np.max(bound, initial=0.0))
     return out
-
-
-def options_summary(options: ToptOptions) -> dict[str, Any]:
-    """The options as a JSON-ready object."""
-    wt = options.weights
-    return {
-        "mode": options.mode.value, "objective": options.objective.value,
-        "p_bounds": list(options.p_bounds), "n": options.grid.n, "dt": options.grid.dt,
-        "transcription": options.transcription.value, "rk4_substeps": options.rk4_substeps,
-        "margin": options.margin, "goal_tolerance": options.goal_tolerance,
-        "weights": {"sigma": wt.sigma, "nu": wt.nu, "gamma": wt.gamma, "rho": wt.rho,
-                    "epsilon": wt.epsilon, "endpoint_max": wt.endpoint_max,
-                    "endpoint_det": wt.endpoint_det},
-    }
