@@ -199,7 +199,7 @@ def significance_md(s: dict[str, Any]) -> str:
 
     for r in s["significance"]:
         lines.append(f"| {r['metric']} | {r['a']} | {r['b']} | {r['n']} | "
-                     f"{f(r['mean_difference'], '+.4g')} | {f(r.get('share_lower'), '.3f')} | "
+                     f"{f(r['mean_difference'], '+.4g')} | {f(r['share_lower'], '.3f')} | "
                      f"{f(r['wilcoxon_p'], '.3g')} | "
                      f"{f(r['t_p'], '.3g')} |")
     return "\n".join(lines) + "\n"

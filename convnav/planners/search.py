@@ -113,6 +113,10 @@ def plan_rrt(
                              certificate=cert)
     code = kernel_code(options.constraint, options.path_wise)
     star_powers = np.array([p for p in STAR_POWERS if lo <= p <= hi] or [lo])
+    # RRT* extends like KD-RRT (nearest end wins, its bias acts in the branch costs) unless
+    # asked to extend with the biased selection (the paper's reading).
+    extension_bias = (options.bias if not options.star
+                      or options.star_extension is StarExtension.BIASED else 0.0)
     t0 = time.perf_counter()
     draws = _Draws(rng, dom, options.candidates, lo, hi)
     box = (dom.x_min, dom.x_max, dom.y_min, dom.y_max)
@@ -131,10 +135,6 @@ def plan_rrt(
             sample = q1
         i = tree.nearest(sample)
         qi = tree.pos[i]
-        # RRT* extends like KD-RRT (nearest end wins, its bias acts in the branch costs)
-        # unless asked to extend with the biased selection (the paper's reading).
-        extension_bias = (options.bias if not options.star
-                          or options.star_extension is StarExtension.BIASED else 0.0)
         ends, integral, da, _, score = kern.candidates(qi, theta, powers, options.action_size,
                                                        sample, extension_bias, box, code)
         b = int(score.argmin())
@@ -179,6 +179,32 @@ def plan_rrt(
     )
 
 
+def _neighbours(tree: Tree, options: RrtOptions, q: NDArray[np.float64], *,
+                skip: tuple[int, ...] = ()) -> NDArray[np.int_]:
+    """The nodes within r of q (but ``skip``), the rewire_neighbors nearest when more."""
+    near = tree.within(q, options.rewire_radius)
+    for i in skip:
+        near = near[near != i]
+    if near.size > options.rewire_neighbors:
+        d = np.sum((tree.pos[near] - q) ** 2, axis=1)
+        near = near[np.argpartition(d, options.rewire_neighbors)[: options.rewire_neighbors]]
+    return near
+
+
+def _cheapest_branches(
+    kern: CompiledKernels, options: RrtOptions, origins: NDArray[np.float64],
+    th: NDArray[np.float64], length: NDArray[np.float64], branch_powers: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.int_], NDArray[np.float64]]:
+    """Each exact branch's cost at its cheapest allowed power (inf where none is allowed),
+    that power's column and I at every power: branch cost = length exp(b D_a)."""
+    da, dm, dm_path, integral = kern.branches(origins, th, length, branch_powers)
+    cost = length[:, None] * np.exp(options.bias * da)
+    cost[~constraint_allows(options.constraint, da,
+                            dm_path if options.path_wise else dm)] = np.inf
+    pick = np.argmin(cost, axis=1)
+    return cost[np.arange(pick.size), pick], pick, integral
+
+
 def _best_parent(
     kern: CompiledKernels, tree: Tree, options: RrtOptions, nearest: int,
     new: NDArray[np.float64], edge: Edge, star_powers: NDArray[np.float64],
@@ -187,11 +213,7 @@ def _best_parent(
     within r, or the candidate's own edge when none is cheaper. With the biased extension
     the extension's nearest node competes too (its exact branch may take another p than
     the sampled candidate); with the nearest-end extension it does not."""
-    near = tree.within(new, options.rewire_radius)
-    near = near[near != nearest]
-    if near.size > options.rewire_neighbors:
-        d = np.sum((tree.pos[near] - new) ** 2, axis=1)
-        near = near[np.argpartition(d, options.rewire_neighbors)[: options.rewire_neighbors]]
+    near = _neighbours(tree, options, new, skip=(nearest,))
     # A branch costs more than nothing: a node already dearer than the candidate's edge
     # cannot win, so it is not steered to (the choice is the same, at less cost).
     near = near[tree.cost[near] < edge.cost]
@@ -209,13 +231,9 @@ def _best_parent(
     if near.size == 0:
         return nearest, edge
     branch_powers = np.resize(star_powers, 3)  # the 3 powers the kernel tries
-    da, dm, dm_path, integral = kern.branches(tree.pos[near], th, length, branch_powers)
-    cost = length[:, None] * np.exp(options.bias * da)
-    cost[~constraint_allows(options.constraint, da,
-                            dm_path if options.path_wise else dm)] = np.inf
-    pick = np.argmin(cost, axis=1)
-    nb = near.size
-    total = tree.cost[near] + cost[np.arange(nb), pick]
+    cost, pick, integral = _cheapest_branches(kern, options, tree.pos[near], th, length,
+                                              branch_powers)
+    total = tree.cost[near] + cost
     j = int(np.argmin(total))
     if not math.isfinite(total[j]) or total[j] >= edge.cost:
         return nearest, edge
@@ -229,11 +247,7 @@ def _rewire(kern: CompiledKernels, tree: Tree, options: RrtOptions, k: int,
     """RRT*'s second half: near nodes that are cheaper to reach through the new node k
     take an exact branch from it (same branch cost and constraint as above)."""
     new = tree.pos[k]
-    near = tree.within(new, options.rewire_radius)
-    near = near[(near != k) & (near != tree.parent[k])]
-    if near.size > options.rewire_neighbors:
-        d = np.sum((tree.pos[near] - new) ** 2, axis=1)
-        near = near[np.argpartition(d, options.rewire_neighbors)[: options.rewire_neighbors]]
+    near = _neighbours(tree, options, new, skip=(k, int(tree.parent[k])))
     # only a node dearer than k can get cheaper through k: the others are not steered to
     near = near[tree.cost[near] > tree.cost[k]]
     if near.size == 0:
@@ -245,13 +259,9 @@ def _rewire(kern: CompiledKernels, tree: Tree, options: RrtOptions, k: int,
     if near.size == 0:
         return
     branch_powers = np.resize(star_powers, 3)  # the 3 powers the kernel tries
-    da, dm, dm_path, integral = kern.branches(np.broadcast_to(new, (near.size, 2)).copy(), th,
-                                              length, branch_powers)
-    cost = length[:, None] * np.exp(options.bias * da)
-    cost[~constraint_allows(options.constraint, da,
-                            dm_path if options.path_wise else dm)] = np.inf
-    pick = np.argmin(cost, axis=1)
-    through = tree.cost[k] + cost[np.arange(near.size), pick]
+    cost, pick, integral = _cheapest_branches(
+        kern, options, np.broadcast_to(new, (near.size, 2)).copy(), th, length, branch_powers)
+    through = tree.cost[k] + cost
     for j in np.flatnonzero(through < tree.cost[near] - 1e-12):
         m, c = int(near[j]), int(pick[j])
         duration = float(length[j]) * options.seconds_per_unit

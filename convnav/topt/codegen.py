@@ -79,9 +79,9 @@ def compiled_nlpsol(name: str, nlp: dict[str, Any], options: dict[str, Any],
                 shutil.copyfile(partial, staged)
                 os.replace(staged, library)
             except (OSError, subprocess.SubprocessError) as exc:
-                why = exc.stderr.decode(errors="replace").strip().splitlines()[-1:] if isinstance(
-                    exc, subprocess.CalledProcessError) and exc.stderr else [str(exc)]
-                warnings.warn(f"T-OPT code generation failed ({' '.join(why)}); solving with "
-                              "the interpreted functions", CodegenWarning, stacklevel=2)
+                stderr = getattr(exc, "stderr", None) or b""
+                why = (stderr.decode(errors="replace").strip().splitlines() or [str(exc)])[-1]
+                warnings.warn(f"T-OPT code generation failed ({why}); solving with the "
+                              "interpreted functions", CodegenWarning, stacklevel=2)
                 return interpreted
     return ca.nlpsol(name, "ipopt", str(library), options)
