@@ -15,11 +15,14 @@ positions instead of their tilt. What remains of the disagreement then is locomo
 heightfield.
 
 Speed. The 41-robot swarm (``validation.swarm.rollout``: one ``mujoco.batch.Batch`` copy per
-robot, ``--threads`` threads, control every 2 steps) against a baseline run side by side in
-the same process: all 41 robots in one MjModel, stepped by ``mj_step`` with the same numpy
-controller every 2 steps. Prints real-time factors and their ratio.
+robot, ``--threads`` threads, control every 10 ms) against raw stepping of the same scene
+(one ``Batch.step`` call, no controller) and a baseline run side by side in the same
+process: all 41 robots in one MjModel, stepped by ``mj_step`` with the same numpy
+controller every 10 ms. Prints real-time factors and their ratios, at the physics step
+``--timestep`` (1.25 ms by default) and, for what that step costs, at 5 ms.
 
-    .venv/bin/python benchmarks/physics.py [--pairs 4] [--seed 7] [--speed-only] [--out F]
+    .venv/bin/python benchmarks/physics.py [--pairs 4] [--seed 7] [--speed-only]
+        [--timestep 0.00125] [--out F]
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from __future__ import annotations
 import argparse
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -39,8 +43,10 @@ from validation.compare import compare
 from validation.robot import OnboardController
 from validation.scene import build_scene, robot_name
 from validation.swarm import (
+    DEFAULT_TIMESTEP_S,
     Sensing,
     SwarmOptions,
+    at_timestep,
     default_time_scale,
     raw_stepping_realtime,
     rollout,
@@ -64,11 +70,11 @@ def validation_set(hill: PaperHill, pairs: int, seed: int,
     return out
 
 
-def single_model_realtime(plan: Plan, hill: PaperHill, seconds: float) -> float:
-    """Baseline: every robot in one model, mj_step, the same controller every 2 steps."""
+def single_model_realtime(plan: Plan, hill: PaperHill, seconds: float,
+                          o: SwarmOptions) -> float:
+    """Baseline: every robot in one model, mj_step, the same controller every 10 ms."""
     import mujoco
 
-    o = SwarmOptions()
     terrain = build_terrain(hill, o.scale)
     starts = swarm_starts(plan, o.particles)
     g0 = hill.gradient(np.asarray(plan.start))
@@ -101,13 +107,14 @@ def single_model_realtime(plan: Plan, hill: PaperHill, seconds: float) -> float:
     return steps * o.timestep * o.control_every / (time.perf_counter() - t0)
 
 
-def speed(hill: PaperHill, threads: int, lines: list[str]) -> None:
+def speed(hill: PaperHill, options: SwarmOptions, lines: list[str]) -> None:
     """Rollout against raw stepping of the same scene (the limit) and one MjModel stepped
     by mj_step (the old baseline), side by side, median of 3."""
     from convnav.planners.shortest import straight_line_plan
 
     plan = straight_line_plan(hill, (-1.5, 0.3), (-0.5, 1.0))
-    o = SwarmOptions(threads=threads, settle_s=0.5)
+    o = replace(options, settle_s=0.5)
+    threads = o.threads
     k = default_time_scale(plan, hill, o)
     terrain = build_terrain(hill, o.scale)
     batch_rt, raw_rt, base_rt, roll_us, raw_us = [], [], [], [], []
@@ -119,16 +126,20 @@ def speed(hill: PaperHill, threads: int, lines: list[str]) -> None:
         rt, us = raw_stepping_realtime(plan, hill, o, res.simulated_s - o.settle_s, terrain)
         raw_rt.append(rt)
         raw_us.append(us)
-        base_rt.append(single_model_realtime(plan, hill, 10.0))
+        base_rt.append(single_model_realtime(plan, hill, 10.0, o))
     b, r, s = (float(np.median(v)) for v in (batch_rt, raw_rt, base_rt))
-    lines.append(f"speed, 41 robots, median of 3: rollout (Batch, {threads} threads, control "
-                 f"every {o.control_every} steps) {b:.1f}x real time, "
+    lines.append(f"speed, 41 robots, median of 3, {o.timestep * 1e3:g} ms steps: rollout "
+                 f"(Batch, {threads} threads, control every {o.control_every} steps) "
+                 f"{b:.1f}x real time, "
                  f"{float(np.median(roll_us)):.1f} us per robot-step; raw stepping of the "
                  f"same scene (one Batch.step call, no controller) {r:.1f}x, "
                  f"{float(np.median(raw_us)):.1f} us per robot-step; rollout / raw "
                  f"{b / r:.2f} (target >= 0.8); one model + mj_step {s:.1f}x "
                  f"(rollout / mj_step {b / s:.2f}); {res.simulated_s:.0f} s simulated")
     print(lines[-1], flush=True)
+
+
+FAST_TIMESTEP_S = 0.005  # the previous default, ~3x faster
 
 
 def q(a: np.ndarray, f: float) -> float:
@@ -141,6 +152,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--settle2", type=float, default=1.37)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--timestep", type=float, default=DEFAULT_TIMESTEP_S,
+                    help="physics step [s]; the control period stays 10 ms")
     ap.add_argument("--speed-only", action="store_true")
     ap.add_argument("--no-exact", action="store_true",
                     help="skip the exact-slope diagnostic rollout")
@@ -152,12 +165,15 @@ def main() -> None:
     args = ap.parse_args()
     hill = PaperHill()
     lines: list[str] = []
-    speed(hill, args.threads, lines)
+    base = at_timestep(SwarmOptions(threads=args.threads), args.timestep)
+    speed(hill, base, lines)
+    if base.timestep != FAST_TIMESTEP_S:
+        speed(hill, at_timestep(base, FAST_TIMESTEP_S), lines)
     if not args.speed_only:
         methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
         plans = validation_set(hill, args.pairs, args.seed, methods)
         terrain = build_terrain(hill)
-        resolution = resolution_for(SwarmOptions(threads=args.threads))
+        resolution = resolution_for(base)
         lines.append(f"resolution floor: log E_a {resolution.log_E_a} ({resolution.source})")
         print(lines[-1], flush=True)
         verdicts: dict[str, list[str]] = {}
@@ -166,16 +182,15 @@ def main() -> None:
               f"end difference")
         rows = []
         for name, plan in plans:
-            a = compare(plan, hill, SwarmOptions(threads=args.threads), terrain,
+            a = compare(plan, hill, base, terrain,
                         resolution=resolution)
             b = a if args.no_rerun else compare(
-                plan, hill, SwarmOptions(threads=args.threads, settle_s=args.settle2), terrain,
+                plan, hill, replace(base, settle_s=args.settle2), terrain,
                 resolution=resolution)
             verdicts.setdefault(name.split("-")[1], []).append(a.verdict.value)
             x = math.nan, math.nan
             if not args.no_exact:
-                e = compare(plan, hill, SwarmOptions(threads=args.threads, sensing=Sensing.EXACT),
-                            terrain)
+                e = compare(plan, hill, replace(base, sensing=Sensing.EXACT), terrain)
                 x = e.delta_log_E_a, e.delta_log_E_m
             rows.append((a.delta_log_E_a, a.delta_log_E_m, b.delta_log_E_a, b.delta_log_E_m,
                          a.kinematic.log_E_a, x[0], x[1]))

@@ -8,6 +8,7 @@ control steps, and the physics log E_a. The robots never see the analytic gradie
 read here, outside the controller, for the diagnosis only.
 
     .venv/bin/python benchmarks/sensing.py PLAN.json [--particles 40] [--sensing onboard]
+        [--timestep 0.00125]
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 
 from convnav.planfile import read_plan
 from validation import robot
-from validation.swarm import SwarmOptions, rollout
+from validation.swarm import DEFAULT_TIMESTEP_S, SwarmOptions, at_timestep, rollout
 
 LAGS = (1, 5, 10, 30, 100, 300)
 
@@ -29,6 +30,8 @@ def main() -> None:
     ap.add_argument("plan")
     ap.add_argument("--particles", type=int, default=40)
     ap.add_argument("--sensing", default="onboard", choices=("onboard", "exact"))
+    ap.add_argument("--timestep", type=float, default=DEFAULT_TIMESTEP_S,
+                    help="physics step [s]; the control period stays 10 ms")
     args = ap.parse_args()
     plan = read_plan(args.plan)
     hill = plan.build_hill()
@@ -44,8 +47,9 @@ def main() -> None:
 
     robot.OnboardController.command = recording  # type: ignore[method-assign]
     try:
-        res = rollout(plan, hill, SwarmOptions(particles=args.particles, sensing=args.sensing),
-                      observer=lambda t, p: positions.append(p.copy()))
+        options = at_timestep(SwarmOptions(particles=args.particles, sensing=args.sensing),
+                              args.timestep)
+        res = rollout(plan, hill, options, observer=lambda t, p: positions.append(p.copy()))
     finally:
         robot.OnboardController.command = command  # type: ignore[method-assign]
     # the estimate of step i + 1 is made from the state reached after step i
@@ -55,7 +59,7 @@ def main() -> None:
     err = np.angle(np.exp(1j * (np.arctan2(est[..., 1], est[..., 0])
                                 - np.arctan2(true[..., 1], true[..., 0]))))
     print(f"{args.plan}: {est.shape[1]} robots, {est.shape[0]} control steps, "
-          f"sensing {args.sensing}")
+          f"sensing {args.sensing}, physics step {args.timestep * 1e3:g} ms")
     print(f"  direction error rms {np.sqrt(np.mean(err ** 2)):.2e} rad, common to all robots "
           f"{np.mean(err):+.2e} rad")
     dev = err - err.mean(axis=1, keepdims=True)

@@ -12,6 +12,18 @@ from convnav.plan import Plan, Segments
 
 PAPER = PaperHill()
 
+
+def fast_swarm(**changes: Any) -> Any:
+    """Swarm options at the 5 ms physics step (~3x faster than the default 1.25 ms, with
+    its own calibration), for the suite's time budget; ``changes`` as for SwarmOptions."""
+    from validation.swarm import SwarmOptions, at_timestep
+
+    return at_timestep(SwarmOptions(**changes), FAST_TIMESTEP)
+
+
+FAST_TIMESTEP = 0.005
+FAST_FLAGS = ["--timestep", str(FAST_TIMESTEP)]  # the same on the command line
+
 # Fixed start/goal pairs on the paper hill (plan units).
 PAIRS = [
     ((-1.5, 0.3), (1.2, 2.0)),

@@ -33,14 +33,14 @@ import numpy as np
 import pytest
 
 from convnav.planfile import read_plan, write_plan
+from tests.problems import FAST_FLAGS, fast_swarm
 from validation.cli import main
 from validation.compare import compare
-from validation.swarm import SwarmOptions
 from validation.verdict import Verdict
 
 DATA = Path(__file__).resolve().parent / "data"
 PLANS = ["convergent_topt_m2", "divergent_straight", "jagged_rrt_m3", "straight_p2"]
-OPTIONS = SwarmOptions(particles=12)
+OPTIONS = fast_swarm(particles=12)
 
 
 @pytest.mark.parametrize("name", PLANS)
@@ -94,7 +94,8 @@ def test_with_the_exact_slope_locomotion_alone_agrees() -> None:
 
 
 def test_compare_cli_prints_the_documented_json(capsys: pytest.CaptureFixture[str]) -> None:
-    rc = main(["compare", str(DATA / "straight_p2.json"), "--particles", "5", "--json"])
+    rc = main(["compare", str(DATA / "straight_p2.json"), "--particles", "5", "--json",
+               *FAST_FLAGS])
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
     for side in ("kinematic", "physics"):
@@ -103,7 +104,8 @@ def test_compare_cli_prints_the_documented_json(capsys: pytest.CaptureFixture[st
     assert out["invalid_robots"] == [] and out["realtime_factor"] > 0
     assert out["verdict"] == "agrees"
     assert set(out["resolution"]) == {"log_E_a", "log_E_m", "source"}
-    rc = main(["rollout", str(DATA / "straight_p2.json"), "--particles", "4", "--json"])
+    rc = main(["rollout", str(DATA / "straight_p2.json"), "--particles", "4", "--json",
+               *FAST_FLAGS])
     assert rc == 0 and json.loads(capsys.readouterr().out)["invalid_robots"] == []
 
 
@@ -146,7 +148,7 @@ def test_a_robot_that_cannot_follow_its_plan_disagrees() -> None:
     calibration, so without a floor)."""
     from validation.robot import ControllerGains
 
-    shaky = SwarmOptions(particles=5, gains=ControllerGains(tilt="accelerometer"))
+    shaky = fast_swarm(particles=5, gains=ControllerGains(tilt="accelerometer"))
     c = compare(read_plan(DATA / "jagged_rrt_m3.json"), options=shaky)
     assert c.resolution.log_E_a is None
     assert c.verdict is Verdict.DISAGREES and abs(c.delta_log_E_a) > 0.15

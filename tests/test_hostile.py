@@ -282,6 +282,9 @@ def test_validation_bounds_and_recording_paths(tmp_path: Path,
     _refused(["rollout", plan, "--settle", "1e9"], capsys, "`settle_s` must be", vmain)
     _refused(["rollout", plan, "--speed", "1e-9"], capsys, "`target_speed_mps` must be",
              vmain)
+    _refused(["compare", plan, "--timestep", "0.003"], capsys,
+             "`timestep` must divide the control period", vmain)
+    _refused(["calibrate", "--timestep", "-1"], capsys, "`timestep` must be", vmain)
     _refused(["record", plan, "--out", "/proc/convnav.rrd"], capsys, "cannot create files",
              vmain)
 

@@ -14,13 +14,13 @@ from typing import Any
 import pytest
 
 from convnav.experiment import ExperimentConfig, run_experiment
+from tests.problems import FAST_FLAGS, fast_swarm
 from validation.cli import main
 from validation.experiment import PHYSICS_COLUMNS, run_physics_experiment
-from validation.swarm import SwarmOptions
 
 # Seed 1608 draws two pairs 0.28-0.29 apart, well inside the map: short rollouts.
 CONFIG = ExperimentConfig(trials=2, seed=1608, methods=("m1", "m9"), extras=False)
-OPTIONS = SwarmOptions(particles=5, target_speed_mps=0.6)  # short rollouts
+OPTIONS = fast_swarm(particles=5, target_speed_mps=0.6)  # short rollouts
 
 
 @pytest.fixture(scope="module")
@@ -84,14 +84,14 @@ def test_a_changed_plan_or_a_damaged_table_is_refused(folder: Path, tmp_path: Pa
     obj["meta"]["edited"] = True
     plan.write_text(json.dumps(obj))
     before = _digest(d / "physics")
-    assert main(["experiment", str(d), "--particles", "5", "--speed", "0.6"]) == 2
+    assert main(["experiment", str(d), "--particles", "5", "--speed", "0.6", *FAST_FLAGS]) == 2
     err = capsys.readouterr().err
     assert "changed since its physics row" in err and err.count("\n") == 1
     assert _digest(d / "physics") == before
     shutil.copy(folder / "plans" / "m1_0000.json", plan)
     (d / "physics" / "physics.csv").write_text("method,trial\nm1,0\n")
     before = _digest(d / "physics")
-    assert main(["experiment", str(d), "--particles", "5", "--speed", "0.6"]) == 2
+    assert main(["experiment", str(d), "--particles", "5", "--speed", "0.6", *FAST_FLAGS]) == 2
     err = capsys.readouterr().err
     assert "is not a physics table" in err and err.count("\n") == 1
     assert _digest(d / "physics") == before

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from convnav.planfile import read_plan
+from tests.problems import fast_swarm
 from validation.compare import compare
 from validation.record import record_comparison
-from validation.swarm import SwarmOptions
 
 DATA = Path(__file__).resolve().parent / "data"
 ENTITIES = {
@@ -45,7 +45,7 @@ def _last(chunks: list[Any], entity: str, column: str) -> Any:
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Any, Path]:
-    cmp = compare(read_plan(DATA / "straight_p2.json"), options=SwarmOptions(particles=8))
+    cmp = compare(read_plan(DATA / "straight_p2.json"), options=fast_swarm(particles=8))
     path = tmp_path_factory.mktemp("rec") / "cmp.rrd"
     record_comparison(cmp, cmp.plan.build_hill(), path)
     return cmp, path

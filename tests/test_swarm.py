@@ -10,14 +10,14 @@ from convnav.errors import InvalidParameterError
 from convnav.plan import Plan, Segments
 from convnav.planners.shortest import straight_line_plan
 from convnav.simulate import convergence_ratios, simulate
-from tests.problems import PAPER
+from tests.problems import PAPER, fast_swarm
 from validation.robot import ControllerGains
-from validation.swarm import SwarmOptions, rollout
+from validation.swarm import SwarmOptions, at_timestep, rollout
 
 
 def test_rollout_reports_paths_and_figures() -> None:
     plan = straight_line_plan(PAPER, (-1.5, 0.3), (-0.5, 1.0))
-    res = rollout(plan, PAPER, SwarmOptions(particles=6, record_every=10))
+    res = rollout(plan, PAPER, fast_swarm(particles=6, record_every=10))
     assert res.valid, res.invalid
     assert res.paths.shape[1:] == (7, 2) and np.all(np.isfinite(res.paths))
     assert res.quats.shape == (res.paths.shape[0], 7, 4)
@@ -45,11 +45,21 @@ def test_robots_that_fail_are_named_not_dropped() -> None:
     rollout is marked invalid rather than measured on the survivors."""
     seg = Segments(theta=[np.pi], p=[1.0], alpha=[0.01], duration=[60.0])
     plan = Plan(hill=PAPER.spec(), start=(-1.8, 0.2), goal=(-1.8, 0.1), segments=seg)
-    res = rollout(plan, PAPER, SwarmOptions(particles=4), time_scale=5.0)
+    res = rollout(plan, PAPER, fast_swarm(particles=4), time_scale=5.0)
     assert not res.valid
     names = [line.split(":")[0] for line in res.invalid]
     assert sorted(names) == ["nominal", "r001", "r002", "r003", "r004"]
     assert all(line.split(":", 1)[1].strip() for line in res.invalid)
+
+
+def test_the_control_period_stays_10_ms_whatever_the_time_step() -> None:
+    assert SwarmOptions().timestep * SwarmOptions().control_every == pytest.approx(0.01)
+    for dt, every in ((0.005, 2), (0.0025, 4), (0.00125, 8), (0.01, 1)):
+        o = at_timestep(SwarmOptions(particles=5), dt)
+        assert (o.timestep, o.control_every, o.particles) == (dt, every, 5)
+    for bad in (0.003, 0.02, 0.0):
+        with pytest.raises(InvalidParameterError, match="timestep"):
+            at_timestep(SwarmOptions(), bad)
 
 
 def test_bad_swarm_options_are_refused() -> None:

@@ -5,11 +5,14 @@ own, so over plans that the kinematic model says contract far more than that, ph
 log E_a levels off: that level is the floor. The calibration
 
 1. plans T-OPT m2, m8 and m9 (the smooth, strongly convergent methods) on up to ``pairs``
-   (60) seeded start/goal pairs (``random_pairs(hill, pairs, seed)``; seed 11 by default,
+   (200) seeded start/goal pairs (``random_pairs(hill, pairs, seed)``; seed 11 by default,
    so that the calibration plans are not the physics benchmark's, which uses seed 7);
 2. keeps the first ``max_plans`` (10) plans whose kinematic log E_a is at or below
-   ``threshold`` (-6.5: a full unit below where physics levels off, ~-5.5), which are
-   saturated (about one T-OPT plan in six on the paper hill);
+   ``threshold`` (-8: about a unit below where physics levels off with the 1.25 ms step,
+   ~-7; -6.5 served the 5 ms step, which levels off near -5.5), which are saturated (about
+   one T-OPT plan in fifty on the paper hill; the calibration reports how many physics
+   still follows within the verdict's tolerance, and says when most do: its floor is then
+   only an upper bound);
 3. rolls each out in physics twice with the configuration's options: as configured, and
    with the settle time changed by ``rerun_settle_s`` (the run-to-run spread);
 4. takes the floor as the ``quantile`` (0.9) of the first runs' physics log E_a: nine in
@@ -45,6 +48,7 @@ from validation.terrain import build_terrain
 from validation.verdict import (
     CALIBRATION_FORMAT,
     DEFAULT_CALIBRATION,
+    TOLERANCE,
     CalibrationError,
     Resolution,
     configuration,
@@ -58,9 +62,9 @@ CALIBRATION_METHODS = ("m2", "m8", "m9")
 class CalibrationOptions:
     """How the floor is measured (see the module docstring)."""
 
-    pairs: int = 60
+    pairs: int = 200
     seed: int = 11
-    threshold: float = -6.5
+    threshold: float = -8.0
     quantile: float = 0.9
     rerun_settle_s: float = 0.37
     min_plans: int = 5
@@ -125,13 +129,20 @@ def calibrate(options: SwarmOptions, how: CalibrationOptions | None = None,
     spread = np.abs(phys - rerun)
     floor = float(np.quantile(phys, how.quantile))
     em = np.abs([r["d_log_Em"] for r in valid])
+    # A plan that physics follows within the verdict's tolerance is not saturated; when most
+    # are, the quantile above is only an upper bound of the floor (lower the threshold).
+    following = int(np.sum(np.abs(phys - np.array([r["kin_log_Ea"] for r in valid]))
+                           <= TOLERANCE))
     source = (f"python -m validation calibrate ({datetime.date.today().isoformat()}): "
               f"{how.quantile:g} quantile of physics log E_a over {len(valid)} saturated "
               f"T-OPT plans (m2, m8, m9 on {how.pairs} pairs, seed {how.seed}; kinematic "
               f"log E_a <= {how.threshold:g}) with {options.particles} robots; physics "
               f"median {float(np.median(phys)):+.2f}, range [{phys.min():+.2f}, "
               f"{phys.max():+.2f}]; run-to-run |difference| median "
-              f"{float(np.median(spread)):.3f}, max {float(spread.max()):.3f}")
+              f"{float(np.median(spread)):.3f}, max {float(spread.max()):.3f}; "
+              f"{following} of {len(valid)} within {TOLERANCE} of their kinematic log E_a"
+              + (" (most are not saturated: the floor is an upper bound)"
+                 if 2 * following > len(valid) else ""))
     return {"configuration": configuration(options), "log_E_a": round(floor, 4),
             "log_E_m": None, "source": source,
             "statistics": {"plans": len(valid), "median": float(np.median(phys)),
@@ -139,6 +150,7 @@ def calibrate(options: SwarmOptions, how: CalibrationOptions | None = None,
                            "run_to_run_median": float(np.median(spread)),
                            "run_to_run_max": float(spread.max()),
                            "abs_d_log_Em_max": float(em.max()),
+                           "following_kinematic": following,
                            "quantile": how.quantile, "threshold": how.threshold},
             "plans": rows}
 

@@ -8,7 +8,8 @@
                                         [--jobs J] [--executor process|dask --scheduler A]
 
 Common options: --settle S (seconds at rest before the plan), --speed V (m/s of the plan's
-fastest segment), --threads T, --sensing exact (a diagnostic: the robots get the analytic
+fastest segment), --threads T, --timestep DT (the physics step: 1.25 ms by default; 5 ms
+is ~3x faster and resolves less), --sensing exact (a diagnostic: the robots get the analytic
 gradient at their true positions instead of sensing their tilt). ``record`` writes a rerun
 recording of the kinematic simulation alone (no physics). Exit status: 0 when every robot
 stayed valid, 1 when some tipped, left the terrain or went NaN (they are named), 2 on bad
@@ -37,6 +38,9 @@ from convnav.console import (
 )
 from convnav.errors import ConvnavError
 
+TIMESTEP_HELP = ("physics time step [s], dividing the 10 ms control period (0.00125; 0.005 "
+                 "runs ~3x faster and resolves less)")
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``python -m validation`` argument parser (compare, rollout, record)."""
@@ -53,6 +57,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--speed", type=finite_number, default=None,
                        help="speed of the plan's fastest segment [m/s] (0.15)")
         p.add_argument("--threads", type=int, default=2, help="stepping threads (2)")
+        p.add_argument("--timestep", type=finite_number, default=None,
+                       help=TIMESTEP_HELP)
         p.add_argument("--sensing", choices=("onboard", "exact"), default="onboard",
                        help="onboard: slope from the robots' tilt (default); exact: "
                             "diagnostic, the analytic gradient at the true position")
@@ -69,9 +75,16 @@ def build_parser() -> argparse.ArgumentParser:
                                      "calibration file (see validation/calibrate.py).")
     cal.add_argument("--particles", type=int, default=40, help="robots besides the nominal")
     cal.add_argument("--threads", type=int, default=2, help="stepping threads (2)")
-    cal.add_argument("--pairs", type=int, default=60,
-                     help="seeded start/goal pairs, at most (60)")
+    cal.add_argument("--timestep", type=finite_number, default=None,
+                     help=TIMESTEP_HELP)
+    cal.add_argument("--pairs", type=int, default=200,
+                     help="seeded start/goal pairs, at most (200)")
     cal.add_argument("--seed", type=int, default=11, help="seed of the pairs (11)")
+    cal.add_argument("--threshold", type=finite_number, default=None,
+                     help="kinematic log E_a at or below which a plan counts as saturated "
+                          "(-8)")
+    cal.add_argument("--max-plans", type=int, default=None,
+                     help="saturated plans rolled out, at most (10)")
     cal.add_argument("--out", default=None, metavar="PATH",
                      help="calibration file (default: validation/calibration.json)")
     exp = sub.add_parser("experiment", help="re-test a convnav experiment folder in physics",
@@ -84,6 +97,8 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--particles", type=int, default=40, help="robots besides the nominal")
     exp.add_argument("--jobs", type=int, default=1, help="worker processes (1)")
     exp.add_argument("--threads", type=int, default=2, help="stepping threads per rollout (2)")
+    exp.add_argument("--timestep", type=finite_number, default=None,
+                     help=TIMESTEP_HELP)
     exp.add_argument("--speed", type=finite_number, default=None,
                      help="speed of a plan's fastest segment [m/s] (0.15)")
     exp.add_argument("--executor", choices=["process", "dask"], default="process")
@@ -110,7 +125,14 @@ def _options(args: argparse.Namespace) -> Any:
         changes["settle_s"] = args.settle
     if args.speed is not None:
         changes["target_speed_mps"] = args.speed
-    return replace(o, **changes)
+    return _timestep(replace(o, **changes), args)
+
+
+def _timestep(options: Any, args: argparse.Namespace) -> Any:
+    """``options`` at ``--timestep`` when it was given."""
+    from validation.swarm import at_timestep
+
+    return options if args.timestep is None else at_timestep(options, args.timestep)
 
 
 def _fmt(v: float) -> str:
@@ -228,7 +250,7 @@ def _experiment(args: argparse.Namespace) -> int:
 
     methods = None if args.methods.strip() == "all" else [
         m.strip() for m in args.methods.split(",") if m.strip()]
-    options = SwarmOptions(particles=args.particles, threads=args.threads)
+    options = _timestep(SwarmOptions(particles=args.particles, threads=args.threads), args)
     if args.speed is not None:
         options = replace(options, target_speed_mps=args.speed)
     resolution = _resolution(options, args.calibration)
@@ -258,8 +280,10 @@ def _calibrate(args: argparse.Namespace) -> int:
     from validation.calibrate import CalibrationOptions, calibrate, store_calibration
     from validation.swarm import SwarmOptions
 
-    options = SwarmOptions(particles=args.particles, threads=args.threads)
-    how = CalibrationOptions(pairs=args.pairs, seed=args.seed)
+    options = _timestep(SwarmOptions(particles=args.particles, threads=args.threads), args)
+    changes = {k: v for k, v in (("threshold", args.threshold), ("max_plans", args.max_plans))
+               if v is not None}
+    how = CalibrationOptions(pairs=args.pairs, seed=args.seed, **changes)
     entry = calibrate(options, how, progress=lambda line: print(line, flush=True))
     path = store_calibration(entry, args.out)
     print(f"floor log E_a {entry['log_E_a']:+.3f} written to {path}: {entry['source']}")

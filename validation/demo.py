@@ -26,7 +26,7 @@ from convnav.topt import Topt
 from convnav.topt.presets import topt_preset
 from validation.compare import compare
 from validation.record import record_comparison
-from validation.swarm import SwarmOptions
+from validation.swarm import DEFAULT_TIMESTEP_S, SwarmOptions, at_timestep
 
 START = (-1.5, 0.3)
 GOAL = (1.2, 2.0)
@@ -37,9 +37,11 @@ def _f(v: float) -> str:
     return f"{v:+8.3f}" if math.isfinite(v) else f"{v!s:>8}"
 
 
-def main(out_dir: str = "logs", robots: int = 40, speed_mps: float = 0.15) -> int:
+def main(out_dir: str = "logs", robots: int = 40, speed_mps: float = 0.15,
+         timestep: float = DEFAULT_TIMESTEP_S) -> int:
     """Plan, simulate, check in physics with the nominal robot and ``robots`` copies (the
-    fastest segment at ``speed_mps``), and record; returns the exit status."""
+    fastest segment at ``speed_mps``, physics step ``timestep``), and record; returns the
+    exit status."""
     hill = PaperHill()
     topt = Topt(hill)
     plans: list[tuple[str, Plan | None, float]] = [
@@ -73,7 +75,8 @@ def main(out_dir: str = "logs", robots: int = 40, speed_mps: float = 0.15) -> in
     for label, plan, _ in plans:
         if plan is None or label not in PHYSICS:
             continue
-        c = compare(plan, hill, SwarmOptions(particles=robots, target_speed_mps=speed_mps))
+        c = compare(plan, hill, at_timestep(
+            SwarmOptions(particles=robots, target_speed_mps=speed_mps), timestep))
         floor = c.resolution.log_E_a
         k, p = c.kinematic, c.physics
         print(f"{label:<10} {_f(k.log_E_a):>11} {_f(p.log_E_a):>12} {_f(k.log_E_m):>11} "

@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from typing import Any
 
@@ -43,6 +43,13 @@ StepObserver = Callable[[float, NDArray[np.float64]], None]
 MAX_ROBOTS = 1000  # robots besides the nominal; the default is 40
 SPEED_RANGE_MPS = (0.01, 2.0)  # the robot's top wheel speed is 1.6 m/s
 MAX_SETTLE_S = 60.0
+# The onboard controller runs every 10 ms (100 Hz) whatever the physics time step;
+# ``at_timestep`` keeps it there. 50 Hz control measured worse agreement (README).
+CONTROL_PERIOD_S = 0.01
+# The default physics step: 1.25 ms. The resolution floor falls with the step, since the
+# sphere wheels' contacts with the heightfield's facets chatter less (README, "Lowering the
+# floor"); 5 ms (``at_timestep(o, 0.005)``) runs ~3x faster and resolves less.
+DEFAULT_TIMESTEP_S = 0.00125
 
 
 class Sensing(StrEnum):
@@ -62,8 +69,8 @@ class SwarmOptions:
     comes from slope sensing on the heightfield and how much from locomotion."""
 
     particles: int = 40
-    timestep: float = 0.005
-    control_every: int = 2
+    timestep: float = DEFAULT_TIMESTEP_S
+    control_every: int = round(CONTROL_PERIOD_S / DEFAULT_TIMESTEP_S)
     settle_s: float = 1.0
     target_speed_mps: float = 0.15
     threads: int = 2
@@ -90,6 +97,18 @@ class SwarmOptions:
             v = check_number(name, getattr(self, name), low=low)
             if v > high or (name == "target_speed_mps" and v < low):
                 raise InvalidParameterError(f"`{name}` must be in [{low:g}, {high:g}], got {v!r}")
+
+
+def at_timestep(options: SwarmOptions, timestep: float) -> SwarmOptions:
+    """``options`` with the physics step ``timestep`` [s] and the control period kept at
+    CONTROL_PERIOD_S; the step must divide the period (e.g. 0.005, 0.0025, 0.00125)."""
+    check_number("timestep", timestep, low=0.0, strict=True)
+    n = round(CONTROL_PERIOD_S / timestep)
+    if n < 1 or abs(n * timestep - CONTROL_PERIOD_S) > 1e-9:
+        raise InvalidParameterError(
+            f"`timestep` must divide the control period of {CONTROL_PERIOD_S:g} s, "
+            f"got {timestep!r}")
+    return replace(options, timestep=float(timestep), control_every=n)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,89 @@
+"""validation.calibrate: the floor is the stated quantile of the saturated plans' physics
+log E_a, with the planner, the kinematic simulator and the rollouts replaced by fixed
+numbers (the real calibration takes tens of minutes; its result is in calibration.json)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+import pytest
+
+import validation.calibrate as cal
+from validation.calibrate import CalibrationOptions, calibrate
+from validation.swarm import SwarmOptions
+from validation.verdict import CalibrationError
+
+# Per pair and method (m2, m8, m9): kinematic log E_a and the physics log E_a.
+KIN = [(-9.0, -3.0, -8.5), (-8.2, -8.1, -2.0), (-1.0, -9.5, -8.0), (-10.0, -8.4, -8.05)]
+PHYS = [(-7.1, -3.0, -7.3), (-8.15, -7.0, -2.0), (-1.0, -7.2, -7.95), (-6.9, -8.3, -7.6)]
+
+
+@pytest.fixture
+def fake(monkeypatch: pytest.MonkeyPatch) -> list[tuple[int, int]]:
+    """Plans are (pair, method) tuples; returns the list of the rollouts made."""
+    methods = list(cal.CALIBRATION_METHODS)
+    made: list[tuple[int, int]] = []
+    pair = iter(range(len(KIN)))
+    state: dict[str, int] = {}
+
+    class Solver:
+        def __init__(self, hill: Any) -> None:
+            pass
+
+        def solve(self, start: Any, goal: Any, preset: Any, method: str) -> Any:
+            j = methods.index(method)
+            if j == 0:
+                state["pair"] = next(pair)
+            return SimpleNamespace(feasible=True, plan=(state["pair"], j))
+
+    def simulate(plan: tuple[int, int], hill: Any, particles: int) -> Any:
+        return SimpleNamespace(log_E_a=KIN[plan[0]][plan[1]])
+
+    def compare(plan: tuple[int, int], hill: Any, options: SwarmOptions, terrain: Any,
+                resolution: Any) -> Any:
+        made.append(plan)
+        i, j = plan
+        # the rerun (settle changed) lands 0.1 higher
+        phys = PHYS[i][j] + (0.1 if options.settle_s != SwarmOptions().settle_s else 0.0)
+        return SimpleNamespace(kinematic=SimpleNamespace(log_E_a=KIN[i][j]),
+                               physics=SimpleNamespace(log_E_a=phys, invalid=[]),
+                               delta_log_E_m=0.01)
+
+    monkeypatch.setattr(cal, "Topt", Solver)
+    monkeypatch.setattr(cal, "simulate", simulate)
+    monkeypatch.setattr(cal, "compare", compare)
+    monkeypatch.setattr(cal, "build_terrain", lambda hill, scale: None)
+    return made
+
+
+def test_the_floor_is_the_quantile_of_the_saturated_plans(fake: list[tuple[int, int]]) -> None:
+    how = CalibrationOptions(pairs=len(KIN), threshold=-8.0, max_plans=6, min_plans=3)
+    entry = calibrate(SwarmOptions(particles=5), how)
+    saturated = [(i, j) for i in range(len(KIN)) for j in range(3) if KIN[i][j] <= -8.0][:6]
+    assert sorted(set(fake)) == saturated and len(fake) == 12  # two rollouts each
+    phys = np.array([PHYS[i][j] for i, j in saturated])
+    assert entry["log_E_a"] == round(float(np.quantile(phys, 0.9)), 4)
+    stats = entry["statistics"]
+    assert stats["plans"] == 6 and stats["run_to_run_median"] == pytest.approx(0.1)
+    # physics follows (-8.2, -8.15) and (-8.0, -7.95): 2 of 6, not most
+    assert stats["following_kinematic"] == 2
+    assert "2 of 6 within 0.15" in entry["source"] and "upper bound" not in entry["source"]
+    assert entry["configuration"]["robots"] == 5
+
+
+def test_a_floor_the_plans_do_not_reach_is_called_an_upper_bound(
+        fake: list[tuple[int, int]], monkeypatch: pytest.MonkeyPatch) -> None:
+    # physics follows every plan: none saturates, so the quantile only bounds the floor
+    monkeypatch.setattr(f"{__name__}.PHYS", [tuple(k + 0.05 for k in row) for row in KIN])
+    entry = calibrate(SwarmOptions(particles=5),
+                      CalibrationOptions(pairs=len(KIN), max_plans=4, min_plans=2))
+    assert entry["statistics"]["following_kinematic"] == 4
+    assert "4 of 4 within 0.15" in entry["source"] and "upper bound" in entry["source"]
+
+
+def test_too_few_saturated_plans_is_an_error(fake: list[tuple[int, int]]) -> None:
+    with pytest.raises(CalibrationError, match="only 2 saturated plans"):
+        calibrate(SwarmOptions(particles=5),
+                  CalibrationOptions(pairs=1, threshold=-8.0, min_plans=3, max_plans=5))
