@@ -124,8 +124,8 @@ class PhysicsStore:
                 keys = [k for k in want if not isinstance(have, dict) or have.get(k) != want[k]]
                 raise PhysicsExperimentError(
                     f"{self.dir} holds a physics experiment with different "
-                    f"{', '.join(keys) or 'settings'}; use --particles and the calibration "
-                    "it was run with, or move it away (nothing was changed)")
+                    f"{', '.join(keys) or 'settings'}; use the --particles, --timestep and "
+                    "calibration it was run with, or move it away (nothing was changed)")
         csv_path = self.dir / "physics.csv"
         if csv_path.exists():
             try:
