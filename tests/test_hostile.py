@@ -285,6 +285,8 @@ def test_validation_bounds_and_recording_paths(tmp_path: Path,
     _refused(["compare", plan, "--timestep", "0.003"], capsys,
              "`timestep` must divide the control period", vmain)
     _refused(["calibrate", "--timestep", "-1"], capsys, "`timestep` must be", vmain)
+    _refused(["calibrate", "--max-plans", "1"], capsys, "`max_plans` must be", vmain)
+    _refused(["calibrate", "--threshold", "nan"], capsys, "--threshold: must be finite", vmain)
     _refused(["record", plan, "--out", "/proc/convnav.rrd"], capsys, "cannot create files",
              vmain)
 
