@@ -44,6 +44,7 @@ from validation.robot import OnboardController
 from validation.scene import build_scene, robot_name
 from validation.swarm import (
     DEFAULT_TIMESTEP_S,
+    FAST_TIMESTEP_S,
     Sensing,
     SwarmOptions,
     at_timestep,
@@ -114,7 +115,6 @@ def speed(hill: PaperHill, options: SwarmOptions, lines: list[str]) -> None:
 
     plan = straight_line_plan(hill, (-1.5, 0.3), (-0.5, 1.0))
     o = replace(options, settle_s=0.5)
-    threads = o.threads
     k = default_time_scale(plan, hill, o)
     terrain = build_terrain(hill, o.scale)
     batch_rt, raw_rt, base_rt, roll_us, raw_us = [], [], [], [], []
@@ -129,7 +129,7 @@ def speed(hill: PaperHill, options: SwarmOptions, lines: list[str]) -> None:
         base_rt.append(single_model_realtime(plan, hill, 10.0, o))
     b, r, s = (float(np.median(v)) for v in (batch_rt, raw_rt, base_rt))
     lines.append(f"speed, 41 robots, median of 3, {o.timestep * 1e3:g} ms steps: rollout "
-                 f"(Batch, {threads} threads, control every {o.control_every} steps) "
+                 f"(Batch, {o.threads} threads, control every {o.control_every} steps) "
                  f"{b:.1f}x real time, "
                  f"{float(np.median(roll_us)):.1f} us per robot-step; raw stepping of the "
                  f"same scene (one Batch.step call, no controller) {r:.1f}x, "
@@ -137,9 +137,6 @@ def speed(hill: PaperHill, options: SwarmOptions, lines: list[str]) -> None:
                  f"{b / r:.2f} (target >= 0.8); one model + mj_step {s:.1f}x "
                  f"(rollout / mj_step {b / s:.2f}); {res.simulated_s:.0f} s simulated")
     print(lines[-1], flush=True)
-
-
-FAST_TIMESTEP_S = 0.005  # the previous default, ~3x faster
 
 
 def q(a: np.ndarray, f: float) -> float:

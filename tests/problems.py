@@ -9,20 +9,18 @@ from numpy.typing import ArrayLike
 
 from convnav.hill import Domain, PaperHill
 from convnav.plan import Plan, Segments
+from validation.swarm import FAST_TIMESTEP_S, SwarmOptions, at_timestep
 
 PAPER = PaperHill()
 
 
-def fast_swarm(**changes: Any) -> Any:
+def fast_swarm(**changes: Any) -> SwarmOptions:
     """Swarm options at the 5 ms physics step (~3x faster than the default 1.25 ms, with
     its own calibration), for the suite's time budget; ``changes`` as for SwarmOptions."""
-    from validation.swarm import SwarmOptions, at_timestep
-
-    return at_timestep(SwarmOptions(**changes), FAST_TIMESTEP)
+    return at_timestep(SwarmOptions(**changes), FAST_TIMESTEP_S)
 
 
-FAST_TIMESTEP = 0.005
-FAST_FLAGS = ["--timestep", str(FAST_TIMESTEP)]  # the same on the command line
+FAST_FLAGS = ["--timestep", str(FAST_TIMESTEP_S)]  # the same on the command line
 
 # Fixed start/goal pairs on the paper hill (plan units).
 PAIRS = [

@@ -5,14 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 
 from convnav.planfile import read_plan
-from tests.problems import FAST_TIMESTEP
 from validation.demo import main
+from validation.swarm import FAST_TIMESTEP_S
 
 
 def test_demo_runs_and_writes_readable_plans(tmp_path: Path, capsys) -> None:
     # 4 robots at 0.6 m/s and a 5 ms step instead of make demo's 40 at 0.15 m/s and
     # 1.25 ms, for the suite's time budget; the same code path.
-    assert main(str(tmp_path), robots=4, speed_mps=0.6, timestep=FAST_TIMESTEP) == 0
+    assert main(str(tmp_path), robots=4, speed_mps=0.6, timestep=FAST_TIMESTEP_S) == 0
     out = capsys.readouterr().out
     assert "T-OPT m2" in out and "B-RRT m3" in out and "no feasible plan" not in out
     names = sorted(p.name for p in tmp_path.glob("demo_*.json"))

@@ -50,6 +50,7 @@ CONTROL_PERIOD_S = 0.01
 # sphere wheels' contacts with the heightfield's facets chatter less (README, "Lowering the
 # floor"); 5 ms (``at_timestep(o, 0.005)``) runs ~3x faster and resolves less.
 DEFAULT_TIMESTEP_S = 0.00125
+FAST_TIMESTEP_S = 0.005  # the previous default: ~3x faster, its own (higher) floor
 
 
 class Sensing(StrEnum):
