@@ -191,6 +191,8 @@ def _segment_rhs(
 
 
 MAX_PARTICLES = 10_000
+# r >= 100 atol (1e-8): a particle's offset errs by <= 1% per accepted step of the integrator
+RADIUS_OVER_ATOL = 100.0
 # Evaluations of the right-hand side a simulation may spend: a smooth plan needs ~20 per
 # segment (measured: ~1000 for the 49-segment grid), so this bound is only met by a plan the
 # integrator cannot follow (e.g. p = -1e6, or a duration of 1e12 s on a slow field).
@@ -293,8 +295,11 @@ def simulate(
         if not (math.isfinite(tol) and 0.0 < tol < 1.0):
             raise InvalidParameterError(f"`{name}` must be in (0, 1), got {tol!r}")
     r = plan.radius if radius is None else float(radius)
-    if not (math.isfinite(r) and r > 0.0):
-        raise InvalidParameterError(f"`radius` must be a finite number > 0, got {radius!r}")
+    name, least = ("uncertainty_radius" if radius is None else "radius"), RADIUS_OVER_ATOL * atol
+    if not (math.isfinite(r) and r >= least):
+        raise InvalidParameterError(f"`{name}` must be a finite number >= {least:g} "
+                                    f"({RADIUS_OVER_ATOL:g} x atol, what the integrator "
+                                    f"resolves), got {r!r}")
     if particles > MAX_PARTICLES:
         raise InvalidParameterError(
             f"`particles` must be <= {MAX_PARTICLES}, got {particles!r}")

@@ -10,6 +10,7 @@ import stat
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +20,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from convnav.cli import main
-from convnav.errors import ConvnavError
+from convnav.errors import ConvnavError, InvalidParameterError
 from convnav.planfile import parse_plan
 from convnav.simulate import simulate
 
@@ -323,6 +324,14 @@ FIELDS = ["start", "goal", "goal_half_width", "uncertainty_radius", "segments.th
           "segments.p", "segments.alpha", "segments.duration", "segments.theta[0]",
           "segments.p[0]", "segments.alpha[0]", "segments.duration[0]", "waypoints", "hill",
           "method", "meta", "format", "extra"]
+
+
+def test_a_radius_the_integrator_cannot_resolve_is_refused() -> None:
+    # found by the fuzz below: r = 1e-300 made pi r^2 underflow to 0 (ZeroDivisionError)
+    for r in (1e-300, 5e-9):
+        with pytest.raises(InvalidParameterError, match=r"`uncertainty_radius` must be .* atol"):
+            simulate(replace(parse_plan(json.dumps(_plan_dict())), uncertainty_radius=r),
+                     particles=3)
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
