@@ -25,7 +25,8 @@ typecheck: $(STAMP)
 	$(VENV)/bin/mypy
 
 # pytest's exit status 5 means "no tests collected"; it is passed on, with a line saying so.
-# The suite runs on every core (pytest-xdist): on 2 cores 111 s against 166 s in one process.
+# The suite runs on every core (pytest-xdist): on 2 cores 111-125 s against 143-166 s in one
+# process (same clone, back to back).
 pytest: $(STAMP)
 	@$(PY) -m pytest -n auto; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make: pytest collected no tests (exit 5)"; fi; exit $$rc
