@@ -37,7 +37,10 @@ from convnav.planners.propagate import SUBSTEPS
 from convnav.planners.rrt import Constraint
 from convnav.symbolic import HillFunctions, arc_flow, unit_speed_jacobian
 
-NEWTON_STEPS = 6
+# Newton steps of the compiled steering, from the chord guess: on 3000 random branches of the
+# paper hill, 3 steps brought every branch up to 0.025 long (the presets' r) below the 1e-9
+# residual that accepts it and 4 every branch up to 0.1; 6 steps cost 1.5x the time of 4.
+NEWTON_STEPS = 4
 STAR_BRANCH_POWERS = (0.0, 1.0, 2.0)
 # How the compiled candidate function reads the constraint (one number of its input):
 # none, D_m < 0 at the node, D_a < 0 at the node, D_m < 0 along the action.
