@@ -6,6 +6,8 @@ Success: a path found within the budget and its plan, replayed by convnav.simula
 in the goal square. Figures over successes; times are medians over all pairs.
 
     .venv/bin/python benchmarks/rrt.py [--pairs 200] [--seed 0] [--methods m3,m4,...]
+        [--star-extension biased] [--star-budget SECONDS ITERATIONS] [--no-scaling]
+        [--codegen DIR]
 """
 
 from __future__ import annotations
@@ -23,9 +25,9 @@ from convnav.hill import PaperHill
 from convnav.metrics import acceleration_cost
 from convnav.paper import TABLE1, mean_sd
 from convnav.planners import search
-from convnav.planners.compiled import KERNEL_CODES, CompiledKernels
+from convnav.planners.compiled import KERNEL_CODES, CompiledKernels, kernels_for
 from convnav.planners.presets import rrt_preset
-from convnav.planners.rrt import Constraint
+from convnav.planners.rrt import Constraint, StarExtension
 from convnav.planners.search import plan_rrt
 from convnav.planners.tree import Tree
 from convnav.simulate import simulate
@@ -38,11 +40,21 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--methods", default="m3,m10,m6,m4,m11,m7")
     ap.add_argument("--ompl-pairs", type=int, default=20)
+    ap.add_argument("--codegen", default=None, metavar="DIR",
+                    help="the kernels compiled to C, cached in DIR (default: "
+                         "$CONVNAV_RRT_CODEGEN, else interpreted)")
+    ap.add_argument("--star-extension", choices=[e.value for e in StarExtension], default=None,
+                    help="RRT* methods extend this way instead of their preset's")
+    ap.add_argument("--star-budget", type=float, nargs=2, metavar=("SECONDS", "ITERATIONS"),
+                    default=None, help="RRT* methods get this time and iteration budget")
     ap.add_argument("--scaling", action=argparse.BooleanOptionalAction, default=True,
                     help="microseconds per iteration at 10k, 100k and 400k nodes")
     args = ap.parse_args()
     hill = PaperHill()
-    kernels = CompiledKernels(hill)
+    kernels, build = kernels_for(hill, 16, codegen=args.codegen)
+    build += kernels_for(hill, 8, codegen=args.codegen)[1]  # KD-RRT's, for the OMPL run
+    print(f"kernels: {'C, cached in ' + str(kernels.codegen) if kernels.codegen else 'interpreted'}"
+          f", built in {build:.1f} s (outside every timed search)")
     pairs = random_pairs(hill, args.pairs, args.seed)
     print(f"RRT benchmark: {args.pairs} pairs (seed {args.seed}); search seed = pair index")
     print(f"{'method':<6} {'S %':>6} {'paper':>6} {'log E_a':>16} {'paper':>7} "
@@ -50,10 +62,17 @@ def main() -> None:
           f"{'paper s':>8} {'speed-up':>9} {'E_m<1':>8}")
     for name in args.methods.split(","):
         opts = rrt_preset(name)
+        if opts.star and args.star_extension is not None:
+            opts = replace(opts, star_extension=StarExtension(args.star_extension))
+        if opts.star and args.star_budget is not None:
+            opts = replace(opts, time_limit=args.star_budget[0],
+                           max_iter=int(args.star_budget[1]))
         ok, lea, lem, jac, lengths, times, em_below = 0, [], [], [], [], [], 0
+        iterations: list[int] = []
         for i, (start, goal) in enumerate(pairs):
             res = plan_rrt(hill, start, goal, opts, seed=i, kernels=kernels, method=name)
             times.append(res.solve_time_s)
+            iterations.append(res.iterations)
             if res.plan is None:
                 continue
             sim = simulate(res.plan, hill)
@@ -72,6 +91,10 @@ def main() -> None:
               f"{(np.mean(jac) if jac else float('nan')):>9.3g} "
               f"{(np.mean(lengths) if lengths else float('nan')):>7.3f} {med:>8.3f} "
               f"{row.time_s[0]:>8.3g} {row.time_s[0] / med:>8.0f}x {em_below:>4}/{ok:<3}")
+        print(f"       {opts.star_extension.value + ' extension, ' if opts.star else ''}"
+              f"budget {opts.time_limit:g} s / {opts.max_iter} iterations; median iterations "
+              f"{statistics.median(iterations):.0f}, "
+              f"{1e6 * sum(times) / max(sum(iterations), 1):.0f} us per iteration")
     if args.scaling:
         tree_scaling(hill, kernels)
     try:

@@ -1,4 +1,5 @@
-"""Opt-in compiled T-OPT (convnav.topt.codegen): same answers, built once, safe fallback."""
+"""Opt-in compiled T-OPT (convnav.topt.codegen) and RRT kernels (convnav.planners.compiled):
+same answers, built once, safe fallback."""
 
 from __future__ import annotations
 
@@ -7,12 +8,15 @@ import shutil
 import subprocess
 from dataclasses import replace
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import pytest
 
+import convnav.planners.compiled as compiled
 import convnav.topt.codegen as codegen
 from convnav.discretization import Discretization
+from convnav.planners.compiled import CompiledKernels
 from convnav.topt import Topt
 from convnav.topt.codegen import ENV, CodegenWarning, codegen_dir
 from convnav.topt.presets import topt_preset
@@ -77,3 +81,70 @@ def test_the_cache_directory_comes_from_the_argument_or_the_environment(
     assert codegen_dir(tmp_path / "arg") == tmp_path / "arg"
     monkeypatch.setenv(ENV, "")
     assert codegen_dir(None) is None
+
+
+def _kernel_outputs(kern: CompiledKernels) -> list[np.ndarray]:
+    rng = np.random.default_rng(5)
+    q = np.array([-0.4, 1.1])
+    theta, powers = rng.uniform(-np.pi, np.pi, 4), rng.uniform(0.0, 2.0, 4)
+    box = (-2.0, 2.0, 0.0, 3.0)
+    nodes = q + rng.normal(scale=0.01, size=(3, 2))
+    out = [*kern.candidates(q, theta, powers, 0.025, np.array([0.3, 2.0]), 1.5, box, 2.0),
+           *kern.branches(nodes, theta[:3], np.full(3, 0.02), np.array([0.0, 1.0, 2.0])),
+           *kern.steer(nodes, q + np.array([0.012, -0.004]))]
+    return [np.asarray(a) for a in out]
+
+
+def test_compiled_rrt_kernels_give_the_interpreted_numbers_and_are_built_once(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    if shutil.which(os.environ.get("CC") or "cc") is None:
+        pytest.skip("no C compiler on this machine (the fallback is tested below)")
+    monkeypatch.setattr(compiled, "CODEGEN_FLAGS", ("-O0", "-fPIC", "-shared"))
+    plain = _kernel_outputs(CompiledKernels(PAPER))
+    built = _kernel_outputs(CompiledKernels(PAPER, codegen=tmp_path))
+    for a, b in zip(plain, built, strict=True):
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-14)
+    libraries = sorted(tmp_path.glob("rrt-*.so"))
+    assert len(libraries) == 3  # candidates, branches and steering at these sizes
+
+    def no_compiler(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a cached library was compiled again")
+
+    monkeypatch.setattr(subprocess, "run", no_compiler)
+    again = _kernel_outputs(CompiledKernels(PAPER, codegen=tmp_path))
+    for a, b in zip(built, again, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert sorted(tmp_path.iterdir()) == libraries
+
+
+def test_rrt_kernels_without_a_compiler_warn_once_and_run_interpreted(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("CC", "no-such-compiler-convnav")
+    kern = CompiledKernels(PAPER, codegen=tmp_path)
+    with pytest.warns(CodegenWarning, match="RRT kernel code generation: no C compiler") as w:
+        out = _kernel_outputs(kern)
+    assert len(w) == 1 and kern.codegen is None and not list(tmp_path.iterdir())
+    for a, b in zip(_kernel_outputs(CompiledKernels(PAPER)), out, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_the_rrt_kernel_cache_comes_from_the_argument_or_the_environment(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv(compiled.ENV, str(tmp_path))
+    monkeypatch.setattr(compiled, "CompiledKernels", _Recording)
+    monkeypatch.setattr(compiled, "_CACHE", {})  # the process's own kernels stay untouched
+    compiled.kernels_for(PAPER, 4)
+    compiled.kernels_for(PAPER, 4, codegen=tmp_path / "arg")
+    monkeypatch.setenv(compiled.ENV, "")
+    compiled.kernels_for(PAPER, 4)
+    assert _Recording.seen == [tmp_path, tmp_path / "arg", None]
+
+
+class _Recording:
+    seen: ClassVar[list[Path | None]] = []
+
+    def __init__(self, hill: object, codegen: Path | None = None) -> None:
+        self.seen.append(codegen)
+
+    def warm(self, candidates: int) -> None:
+        pass

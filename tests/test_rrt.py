@@ -187,16 +187,21 @@ def test_tree_index_matches_brute_force_as_it_grows() -> None:
 
     rng = np.random.default_rng(11)
     tree = Tree(np.zeros(2))
-    for n in (100, 600, 2500, 9000):
+    kinds = set()
+    for n in (100, 600, 5000, 9000, 14000, 30000):
         while tree.size < n:
             tree.add(rng.uniform(-2, 2, 2), int(rng.integers(tree.size)), 0.0, 1.0, 0.0, 1.0,
                      0.0, 0.0)
+            if tree.size % 500 == 0:
+                tree.nearest(np.zeros(2))  # queries as the search makes them re-index
         pts = tree.positions
         for q in rng.uniform(-2.2, 2.2, (40, 2)):
             d = np.linalg.norm(pts - q, axis=1)
             assert tree.nearest(q) == int(np.argmin(d))
             assert sorted(tree.within(q, 0.1).tolist()) == np.flatnonzero(d <= 0.1).tolist()
-    assert len(tree._blocks) < 8  # the logarithmic method: few blocks, not one per 512
+        kinds.add(len(tree._blocks))
+        assert len(tree._blocks) <= 2  # a query visits two k-d trees at most, at any size
+    assert kinds == {0, 1, 2}  # brute force alone, the large tree, and large + middle
 
 
 def test_choose_parent_lets_the_nearest_node_compete_only_in_the_biased_extension(
@@ -214,7 +219,8 @@ def test_choose_parent_lets_the_nearest_node_compete_only_in_the_biased_extensio
     powers = np.asarray(STAR_POWERS)
     for extension, competes in ((StarExtension.BIASED, True), (StarExtension.NEAREST, False)):
         o = replace(rrt_preset("m4"), star_extension=extension)
-        parent, edge = _best_parent(kernels, tree, o, 0, new, dear, powers)
+        parent, edge = _best_parent(kernels, tree, o, 0, new, dear, powers,
+                                    tree.within(new, o.rewire_radius))
         assert parent == 0
         if competes:  # the root's exact branch to `new` replaces the dear edge
             assert edge.cost < dear.cost and edge.p in STAR_POWERS

@@ -20,17 +20,27 @@ D_m < 0 out for the action's p.
 
 The formulas (arc-length flow, unit-speed Jacobian, divergences) come from
 ``convnav.symbolic`` and ``convnav.formulas``, shared with T-OPT.
+
+By default CasADi evaluates these functions in its virtual machine. With a cache directory
+(``kernels_for(hill, c, codegen=DIR)``, ``CompiledKernels(hill, codegen=DIR)`` or the
+environment variable ``CONVNAV_RRT_CODEGEN=DIR``) each is generated as C, compiled once
+per machine (``convnav.ccache``; ~15 s for one hill's set at -O1 on the 2-core
+development machine) and loaded from ``DIR/rrt-<digest>.so``, with the same numbers.
+Without a working compiler the search warns once and goes on interpreted.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from convnav.ccache import cache_dir, compiled_library
 from convnav.formulas import divergences
 from convnav.hill import Hill
 from convnav.planners.propagate import SUBSTEPS
@@ -53,12 +63,15 @@ def kernel_code(constraint: Constraint, path_wise: bool) -> float:
     if constraint is Constraint.DM and path_wise:
         return PATH_DM_CODE
     return KERNEL_CODES[constraint]
-STEER_SIZES = (4, 8, 16)  # branches per compiled steering call (inputs are padded)
+# Branches per compiled steering / branch call (inputs are padded to the next size). 9 fits
+# choose-parent's usual call, the rewire_neighbors = 8 nearest neighbours plus the nearest.
+STEER_SIZES = (4, 9, 16)
 
 
 class _Buffered:
     """A one-input, one-output CasADi function called through its buffer interface: the
-    input and output live in numpy arrays, so a call costs ~10 us instead of ~25 us."""
+    input and output live in numpy arrays that the callers write and read in place, so a
+    call costs ~10 us instead of ~25 us."""
 
     def __init__(self, f: ca.Function) -> None:
         self.f = f
@@ -67,10 +80,6 @@ class _Buffered:
         self._buf, self._trigger = f.buffer()
         self._buf.set_arg(0, memoryview(self.x))  # type: ignore[call-arg, arg-type]
         self._buf.set_res(0, memoryview(self.y))  # type: ignore[call-arg, arg-type]
-
-    def __call__(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        self.x[:] = x
-        return self.run()
 
     def run(self) -> NDArray[np.float64]:
         """Evaluate on the input already written into ``self.x``; a copy of the output."""
@@ -84,27 +93,36 @@ def _unit_divergences(fun: HillFunctions, z: ca.SX, th: ca.SX, p: ca.SX) -> tupl
     return divergences(w[0, 0], w[0, 1], w[1, 0], w[1, 1])
 
 
-_CACHE: dict[str, CompiledKernels] = {}
+ENV = "CONVNAV_RRT_CODEGEN"
+CODEGEN_FLAGS = ("-O1", "-fPIC", "-shared")
+_CACHE: dict[tuple[str, Path | None], CompiledKernels] = {}
 
 
-def kernels_for(hill: Hill, candidates: int) -> tuple[CompiledKernels, float]:
+def kernels_for(hill: Hill, candidates: int,
+                codegen: str | Path | None = None) -> tuple[CompiledKernels, float]:
     """The compiled kernels of this hill, built once per process and kept (keyed by the
-    hill's spec), with the functions for ``candidates`` candidates and every steering size
+    hill's spec and the C cache directory ``codegen``, default $CONVNAV_RRT_CODEGEN, else
+    interpreted), with the functions for ``candidates`` candidates and every steering size
     already built; and the seconds spent building in this call (0 when cached). Building
     happens here, outside any search's timed region."""
     t = time.perf_counter()
-    key = json.dumps(hill.spec(), sort_keys=True)
+    key = (json.dumps(hill.spec(), sort_keys=True), cache_dir(codegen, ENV))
     kern = _CACHE.get(key)
     if kern is None:
-        kern = _CACHE[key] = CompiledKernels(hill)
+        kern = _CACHE[key] = CompiledKernels(hill, codegen=key[1])
     kern.warm(candidates)
     return kern, time.perf_counter() - t
 
 
 class CompiledKernels:
-    """The RRT kernels for one hill (built on first use, then reused)."""
+    """The RRT kernels for one hill (built on first use, then reused); ``codegen``: a
+    directory for them compiled to C (None: interpreted by CasADi)."""
 
-    def __init__(self, hill: Hill) -> None:
+    def __init__(self, hill: Hill, codegen: str | Path | None = None) -> None:
+        self.codegen = None if codegen is None else Path(codegen).expanduser()
+        # the functions' C names carry the hill, so that no two libraries share a symbol
+        self._tag = hashlib.sha256(json.dumps(hill.spec(), sort_keys=True).encode()
+                                   ).hexdigest()[:12]
         fun = HillFunctions(hill)
         q = ca.SX.sym("q", 2)
         th, p, a = ca.SX.sym("theta"), ca.SX.sym("p"), ca.SX.sym("a")
@@ -133,6 +151,20 @@ class CompiledKernels:
         self._steer_one = ca.Function("steer", [q, tgt], [z[0], z[1], ca.norm_2(final)])
         self._steer_maps: dict[int, _Buffered] = {}
         self._branch_maps: dict[int, _Buffered] = {}
+
+    def _buffered(self, name: str, args: list[ca.SX], out: ca.SX) -> _Buffered:
+        """The function ``name`` of ``args`` -> ``out``, compiled to C when a cache is set
+        (interpreted, after one warning for the whole set, when it cannot be)."""
+        f = ca.Function(f"rrt_{name}_{self._tag}", args, [out])
+        if self.codegen is not None:
+            library = compiled_library(lambda c: f.generate(c, {"with_header": False}),
+                                       f"{f.name()}.c", "rrt", self.codegen, CODEGEN_FLAGS,
+                                       "RRT kernel")
+            if library is None:
+                self.codegen = None  # warned once; the rest stay interpreted too
+            else:
+                f = ca.external(f.name(), str(library))
+        return _Buffered(f)
 
     def warm(self, candidates: int) -> None:
         """Build the functions a search with ``candidates`` candidates calls (candidates,
@@ -185,7 +217,7 @@ class CompiledKernels:
                                         ca.if_else(mode == PATH_DM_CODE, dm_path < 0, 1)))
         score = ca.if_else(inside * allowed, score, np.inf)
         out = ca.vertcat(ca.vec(end), integral.T, da.T, dm.T, score.T)
-        return _Buffered(ca.Function("cand_flat", [x], [ca.cse(out)]))
+        return self._buffered(f"cand{c}", [x], ca.cse(out))
 
     def branches(
         self, nodes: NDArray[np.float64], theta: NDArray[np.float64],
@@ -209,13 +241,17 @@ class CompiledKernels:
             for k in range(3):
                 _, integral, da, dm, dm_path = self._one.map(size)(qs, th, pw[k], ln)
                 outs += [da.T, dm.T, dm_path.T, integral.T]
-            f = self._branch_maps[size] = _Buffered(
-                ca.Function("branch_flat", [x], [ca.cse(ca.vertcat(*outs))]))
-        pad = size - b
-        padded = np.vstack([nodes, np.repeat(nodes[:1], pad, 0)]).reshape(-1)
-        out = f(np.concatenate([padded, np.pad(theta, (0, pad)),
-                                np.pad(length, (0, pad), constant_values=1e-3), powers]))
-        blocks = out.reshape(12, size)[:, :b]
+            f = self._branch_maps[size] = self._buffered(f"branch{size}", [x],
+                                                         ca.cse(ca.vertcat(*outs)))
+        buf = f.x  # written in place; the padding repeats the first branch's node
+        buf[: 2 * b] = nodes.reshape(-1)
+        buf[2 * b: 2 * size] = np.tile(nodes[0], size - b)
+        buf[2 * size: 2 * size + b] = theta
+        buf[2 * size + b: 3 * size] = 0.0
+        buf[3 * size: 3 * size + b] = length
+        buf[3 * size + b: 4 * size] = 1e-3
+        buf[4 * size:] = powers
+        blocks = f.run().reshape(12, size)[:, :b]
         return tuple(blocks[j::4].T.copy() for j in range(4))
 
     def steer(self, nodes: NDArray[np.float64], target: NDArray[np.float64]) -> tuple[
@@ -235,11 +271,13 @@ class CompiledKernels:
             x = ca.SX.sym("x", 4 * size)
             th, ln, res = self._steer_one.map(size)(ca.reshape(x[: 2 * size], 2, size),
                                                     ca.reshape(x[2 * size:], 2, size))
-            f = self._steer_maps[size] = _Buffered(
-                ca.Function("steer_flat", [x], [ca.vertcat(th.T, ln.T, res.T)]))
-        pad = size - b
-        src = np.vstack([nodes, np.repeat(nodes[:1], pad, axis=0)])
-        dst = np.vstack([targets, np.repeat(targets[:1], pad, axis=0)])
-        out = f(np.concatenate([src.reshape(-1), dst.reshape(-1)]))
+            f = self._steer_maps[size] = self._buffered(f"steer{size}", [x],
+                                                        ca.vertcat(th.T, ln.T, res.T))
+        buf = f.x  # written in place; the padding repeats the first branch
+        buf[: 2 * b] = nodes.reshape(-1)
+        buf[2 * b: 2 * size] = np.tile(nodes[0], size - b)
+        buf[2 * size: 2 * size + 2 * b] = targets.reshape(-1)
+        buf[2 * size + 2 * b:] = np.tile(targets[0], size - b)
+        out = f.run()
         return (np.angle(np.exp(1j * out[:b])), out[size:size + b],
                 out[2 * size:2 * size + b])

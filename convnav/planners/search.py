@@ -112,7 +112,8 @@ def plan_rrt(
                              tree=tree if keep_tree else None, build_time_s=build,
                              certificate=cert)
     code = kernel_code(options.constraint, options.path_wise)
-    star_powers = np.array([p for p in STAR_POWERS if lo <= p <= hi] or [lo])
+    # the 3 powers a branch kernel tries: {0, 1, 2} within the bounds, repeated to 3
+    star_powers = np.resize([p for p in STAR_POWERS if lo <= p <= hi] or [lo], 3)
     # RRT* extends like KD-RRT (nearest end wins, its bias acts in the branch costs) unless
     # asked to extend with the biased selection (the paper's reading).
     extension_bias = (options.bias if not options.star
@@ -145,12 +146,14 @@ def plan_rrt(
                     tree.cost[i] + options.action_size * math.exp(options.bias * da[b]))
         parent = i
         if options.star:
-            parent, edge = _best_parent(kern, tree, options, i, new, edge, star_powers)
+            # the nodes within r of the new one, for the choice of parent and the rewiring
+            around = tree.within(new, options.rewire_radius)
+            parent, edge = _best_parent(kern, tree, options, i, new, edge, star_powers, around)
         duration = edge.length * options.seconds_per_unit
         k = tree.add(new, parent, edge.theta, edge.p, edge.integral / duration, duration,
                      edge.length, edge.cost)
         if options.star and options.rewire:
-            _rewire(kern, tree, options, k, star_powers)
+            _rewire(kern, tree, options, k, star_powers, around)
         if problem.in_goal(new):
             goal_nodes.append(k)
             if first is None:
@@ -179,10 +182,10 @@ def plan_rrt(
     )
 
 
-def _neighbours(tree: Tree, options: RrtOptions, q: NDArray[np.float64], *,
-                skip: tuple[int, ...] = ()) -> NDArray[np.int_]:
-    """The nodes within r of q (but ``skip``), the rewire_neighbors nearest when more."""
-    near = tree.within(q, options.rewire_radius)
+def _neighbours(tree: Tree, options: RrtOptions, q: NDArray[np.float64],
+                near: NDArray[np.int_], *, skip: tuple[int, ...] = ()) -> NDArray[np.int_]:
+    """Of ``near``, the nodes within r of q, those but ``skip``: the rewire_neighbors
+    nearest when more."""
     for i in skip:
         near = near[near != i]
     if near.size > options.rewire_neighbors:
@@ -208,12 +211,13 @@ def _cheapest_branches(
 def _best_parent(
     kern: CompiledKernels, tree: Tree, options: RrtOptions, nearest: int,
     new: NDArray[np.float64], edge: Edge, star_powers: NDArray[np.float64],
+    around: NDArray[np.int_],
 ) -> tuple[int, Edge]:
     """RRT*'s choice of parent for the candidate: the cheapest exact branch from a node
     within r, or the candidate's own edge when none is cheaper. With the biased extension
     the extension's nearest node competes too (its exact branch may take another p than
     the sampled candidate); with the nearest-end extension it does not."""
-    near = _neighbours(tree, options, new, skip=(nearest,))
+    near = _neighbours(tree, options, new, around, skip=(nearest,))
     # A branch costs more than nothing: a node already dearer than the candidate's edge
     # cannot win, so it is not steered to (the choice is the same, at less cost).
     near = near[tree.cost[near] < edge.cost]
@@ -230,24 +234,24 @@ def _best_parent(
         th, length = np.append(th, edge.theta), np.append(length, edge.length)
     if near.size == 0:
         return nearest, edge
-    branch_powers = np.resize(star_powers, 3)  # the 3 powers the kernel tries
     cost, pick, integral = _cheapest_branches(kern, options, tree.pos[near], th, length,
-                                              branch_powers)
+                                              star_powers)
     total = tree.cost[near] + cost
     j = int(np.argmin(total))
     if not math.isfinite(total[j]) or total[j] >= edge.cost:
         return nearest, edge
     k = int(pick[j])
-    return int(near[j]), Edge(float(th[j]), float(branch_powers[k]), float(integral[j, k]),
+    return int(near[j]), Edge(float(th[j]), float(star_powers[k]), float(integral[j, k]),
                               float(length[j]), float(total[j]))
 
 
 def _rewire(kern: CompiledKernels, tree: Tree, options: RrtOptions, k: int,
-            star_powers: NDArray[np.float64]) -> None:
-    """RRT*'s second half: near nodes that are cheaper to reach through the new node k
-    take an exact branch from it (same branch cost and constraint as above)."""
+            star_powers: NDArray[np.float64], around: NDArray[np.int_]) -> None:
+    """RRT*'s second half: near nodes (``around``, those within r of the new node k before
+    it was added) that are cheaper to reach through k take an exact branch from it (same
+    branch cost and constraint as above)."""
     new = tree.pos[k]
-    near = _neighbours(tree, options, new, skip=(k, int(tree.parent[k])))
+    near = _neighbours(tree, options, new, around, skip=(int(tree.parent[k]),))
     # only a node dearer than k can get cheaper through k: the others are not steered to
     near = near[tree.cost[near] > tree.cost[k]]
     if near.size == 0:
@@ -258,14 +262,13 @@ def _rewire(kern: CompiledKernels, tree: Tree, options: RrtOptions, k: int,
     near, th, length = near[ok], th[ok], length[ok]
     if near.size == 0:
         return
-    branch_powers = np.resize(star_powers, 3)  # the 3 powers the kernel tries
     cost, pick, integral = _cheapest_branches(
-        kern, options, np.broadcast_to(new, (near.size, 2)).copy(), th, length, branch_powers)
+        kern, options, np.broadcast_to(new, (near.size, 2)).copy(), th, length, star_powers)
     through = tree.cost[k] + cost
     for j in np.flatnonzero(through < tree.cost[near] - 1e-12):
         m, c = int(near[j]), int(pick[j])
         duration = float(length[j]) * options.seconds_per_unit
-        tree.reparent(m, k, float(th[j]), float(branch_powers[c]), float(integral[j, c]) / duration,
+        tree.reparent(m, k, float(th[j]), float(star_powers[c]), float(integral[j, c]) / duration,
                       duration, float(length[j]), float(through[j]))
 
 

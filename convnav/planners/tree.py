@@ -6,8 +6,13 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-REINDEX = 512  # nodes searched by brute force before they get a k-d tree of their own
-MERGE = 4  # blocks of one size merged into one k-d tree (the logarithmic method)
+# The index: a large k-d tree over the oldest nodes, a middle one over the next and the
+# newest TAIL nodes searched by brute force. One cKDTree query costs ~10 us of Python overhead
+# whatever its size, the same as a brute-force pass over ~4000 nodes, so a query costs two
+# k-d queries and one short pass at every tree size. The middle tree is rebuilt every TAIL
+# nodes and the large one once the middle holds sqrt(TAIL n) nodes: each costs O(sqrt(n /
+# TAIL)) per added node, a few microseconds at 400k nodes.
+TAIL = 4096
 
 
 class Tree:
@@ -19,8 +24,8 @@ class Tree:
 
     def __init__(self, root: NDArray[np.float64], capacity: int = 1024) -> None:
         self.size = 0
-        # k-d trees over consecutive blocks of nodes [start, stop), oldest first; block
-        # sizes are REINDEX * MERGE^j, at most MERGE - 1 blocks of each size
+        # k-d trees over consecutive blocks of nodes [start, stop), oldest first: at most
+        # two, the large one and the middle one
         self._blocks: list[tuple[int, int, cKDTree]] = []
         self._indexed = 0
         self.children: list[list[int]] = []
@@ -81,21 +86,18 @@ class Tree:
         return self.pos[: self.size]
 
     def _index(self) -> int:
-        """Index the tail once it passes REINDEX nodes, by the logarithmic method: the tail
-        becomes a block with a k-d tree of its own, and MERGE blocks of one size are merged
-        into one. Each node is re-indexed O(log n) times, so the cost per added node grows
-        only with log n (a single tree rebuilt every REINDEX nodes costs O(n) per node);
-        a query visits O(log n) trees. Returns how many nodes the blocks cover."""
-        if self.size - self._indexed > REINDEX:
-            start = self._indexed
-            while (len(self._blocks) >= MERGE - 1 and all(
-                    b[1] - b[0] == self._blocks[-1][1] - self._blocks[-1][0]
-                    for b in self._blocks[-(MERGE - 1):])
-                    and self._blocks[-1][1] - self._blocks[-1][0] <= self.size - start):
-                start = self._blocks[-(MERGE - 1)][0]
-                del self._blocks[-(MERGE - 1):]
-            self._blocks.append((start, self.size, cKDTree(self.pos[start:self.size])))
-            self._indexed = self.size
+        """Index the tail once it passes TAIL nodes: the nodes after the large tree become
+        the middle tree, or, once those are more than sqrt(TAIL n), the large tree takes
+        every node. Returns how many nodes the trees cover."""
+        n = self.size
+        if n - self._indexed > TAIL:
+            big = self._blocks[0] if self._blocks else None
+            start = big[1] if big is not None else 0
+            if big is None or (n - start) ** 2 > TAIL * n:
+                self._blocks = [(0, n, cKDTree(self.pos[:n]))]
+            else:
+                self._blocks = [big, (start, n, cKDTree(self.pos[start:n]))]
+            self._indexed = n
         return self._indexed
 
     def nearest(self, q: NDArray[np.float64]) -> int:
