@@ -199,9 +199,6 @@ def test_tree_index_matches_brute_force_as_it_grows() -> None:
             d = np.linalg.norm(pts - q, axis=1)
             assert tree.nearest(q) == int(np.argmin(d))
             assert sorted(tree.within(q, 0.1).tolist()) == np.flatnonzero(d <= 0.1).tolist()
-            inside = np.flatnonzero(d <= 0.1)
-            want = sorted(inside[np.argsort(d[inside])[:5]].tolist())
-            assert sorted(tree.nearest_within(q, 0.1, 5).tolist()) == want
         kinds.add(len(tree._blocks))
         assert len(tree._blocks) <= 2  # a query visits two k-d trees at most, at any size
     assert kinds == {0, 1, 2}  # brute force alone, the large tree, and large + middle

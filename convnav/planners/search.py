@@ -146,10 +146,8 @@ def plan_rrt(
                     tree.cost[i] + options.action_size * math.exp(options.bias * da[b]))
         parent = i
         if options.star:
-            # the nodes within r of the new one, for the choice of parent and the rewiring:
-            # the rewire_neighbors nearest, and one more for the node each of them skips
-            around = tree.nearest_within(new, options.rewire_radius,
-                                         options.rewire_neighbors + 1)
+            # the nodes within r of the new one, for the choice of parent and the rewiring
+            around = tree.within(new, options.rewire_radius)
             parent, edge = _best_parent(kern, tree, options, i, new, edge, star_powers, around)
         duration = edge.length * options.seconds_per_unit
         k = tree.add(new, parent, edge.theta, edge.p, edge.integral / duration, duration,
@@ -186,8 +184,8 @@ def plan_rrt(
 
 def _neighbours(tree: Tree, options: RrtOptions, q: NDArray[np.float64],
                 near: NDArray[np.int_], *, skip: tuple[int, ...] = ()) -> NDArray[np.int_]:
-    """Of ``near``, nodes within r of q (at least the rewire_neighbors + 1 nearest), those
-    but ``skip`` (one node): the rewire_neighbors nearest when more."""
+    """Of ``near``, the nodes within r of q, those but ``skip``: the rewire_neighbors
+    nearest when more."""
     for i in skip:
         near = near[near != i]
     if near.size > options.rewire_neighbors:

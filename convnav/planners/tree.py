@@ -126,26 +126,6 @@ class Tree:
                 parts.append(start + np.asarray(found, dtype=int))
         return np.concatenate(parts) if len(parts) > 1 else parts[0]
 
-    def nearest_within(self, q: NDArray[np.float64], radius: float,
-                       k: int) -> NDArray[np.int_]:
-        """Indices of the (at most) k nodes nearest to q among those within ``radius``:
-        ``within``'s nodes, the k nearest kept, at a cost that does not grow with how many
-        nodes lie within the radius."""
-        m = self._index()
-        tail = self.pos[m: self.size] - q
-        parts = [m + np.flatnonzero(np.einsum("ij,ij->i", tail, tail) <= radius * radius)]
-        for start, stop, kd in self._blocks:
-            # a hair above r, so that no node within r is lost; the exact test is below
-            _, j = kd.query(q, k=min(k, stop - start), distance_upper_bound=radius * 1.000001)
-            j = np.atleast_1d(j)
-            parts.append(start + j[j < stop - start])
-        near = np.concatenate(parts)
-        d2 = np.sum((self.pos[near] - q) ** 2, axis=1)
-        near, d2 = near[d2 <= radius * radius], d2[d2 <= radius * radius]
-        if near.size > k:
-            near = near[np.argpartition(d2, k)[:k]]
-        return near
-
     def path_to(self, i: int) -> NDArray[np.int_]:
         """Node indices from the root to node i."""
         out = []
