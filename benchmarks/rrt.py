@@ -146,6 +146,9 @@ def tree_scaling(hill: PaperHill, kernels: CompiledKernels) -> None:
             tree.add(dom.sample(rng, 1)[0], int(rng.integers(tree.size)), 0.0, 1.0, 0.0, 1.0,
                      0.0, 0.0)
         queries = dom.sample(rng, SCALING_WINDOW)
+        # a search queries every iteration, so its index never lags by more than one
+        # rebuild; this tree grew without queries, so it is indexed before the clock starts
+        tree.nearest(queries[0])
         t = time.perf_counter()
         for q in queries:
             tree.nearest(q)
