@@ -12,7 +12,7 @@ from convnav.errors import InvalidParameterError
 from convnav.planners.compiled import KERNEL_CODES, PATH_DM_CODE, CompiledKernels
 from convnav.planners.presets import RRT_PLANNERS, rrt_preset
 from convnav.planners.propagate import propagate, steer
-from convnav.planners.rrt import Constraint, RrtOptions, unit_speed_divergence
+from convnav.planners.rrt import Constraint, RrtOptions, StarExtension, unit_speed_divergence
 from convnav.planners.search import plan_rrt
 from convnav.simulate import simulate
 from tests.problems import PAPER
@@ -234,8 +234,8 @@ def test_choose_parent_lets_the_nearest_node_compete_only_in_the_biased_extensio
 
 def test_bias_makes_the_search_more_convergent(kernels: CompiledKernels) -> None:
     """B-RRT (b = 1.5) against KD-RRT (b = 0) on the same seeds: measured mean log E_a -2.78
-    against -0.17. (The biased RRT* needs 10-35k iterations of ~0.6 ms on such pairs: too
-    slow for the suite; benchmarks/rrt.py measures it.)"""
+    against -0.17. (On such pairs the biased RRT* needs 10-35k iterations: its test, next,
+    uses shorter pairs.)"""
     pairs = [((-1.5, 0.3), (-1.0, 0.9)), ((0.5, 0.4), (1.0, 1.0)), ((-0.5, 1.5), (0.1, 2.1))]
 
     def mean_log_ea(options: RrtOptions) -> float:
@@ -247,3 +247,24 @@ def test_bias_makes_the_search_more_convergent(kernels: CompiledKernels) -> None
         return float(np.mean(out))
 
     assert mean_log_ea(rrt_preset("m3")) < mean_log_ea(RRT_PLANNERS["kd-rrt"]) - 1.0
+
+
+def test_the_biased_extension_makes_rrt_star_more_convergent(kernels: CompiledKernels) -> None:
+    """B-RRT* extending with B-RRT's biased selection against the preset's nearest-end
+    extension, same seeds. The two pairs are short enough for the suite (1-3k iterations);
+    of 10 short random pairs (scratch search) they are the two where the extension changed
+    the path, measured log E_a -1.03 / -1.49 biased against -0.71 / -0.34 (on the other
+    eight the two extensions end within 0.12). benchmarks/rrt.py measures the long pairs."""
+    pairs = [((-0.69, 1.89), (-1.16, 1.77)), ((1.36, 2.13), (1.04, 1.62))]
+    nearest = replace(rrt_preset("m4"), max_iter=8000, time_limit=1e9)
+    biased = replace(nearest, star_extension=StarExtension.BIASED)
+
+    def mean_log_ea(options: RrtOptions) -> float:
+        out = []
+        for s, g in pairs:
+            res = plan_rrt(PAPER, s, g, options, seed=0, kernels=kernels)
+            assert res.found and res.plan is not None
+            out.append(simulate(res.plan, PAPER).log_E_a)
+        return float(np.mean(out))
+
+    assert mean_log_ea(biased) < mean_log_ea(nearest) - 0.5
