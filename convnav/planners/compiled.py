@@ -87,6 +87,17 @@ class _Buffered:
         return self.y.copy()
 
 
+def _padded(buf: NDArray[np.float64], start: int, values: NDArray[np.float64], size: int,
+            pad: float | NDArray[np.float64]) -> int:
+    """Write ``values`` (B, ...) into ``buf`` from ``start``, then ``size`` - B copies of
+    ``pad`` (one row); returns where the next input begins."""
+    n = values.size
+    row = n // values.shape[0]
+    buf[start: start + n] = values.reshape(-1)
+    buf[start + n: start + size * row] = np.tile(pad, size - values.shape[0])
+    return start + size * row
+
+
 def _unit_divergences(fun: HillFunctions, z: ca.SX, th: ca.SX, p: ca.SX) -> tuple[ca.SX, ...]:
     """(D_a, D_m) at z of the action (theta, p) at unit speed."""
     w = unit_speed_jacobian(fun, z, th, p)
@@ -243,14 +254,10 @@ class CompiledKernels:
                 outs += [da.T, dm.T, dm_path.T, integral.T]
             f = self._branch_maps[size] = self._buffered(f"branch{size}", [x],
                                                          ca.cse(ca.vertcat(*outs)))
-        buf = f.x  # written in place; the padding repeats the first branch's node
-        buf[: 2 * b] = nodes.reshape(-1)
-        buf[2 * b: 2 * size] = np.tile(nodes[0], size - b)
-        buf[2 * size: 2 * size + b] = theta
-        buf[2 * size + b: 3 * size] = 0.0
-        buf[3 * size: 3 * size + b] = length
-        buf[3 * size + b: 4 * size] = 1e-3
-        buf[4 * size:] = powers
+        at = _padded(f.x, 0, nodes, size, nodes[0])  # the padding repeats the first node
+        at = _padded(f.x, at, theta, size, 0.0)
+        at = _padded(f.x, at, length, size, 1e-3)
+        f.x[at:] = powers
         blocks = f.run().reshape(12, size)[:, :b]
         return tuple(blocks[j::4].T.copy() for j in range(4))
 
@@ -273,11 +280,8 @@ class CompiledKernels:
                                                     ca.reshape(x[2 * size:], 2, size))
             f = self._steer_maps[size] = self._buffered(f"steer{size}", [x],
                                                         ca.vertcat(th.T, ln.T, res.T))
-        buf = f.x  # written in place; the padding repeats the first branch
-        buf[: 2 * b] = nodes.reshape(-1)
-        buf[2 * b: 2 * size] = np.tile(nodes[0], size - b)
-        buf[2 * size: 2 * size + 2 * b] = targets.reshape(-1)
-        buf[2 * size + 2 * b:] = np.tile(targets[0], size - b)
+        at = _padded(f.x, 0, nodes, size, nodes[0])  # the padding repeats the first branch
+        _padded(f.x, at, targets, size, targets[0])
         out = f.run()
         return (np.angle(np.exp(1j * out[:b])), out[size:size + b],
                 out[2 * size:2 * size + b])
