@@ -6,8 +6,8 @@ Success: a path found within the budget and its plan, replayed by convnav.simula
 in the goal square. Figures over successes; times are medians over all pairs.
 
     .venv/bin/python benchmarks/rrt.py [--pairs 200] [--seed 0] [--methods m3,m4,...]
-        [--star-extension biased] [--star-budget SECONDS ITERATIONS] [--no-scaling]
-        [--codegen DIR]
+        [--star-extension biased] [--star-budget SECONDS ITERATIONS] [--no-rewire]
+        [--no-scaling] [--codegen DIR]
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from convnav.hill import PaperHill
+from convnav.methods import paper_row
 from convnav.metrics import acceleration_cost
 from convnav.paper import TABLE1, mean_sd
 from convnav.planners import search
@@ -47,6 +48,8 @@ def main() -> None:
                     help="RRT* methods extend this way instead of their preset's")
     ap.add_argument("--star-budget", type=float, nargs=2, metavar=("SECONDS", "ITERATIONS"),
                     default=None, help="RRT* methods get this time and iteration budget")
+    ap.add_argument("--rewire", action=argparse.BooleanOptionalAction, default=None,
+                    help="RRT* methods rewire their neighbours (or not) instead of as preset")
     ap.add_argument("--scaling", action=argparse.BooleanOptionalAction, default=True,
                     help="microseconds per iteration at 10k, 100k and 400k nodes")
     args = ap.parse_args()
@@ -64,6 +67,8 @@ def main() -> None:
         opts = rrt_preset(name)
         if opts.star and args.star_extension is not None:
             opts = replace(opts, star_extension=StarExtension(args.star_extension))
+        if opts.star and args.rewire is not None:
+            opts = replace(opts, rewire=args.rewire)
         if opts.star and args.star_budget is not None:
             opts = replace(opts, time_limit=args.star_budget[0],
                            max_iter=int(args.star_budget[1]))
@@ -84,7 +89,7 @@ def main() -> None:
             jac.append(acceleration_cost(res.plan, sim.boundaries, hill))
             lengths.append(sim.path_length)
             em_below += sim.E_m < 1.0
-        row = TABLE1[name]
+        row = TABLE1[paper_row(name)]
         med = statistics.median(times)
         print(f"{name:<6} {100 * ok / len(pairs):>6.1f} {row.success:>6.1f} {mean_sd(lea):>16} "
               f"{row.log_ea[0]:>+7.2f} {mean_sd(lem):>16} {row.log_em[0]:>+8.4f} "
@@ -92,6 +97,7 @@ def main() -> None:
               f"{(np.mean(lengths) if lengths else float('nan')):>7.3f} {med:>8.3f} "
               f"{row.time_s[0]:>8.3g} {row.time_s[0] / med:>8.0f}x {em_below:>4}/{ok:<3}")
         print(f"       {opts.star_extension.value + ' extension, ' if opts.star else ''}"
+              f"{('' if opts.rewire else 'no ') + 'rewiring, ' if opts.star else ''}"
               f"budget {opts.time_limit:g} s / {opts.max_iter} iterations; median iterations "
               f"{statistics.median(iterations):.0f}, "
               f"{1e6 * sum(times) / max(sum(iterations), 1):.0f} us per iteration")

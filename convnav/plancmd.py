@@ -35,7 +35,7 @@ def add_plan_parser(sub: Any) -> None:
     from convnav.topt.presets import TOPT_DESCRIPTIONS
 
     described = {**TOPT_DESCRIPTIONS, **RRT_DESCRIPTIONS}
-    order = sorted(described, key=lambda k: (int(k[1:].rstrip("ew")), k))
+    order = sorted(described, key=lambda k: (int(k[1:].rstrip("bew")), k))
     presets = "; ".join(f"{k}: {described[k]}" for k in order)
     plan = sub.add_parser(
         "plan", help="plan a trajectory and write it as convnav-plan/1",

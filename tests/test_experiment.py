@@ -267,3 +267,57 @@ def test_findings_on_hand_made_tables() -> None:
     summary["table2"]["m8"]["m9"] = 0.4
     power = next(f for f in findings(summary) if "power controller" in f["finding"])
     assert power["reproduced"] is False
+
+
+def test_the_papers_rrt_star_variants_sit_beside_their_methods_in_the_tables() -> None:
+    """m4b and m11b (biased extension, choice of parent only) follow m4 and m11 in Table 2,
+    are compared with the paper's own m4 and m11 figures, and are run on m4's and m11's
+    seeds; their presets are the paper's reading."""
+    from convnav.experiment.tables import summarize, table1_md, table2_md
+    from convnav.methods import SEED_OF, paper_row
+    from convnav.paper import PAPER_TABLE2, TABLE2_ORDER
+    from convnav.planners.presets import rrt_preset
+    from convnav.planners.rrt import StarExtension
+
+    for name, base in (("m4b", "m4"), ("m11b", "m11")):
+        opts = rrt_preset(name)
+        assert opts.star_extension is StarExtension.BIASED and opts.rewire is False
+        assert opts.constraint is rrt_preset(base).constraint
+        assert SEED_OF[name] == base and paper_row(name) == base
+    methods = ("m2", "m4", "m4b", "m11", "m11b")
+    rows = [{"method": m, "trial": t, "success": True, "log_Ea": -i * (1.0 + 0.1 * t),
+             "log_Em": 0.0, "J_accel": 1.0, "time_s": 1.0, "path_length": 1.0,
+             "reason": ""} for i, m in enumerate(methods) for t in range(4)]
+    s = summarize(rows, methods)
+    assert s["table2_order"] == ["m2", "m4", "m4b", "m11", "m11b"]
+    # every m4b value is below m4's (the method's index scales log_Ea), so its share is 1
+    assert s["table2"]["m4b"]["m4"] == 1.0 and s["table2"]["m4"]["m4b"] == 0.0
+    paper = table2_md(s).split("| paper |")[1].splitlines()
+    idx = {m: i for i, m in enumerate(TABLE2_ORDER)}
+    m4b_row = next(line for line in paper if line.startswith("| m4b |")).split(" | ")[1:]
+    # the paper's m4 row, with a dash where the column is m4 itself or its variant
+    want = ["-" if b in ("m4", "m4b") else f"{PAPER_TABLE2['m4'][idx[paper_row(b)]]:.2f}"
+            for b in s["table2_order"]]
+    assert [c.strip(" |") for c in m4b_row] == want
+    assert "| m4b " in table1_md(s) and "| 94 |" in table1_md(s).split("| m4b ")[1]
+
+
+def test_findings_take_the_papers_rrt_star_where_it_was_run() -> None:
+    """With m4b in the tables, the T-OPT-against-RRT* findings and the smoothness finding
+    cover it too; without it, the findings are those of the paper's methods alone."""
+    from convnav.experiment import findings
+
+    def t1(**j: float) -> dict[str, Any]:
+        return {m: {"J_accel": {"mean": v}, "log_Ea": {"mean": -1.0}} for m, v in j.items()}
+
+    base = t1(m2=1e-3, m3=4e-2, m4=2e-2, m8=2e-3, m10=3e-2, m11=2e-2)
+    table2 = {"m2": {"m3": 0.7, "m4": 0.9, "m4b": 0.4}, "m8": {"m3": 0.6, "m4": 0.8,
+                                                                "m4b": 0.45, "m9": 0.8}}
+    without = {f["finding"] for f in findings({"table1": base, "table2": table2})}
+    assert not any("m4b" in f for f in without)
+    out = {f["finding"]: f for f in findings(
+        {"table1": {**base, **t1(m4b=1e-4, m11b=2e-2)}, "table2": table2})}
+    assert out["T-OPT m2 has the smaller E_a than m4b in most paired trials"][
+        "reproduced"] is False
+    smooth = next(f for k, f in out.items() if k.startswith("T-OPT plans are smoother"))
+    assert smooth["reproduced"] is False and "m4b 0.0001" in smooth["evidence"]

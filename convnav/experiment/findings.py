@@ -23,8 +23,10 @@ def findings(s: dict[str, Any]) -> list[dict[str, Any]]:
     add("the shortest path is not convergent on average (m1 mean log E_a > 0)",
         None if m1 is None else m1 > 0,
         "m1 mean log E_a = n/a" if m1 is None else f"m1 mean log E_a = {m1:+.3f}")
+    # m4b (RRT* as sec. 2.5 describes it) where it was run, beside the m4 preset
+    star = ("m4", "m4b") if "m4b" in t1 else ("m4",)
     for a in ("m2", "m8"):
-        for b in ("m3", "m4"):
+        for b in ("m3", *star):
             v = t2.get(a, {}).get(b)
             add(f"T-OPT {a} has the smaller E_a than {b} in most paired trials",
                 None if v is None else v > 0.5, _share_text(v))
@@ -34,7 +36,8 @@ def findings(s: dict[str, Any]) -> list[dict[str, Any]]:
     # Like for like: each T-OPT method against the RRT methods of its constraint class. The
     # paper compares the unconstrained and the D_a < 0 classes only: the D_m < 0 class had
     # too few successes to conclude (sec. 4).
-    classes = (("unconstrained", "m2", ("m3", "m4")), ("D_a < 0", "m8", ("m10", "m11")))
+    classes = (("unconstrained", "m2", ("m3", "m4", "m4b")),
+               ("D_a < 0", "m8", ("m10", "m11", "m11b")))
     held, parts = [], []
     for label, a, bs in classes:
         ja = t1.get(a, {}).get("J_accel", {}).get("mean")

@@ -16,7 +16,7 @@ from scipy import stats
 
 from convnav.experiment.config import DM_METHODS, FORMAT
 from convnav.experiment.findings import findings
-from convnav.methods import DESCRIPTIONS
+from convnav.methods import DESCRIPTIONS, STAR_VARIANTS, paper_row
 from convnav.paper import PAPER_TABLE2, TABLE1, TABLE2_ORDER
 
 
@@ -61,6 +61,10 @@ COMPARISONS = [
     # the end-point objective (beyond the paper), where it was run
     ("log_Em", "m2e", "m3"), ("log_Em", "m8e", "m10"), ("log_Ea", "m2e", "m2"),
     ("log_Ea", "m8e", "m8"),
+    # RRT* as sec. 2.5 describes it (m4b, m11b), where it was run
+    ("log_Ea", "m2", "m4b"), ("log_Ea", "m8", "m4b"), ("log_Ea", "m8", "m11b"),
+    ("log_Ea", "m4b", "m3"), ("log_Ea", "m11b", "m10"), ("J_accel", "m4b", "m3"),
+    ("J_accel", "m11b", "m10"),
 ]
 
 
@@ -93,7 +97,8 @@ def summarize(rows: Sequence[dict[str, Any]], methods: Sequence[str],
         return {r["trial"]: r[key] for r in by.get(m, []) if r["success"]
                 and r[key] is not None}
 
-    order = [m for m in TABLE2_ORDER if m in methods]
+    # the paper's Table 2 methods, each followed by its sec. 2.5 variant (m4b, m11b) if run
+    order = [v for m in TABLE2_ORDER for v in (m, STAR_VARIANTS.get(m, "")) if v in methods]
     table2 = {a: {b: _share(col(a, "log_Ea"), col(b, "log_Ea")) for b in order}
               for a in order}
     sig = [{"metric": k, "a": a, "b": b, **_paired(col(a, k), col(b, k))}
@@ -144,7 +149,7 @@ def table1_md(s: dict[str, Any]) -> str:
              "paper time s |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for m, r in s["table1"].items():
-        p = TABLE1.get(m.removesuffix("w"))  # m5w etc.: the paper's own m5 row
+        p = TABLE1.get(paper_row(m))
         sp = f"{r['success_pct']:.1f}" if r["success_pct"] is not None else "n/a"
         ps = r.get("path_successes")
         path_cell = (f"{100.0 * ps / r['trials']:.1f} ({ps}/{r['trials']})"
@@ -180,7 +185,8 @@ def table2_md(s: dict[str, Any]) -> str:
     lines += ["", "| paper | " + " | ".join(order) + " |", "|---" * (len(order) + 1) + "|"]
     idx = {m: i for i, m in enumerate(TABLE2_ORDER)}
     for a in order:
-        cells = ["-" if a == b else f"{PAPER_TABLE2[a][idx[b]]:.2f}" for b in order]
+        cells = ["-" if paper_row(a) == paper_row(b) else
+                 f"{PAPER_TABLE2[paper_row(a)][idx[paper_row(b)]]:.2f}" for b in order]
         lines.append(f"| {a} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

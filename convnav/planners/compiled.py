@@ -94,7 +94,8 @@ def _padded(buf: NDArray[np.float64], start: int, values: NDArray[np.float64], s
     n = values.size
     row = n // values.shape[0]
     buf[start: start + n] = values.reshape(-1)
-    buf[start + n: start + size * row] = np.tile(pad, size - values.shape[0])
+    # the padding rows as a view of buf (a contiguous slice), pad broadcast over them
+    buf[start + n: start + size * row].reshape(size - values.shape[0], row)[:] = pad
     return start + size * row
 
 

@@ -165,7 +165,7 @@ def plan_rrt(
             history.append((it, float(np.min(tree.cost[goal_nodes]))))
             if options.star and it >= first + options.extra_iterations:
                 reason = (f"goal reached; {options.extra_iterations} more iterations of "
-                          "rewiring done")
+                          f"{'rewiring' if options.rewire else 'choosing parents'} done")
                 break
     elapsed = time.perf_counter() - t0
     found = bool(goal_nodes)
