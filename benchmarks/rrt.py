@@ -250,15 +250,18 @@ def compare_with_ompl(hill: PaperHill, kernels: CompiledKernels, pairs: np.ndarr
                        (-2.0, 2.0, 0.0, 2.5), KERNEL_CODES[Constraint.NONE])
     opts = replace(rrt_preset("m3"), bias=0.0, p_fixed=1.0, goal_sample_rate=0.05, candidates=8)
     ours, theirs, brrt, found_ours, found_theirs, found_brrt = [], [], [], 0, 0, 0
+    it_ours, it_brrt = [], []
     for i, (start, goal) in enumerate(pairs):
         res = plan_rrt(hill, start, goal, opts, seed=i, kernels=kernels)
         ours.append(res.solve_time_s)
+        it_ours.append(res.iterations)
         found_ours += res.found
         ok, seconds = _ompl_solve(start, goal, 30.0)
         theirs.append(seconds)
         found_theirs += ok
         res = plan_rrt(hill, start, goal, rrt_preset("m3"), seed=i, kernels=kernels)
         brrt.append(res.solve_time_s)
+        it_brrt.append(res.iterations)
         found_brrt += res.found
     mo, mt, mb = (statistics.median(x) for x in (ours, theirs, brrt))
     print(f"\nKD-RRT against OMPL 2.0 control::RRT ({len(pairs)} pairs, goal bias 0.05 both):")
@@ -267,6 +270,12 @@ def compare_with_ompl(hill: PaperHill, kernels: CompiledKernels, pairs: np.ndarr
     print(f"  ratio OMPL / convnav: {mt / mo:.2f}x (target >= 1)")
     print(f"  B-RRT (m3, the preset) median {mb:.4f} s, found {found_brrt}/{len(pairs)}; "
           f"m3 / OMPL RRT: {mb / mt:.1f}x (target <= 20)")
+    # How much of that ratio is the number of iterations the bias asks for
+    io, ib = statistics.median(it_ours), statistics.median(it_brrt)
+    uo, ub = (1e6 * sum(t) / max(sum(n), 1) for t, n in ((ours, it_ours), (brrt, it_brrt)))
+    print(f"  median iterations: KD-RRT {io:.0f}, B-RRT {ib:.0f} ({ib / io:.1f}x); us per "
+          f"iteration: KD-RRT {uo:.0f}, B-RRT {ub:.0f}; B-RRT at KD-RRT's cost per "
+          f"iteration: {mb * uo / ub / mt:.1f}x OMPL")
 
 
 if __name__ == "__main__":
