@@ -17,7 +17,7 @@
 | m3s | (sec. 4's conjecture) | B-RRT smoothed: m3's plan (same seed) as T-OPT m2's guess |
 | m5w, m6w, m7w | 5, 6, 7 as the paper checked them | D_m < 0 at waypoints / nodes only |
 | m2e, m8e | (beyond the paper) | T-OPT m2 / m8 with the end-point spread objective |
-| m4b, m11b | 4, 11 as sec. 2.5 describes them | RRT* with the biased extension, no rewiring |
+| m4b, m7b, m11b | 4, 7, 11 as sec. 2.5 describes them | RRT*, biased extension, no rewiring |
 
 m5, m6 and m7 require D_m < 0 along the whole executed path, and stop at once with a
 curvature certificate when the goal lies in another curvature cell (``convnav.contraction``).
@@ -44,19 +44,20 @@ from convnav.topt.presets import TOPT_DESCRIPTIONS, TOPT_PRESETS
 
 METHODS: tuple[str, ...] = tuple(f"m{i}" for i in range(1, 12))
 # Beyond the paper, not part of "all": m3s, the paper's waypoint-only D_m variants, the
-# end-point objective, and RRT* as sec. 2.5 describes it (m4b, m11b).
-EXTRA_METHODS: tuple[str, ...] = ("m3s", "m5w", "m6w", "m7w", "m2e", "m8e", "m4b", "m11b")
+# end-point objective, and RRT* as sec. 2.5 describes it (m4b, m7b, m11b).
+EXTRA_METHODS: tuple[str, ...] = ("m3s", "m5w", "m6w", "m7w", "m2e", "m8e", "m4b", "m7b",
+                                  "m11b")
 DESCRIPTIONS: dict[str, str] = {**TOPT_DESCRIPTIONS, **RRT_DESCRIPTIONS,
                                 "m3s": "B-RRT smoothed by T-OPT (m3's plan as m2's guess)",
                                 "straight": "straight line to the goal centre, p = 1"}
 # Methods that reuse another's seed: m3s replans m3's search; the waypoint variants run the
 # same random search as their path-wise method, so the pair differs only in the check;
-# m4b and m11b draw from m4's and m11's seeds.
+# m4b, m7b and m11b draw from m4's, m7's and m11's seeds.
 SEED_OF = {"m3s": "m3", "m5w": "m5", "m6w": "m6", "m7w": "m7", "m2e": "m2", "m8e": "m8",
-           "m4b": "m4", "m11b": "m11"}
+           "m4b": "m4", "m7b": "m7", "m11b": "m11"}
 # Variants whose paper row is their base method's: the paper ran its method 5 with the
-# waypoint check, and its methods 4 and 11 as m4b and m11b read them.
-PAPER_ROW_OF = {"m5w": "m5", "m6w": "m6", "m7w": "m7", "m4b": "m4", "m11b": "m11"}
+# waypoint check, and its methods 4, 7 and 11 as m4b, m7b and m11b read them.
+PAPER_ROW_OF = {"m5w": "m5", "m6w": "m6", "m7w": "m7", "m4b": "m4", "m7b": "m7", "m11b": "m11"}
 STAR_VARIANTS = {"m4": "m4b", "m11": "m11b"}
 
 

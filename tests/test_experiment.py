@@ -279,7 +279,7 @@ def test_the_papers_rrt_star_variants_sit_beside_their_methods_in_the_tables() -
     from convnav.planners.presets import rrt_preset
     from convnav.planners.rrt import StarExtension
 
-    for name, base in (("m4b", "m4"), ("m11b", "m11")):
+    for name, base in (("m4b", "m4"), ("m7b", "m7"), ("m11b", "m11")):
         opts = rrt_preset(name)
         assert opts.star_extension is StarExtension.BIASED and opts.rewire is False
         assert opts.constraint is rrt_preset(base).constraint

@@ -20,7 +20,7 @@ CSV_COLUMNS = ["method", "trial", "start_x", "start_y", "goal_x", "goal_y", "suc
                "path_max_D_m", "path_contracting", "reason"]
 # Methods whose constraint is D_m < 0: Table 1 gives their path-wise success beside the
 # waypoint success the paper counts.
-DM_METHODS = ("m5", "m6", "m7", "m5w", "m6w", "m7w")
+DM_METHODS = ("m5", "m6", "m7", "m5w", "m6w", "m7w", "m7b")
 PARETO_RHO = (1e2, 3e2, 1e3, 3e3, 1e4, 3e4, 1e5)
 PARETO_TRIALS = 20
 FIGURE_RRT_SEEDS = 5  # B-RRT runs on trial 0 for Fig. 2 (seeds 1..5)

@@ -9,13 +9,14 @@
 | m10 | CR-RRT | D_a < 0 | 0.025 | - |
 | m11 | CR-RRT* | D_a < 0 | 0.005 | 0.025 |
 | m6w, m7w | m6, m7 with the paper's waypoint-only D_m check | D_m < 0 at nodes | | |
-| m4b, m11b | m4, m11 as the paper describes them (below) | as m4, m11 | 0.005 | 0.025 |
+| m4b, m7b, m11b | m4, m7, m11 as sec. 2.5 describes them | as m4, m7, m11 | 0.005 | 0.025 |
 
 m6 and m7 require D_m < 0 along every action (``contraction="path"``); m6w and m7w are the
 paper's reading, D_m < 0 at the tree nodes only, kept for the comparison with its numbers.
-m4b and m11b are B-RRT* and CR-RRT* as sec. 2.5 describes them: they extend with B-RRT's
-biased (and CR-RRT's constrained) selection, and their "rewiring step" is the choice of
-parent alone (``rewire=False``), with the paper's long budget: 60 s and 200000 iterations.
+m4b, m7b and m11b are B-RRT* and CR-RRT* as sec. 2.5 describes them: they extend with
+B-RRT's biased (and CR-RRT's constrained) selection, and their "rewiring step" is the
+choice of parent alone (``rewire=False``), with a budget nearer the paper's times: 60 s and
+200000 iterations (the paper's mean m4 time is 181 s).
 
 All have p in [0, 2], bias b = 1.5, 16 candidate actions per extension and, for RRT*, the
 goal sampled 5% of the time and k = 300 iterations of rewiring after the goal is first
@@ -49,7 +50,7 @@ RRT_PRESETS["m6w"] = replace(RRT_PRESETS["m6"], contraction=ContractionCheck.WAY
 RRT_PRESETS["m7w"] = replace(RRT_PRESETS["m7"], contraction=ContractionCheck.WAYPOINTS)
 RRT_PRESETS.update({m + "b": replace(RRT_PRESETS[m], star_extension=StarExtension.BIASED,
                                      rewire=False, time_limit=60.0, max_iter=200000)
-                    for m in ("m4", "m11")})
+                    for m in ("m4", "m7", "m11")})
 
 RRT_DESCRIPTIONS = {
     "m3": "B-RRT, p in [0, 2]",
@@ -61,6 +62,7 @@ RRT_DESCRIPTIONS = {
     "m6w": "CR-RRT with D_m < 0 at the nodes only (the paper's check)",
     "m7w": "CR-RRT* with D_m < 0 at the nodes only (the paper's check)",
     "m4b": "B-RRT*, biased extension, choice of parent only (the paper's sec. 2.5)",
+    "m7b": "CR-RRT* with D_m < 0, biased extension, choice of parent only (sec. 2.5)",
     "m11b": "CR-RRT* with D_a < 0, biased extension, choice of parent only (sec. 2.5)",
 }
 
@@ -76,7 +78,7 @@ RRT_PLANNERS: dict[str, RrtOptions] = {
 
 def rrt_preset(name: str) -> RrtOptions:
     """The options of the RRT method ``name`` (m3, m4, m6, m7, m10, m11, m6w, m7w, m4b,
-    m11b)."""
+    m7b, m11b)."""
     try:
         return RRT_PRESETS[name]
     except KeyError:
