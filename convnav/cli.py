@@ -5,7 +5,8 @@
                  [--mode none|dm|da] [--p-min P --p-max P | --p-fixed P]
                  [--backend ipopt|scp|slsqp] [--transcription exact|euler] [--init PLAN.json]
                  [--n N] [--dt DT] [--json]
-    convnav plan --method kd-rrt|b-rrt|cr-rrt|b-rrt-star|cr-rrt-star|m3|m4|m6|m7|m10|m11|m4b|m11b
+    convnav plan --method kd-rrt|b-rrt|cr-rrt|b-rrt-star|cr-rrt-star|m3|m4|m6|m7|m10|m11|
+                          m4b|m7b|m11b
                  --start X Y --goal X Y --out PLAN.json [--constraint dm|da] [--bias B]
                  [--action-size A] [--rewire-radius R] [--candidates C] [--seed S]
                  [--max-iter N] [--time-limit T] [--p-min P --p-max P | --p-fixed P] [--json]
