@@ -1,10 +1,10 @@
 """The issues' targets read off a finished experiment folder (its trials.csv).
 
-Median solve times and their ratios (m2e / m2, m8e / m8, m4 / m3, m11 / m10), and for the
-end-point objective the paired log E_m comparison with the RRTs (share of jointly
-successful trials with the smaller value, Wilcoxon p), log E_a against the paper-cost
-method, the path-length ratio and the successes. Methods missing from the folder are
-skipped.
+Median solve times and their ratios (m2e / m2, m8e / m8, m4 / m3, m11 / m10, m4b / m3,
+m11b / m10), and for the end-point objective the paired log E_m comparison with the RRTs
+(share of jointly successful trials with the smaller value, Wilcoxon p), log E_a against
+the paper-cost method, the path-length ratio and the successes. Methods missing from the
+folder are skipped.
 
     .venv/bin/python benchmarks/experiment_targets.py benchmarks/experiment_results
 """
@@ -20,7 +20,8 @@ from scipy import stats
 
 from convnav.experiment.store import read_trials_csv
 
-TIME_RATIOS = (("m2e", "m2"), ("m8e", "m8"), ("m4", "m3"), ("m11", "m10"))
+TIME_RATIOS = (("m2e", "m2"), ("m8e", "m8"), ("m4", "m3"), ("m11", "m10"), ("m4b", "m3"),
+               ("m11b", "m10"))
 ENDPOINT = (("m2e", "m3", "m2"), ("m8e", "m10", "m8"))
 
 
