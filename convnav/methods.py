@@ -58,7 +58,6 @@ SEED_OF = {"m3s": "m3", "m5w": "m5", "m6w": "m6", "m7w": "m7", "m2e": "m2", "m8e
 # Variants whose paper row is their base method's: the paper ran its method 5 with the
 # waypoint check, and its methods 4, 7 and 11 as m4b, m7b and m11b read them.
 PAPER_ROW_OF = {"m5w": "m5", "m6w": "m6", "m7w": "m7", "m4b": "m4", "m7b": "m7", "m11b": "m11"}
-STAR_VARIANTS = {"m4": "m4b", "m11": "m11b"}
 
 
 def paper_row(name: str) -> str:

@@ -16,7 +16,7 @@ from scipy import stats
 
 from convnav.experiment.config import DM_METHODS, FORMAT
 from convnav.experiment.findings import findings
-from convnav.methods import DESCRIPTIONS, STAR_VARIANTS, paper_row
+from convnav.methods import DESCRIPTIONS, PAPER_ROW_OF, paper_row
 from convnav.paper import PAPER_TABLE2, TABLE1, TABLE2_ORDER
 
 
@@ -97,8 +97,11 @@ def summarize(rows: Sequence[dict[str, Any]], methods: Sequence[str],
         return {r["trial"]: r[key] for r in by.get(m, []) if r["success"]
                 and r[key] is not None}
 
-    # the paper's Table 2 methods, each followed by its sec. 2.5 variant (m4b, m11b) if run
-    order = [v for m in TABLE2_ORDER for v in (m, STAR_VARIANTS.get(m, "")) if v in methods]
+    # the paper's Table 2 methods, each followed by the variants run that take its paper
+    # row (m4b after m4, m11b after m11)
+    order = [v for m in TABLE2_ORDER
+             for v in (m, *(w for w, base in PAPER_ROW_OF.items() if base == m))
+             if v in methods]
     table2 = {a: {b: _share(col(a, "log_Ea"), col(b, "log_Ea")) for b in order}
               for a in order}
     sig = [{"metric": k, "a": a, "b": b, **_paired(col(a, k), col(b, k))}
