@@ -181,20 +181,20 @@ def main() -> None:
         for name, plan in plans:
             a = compare(plan, hill, base, terrain,
                         resolution=resolution)
-            b = a if args.no_rerun else compare(
+            b = None if args.no_rerun else compare(
                 plan, hill, replace(base, settle_s=args.settle2), terrain,
                 resolution=resolution)
+            y = (math.nan, math.nan) if b is None else (b.delta_log_E_a, b.delta_log_E_m)
             verdicts.setdefault(name.split("-")[1], []).append(a.verdict.value)
             x = math.nan, math.nan
             if not args.no_exact:
                 e = compare(plan, hill, replace(base, sensing=Sensing.EXACT), terrain)
                 x = e.delta_log_E_a, e.delta_log_E_m
-            rows.append((a.delta_log_E_a, a.delta_log_E_m, b.delta_log_E_a, b.delta_log_E_m,
-                         a.kinematic.log_E_a, x[0], x[1]))
+            rows.append((a.delta_log_E_a, a.delta_log_E_m, *y, a.kinematic.log_E_a, *x))
             lines.append(
                 f"{name:16} kin {a.kinematic.log_E_a:+7.3f} {a.kinematic.log_E_m:+7.3f} | "
-                f"dEa {a.delta_log_E_a:+.3f} {b.delta_log_E_a:+.3f} {x[0]:+.3f} | dEm "
-                f"{a.delta_log_E_m:+.3f} {b.delta_log_E_m:+.3f} {x[1]:+.3f} | end "
+                f"dEa {a.delta_log_E_a:+.3f} {y[0]:+.3f} {x[0]:+.3f} | dEm "
+                f"{a.delta_log_E_m:+.3f} {y[1]:+.3f} {x[1]:+.3f} | end "
                 f"{a.nominal_end_difference:.4f} | {a.physics.simulated_s:5.0f} s sim "
                 f"{a.physics.realtime_factor:4.1f}x | invalid {len(a.physics.invalid)} | "
                 f"{a.verdict.value}")
@@ -203,38 +203,40 @@ def main() -> None:
             lines.append(f"verdicts {m}: " + ", ".join(
                 f"{v} {vs.count(v)}" for v in ("agrees", "below_resolution", "disagrees")))
             print(lines[-1], flush=True)
-        names = [n for n, _ in plans]
-        topt_rows = [i for i, n in enumerate(names) if n.split("-")[1] in ("m2", "m8", "m9")]
-        if topt_rows:
-            d = np.abs(np.array([rows[i][0] for i in topt_rows]))
-            dm = np.abs(np.array([rows[i][1] for i in topt_rows]))
-            lines.append(f"T-OPT plans (m2, m8, m9), {len(topt_rows)}: |delta log E_a| median "
-                         f"{np.median(d):.3f} (target <= 0.10), p95 {q(d, 0.95):.3f} (target <= "
-                         f"0.5), max {d.max():.3f}; |delta log E_m| median {np.median(dm):.3f} "
-                         f"(target <= 0.05)")
-            print(lines[-1], flush=True)
         table = np.array(rows)
         r, kin, exact = np.abs(table[:, :4]), table[:, 4], np.abs(table[:, 5:7])
-        noise = np.abs(np.array([x[0] - x[2] for x in rows])), \
-            np.abs(np.array([x[1] - x[3] for x in rows]))
-        for label, col, nz in (("log E_a", 0, noise[0]), ("log E_m", 1, noise[1])):
-            both = np.concatenate([r[:, col], r[:, col + 2]])
-            lines.append(
-                f"|delta {label}| over {len(rows)} plans x 2 settle times: median "
-                f"{np.median(both):.3f} (target <= 0.05), p95 {q(both, 0.95):.3f} (target <= "
-                f"0.15), max {both.max():.3f}; run-to-run |difference| median "
-                f"{np.median(nz):.3f}, max {nz.max():.3f}")
+        # The settle-time rerun is a second realization of the robots' own scatter; without
+        # it (--no-rerun) every figure below is over the one rollout per plan.
+        settles = [(1.0, 0)] + ([] if args.no_rerun else [(args.settle2, 2)])
+        topt = np.array([n.split("-")[1] in ("m2", "m8", "m9") for n, _ in plans])
+        for settle, col in settles if topt.any() else []:
+            d, dm = r[topt, col], r[topt, col + 1]
+            lines.append(f"T-OPT plans (m2, m8, m9), {int(topt.sum())}, settle {settle:g} s: "
+                         f"|delta log E_a| median {np.median(d):.3f} (target <= 0.10), p95 "
+                         f"{q(d, 0.95):.3f} (target <= 0.5), max {d.max():.3f}; |delta log "
+                         f"E_m| median {np.median(dm):.3f} (target <= 0.05)")
+            print(lines[-1], flush=True)
+        runs = f"{len(rows)} plans x {len(settles)} settle time{'s' * (len(settles) > 1)}"
+        for label, col in (("log E_a", 0), ("log E_m", 1)):
+            both = np.concatenate([r[:, col + c] for _, c in settles])
+            spread = "" if args.no_rerun else (
+                f"; run-to-run |difference| median "
+                f"{np.median(np.abs(table[:, col] - table[:, col + 2])):.3f}, max "
+                f"{np.abs(table[:, col] - table[:, col + 2]).max():.3f}")
+            lines.append(f"|delta {label}| over {runs}: median {np.median(both):.3f}, p95 "
+                         f"{q(both, 0.95):.3f}, max {both.max():.3f}{spread}")
             print(lines[-1], flush=True)
         for lo, hi in ((-4.0, math.inf), (-6.0, -4.0), (-math.inf, -6.0)):
             sel = (kin > lo) & (kin <= hi)
             if sel.any():
-                both = np.concatenate([r[sel, 0], r[sel, 2]])
+                both = np.concatenate([r[sel, c] for _, c in settles])
                 ex = "" if args.no_exact else (
                     f"; exact slope: median {np.median(exact[sel, 0]):.3f}, max "
                     f"{exact[sel, 0].max():.3f}")
                 lines.append(f"  |delta log E_a| for kinematic log E_a in ({lo:g}, {hi:g}]: "
-                             f"{int(sel.sum())} plans, median {np.median(both):.3f}, p95 "
-                             f"{q(both, 0.95):.3f}, max {both.max():.3f}{ex}")
+                             f"{int(sel.sum())} plans x {len(settles)}, median "
+                             f"{np.median(both):.3f}, p95 {q(both, 0.95):.3f}, max "
+                             f"{both.max():.3f}{ex}")
                 print(lines[-1], flush=True)
         if not args.no_exact:
             for label, col in (("log E_a", 0), ("log E_m", 1)):
