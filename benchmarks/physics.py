@@ -207,7 +207,7 @@ def main() -> None:
         r, kin, exact = np.abs(table[:, :4]), table[:, 4], np.abs(table[:, 5:7])
         # The settle-time rerun is a second realization of the robots' own scatter; without
         # it (--no-rerun) every figure below is over the one rollout per plan.
-        settles = [(1.0, 0)] + ([] if args.no_rerun else [(args.settle2, 2)])
+        settles = [(base.settle_s, 0)] + ([] if args.no_rerun else [(args.settle2, 2)])
         topt = np.array([n.split("-")[1] in ("m2", "m8", "m9") for n, _ in plans])
         for settle, col in settles if topt.any() else []:
             d, dm = r[topt, col], r[topt, col + 1]
