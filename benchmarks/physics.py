@@ -219,10 +219,9 @@ def main() -> None:
         runs = f"{len(rows)} plans x {len(settles)} settle time{'s' * (len(settles) > 1)}"
         for label, col in (("log E_a", 0), ("log E_m", 1)):
             both = np.concatenate([r[:, col + c] for _, c in settles])
+            nz = np.abs(table[:, col] - table[:, col + 2])  # NaN under --no-rerun
             spread = "" if args.no_rerun else (
-                f"; run-to-run |difference| median "
-                f"{np.median(np.abs(table[:, col] - table[:, col + 2])):.3f}, max "
-                f"{np.abs(table[:, col] - table[:, col + 2]).max():.3f}")
+                f"; run-to-run |difference| median {np.median(nz):.3f}, max {nz.max():.3f}")
             lines.append(f"|delta {label}| over {runs}: median {np.median(both):.3f}, p95 "
                          f"{q(both, 0.95):.3f}, max {both.max():.3f}{spread}")
             print(lines[-1], flush=True)
