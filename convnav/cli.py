@@ -170,6 +170,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args: argparse.Namespace | None = None
     try:
         args = parser.parse_args(argv)
+        from convnav.ccache import check_cache_environment
+
+        check_cache_environment()  # before any work: no code from a cache others can write
         handler = {"simulate": _simulate, "plan": run_plan, "experiment": _experiment,
                    "figures": _figures_cmd}[args.command]
         return handler(args)

@@ -3,8 +3,10 @@ same answers, built once, safe fallback."""
 
 from __future__ import annotations
 
+import hashlib
 import os
 import shutil
+import stat
 import subprocess
 from dataclasses import replace
 from pathlib import Path
@@ -15,6 +17,8 @@ import pytest
 
 import convnav.planners.compiled as compiled
 import convnav.topt.codegen as codegen
+from convnav.ccache import CacheTrustError, verified_library
+from convnav.cli import main
 from convnav.discretization import Discretization
 from convnav.planners.compiled import CompiledKernels
 from convnav.topt import Topt
@@ -51,7 +55,9 @@ def test_compiled_functions_give_the_interpreted_solution_and_are_built_once(
     monkeypatch.setattr(subprocess, "run", no_compiler)
     again = Topt(PAPER, codegen=tmp_path).solve(*PAIR, SMALL)  # another process's view
     assert again.objective == pytest.approx(plain.objective, rel=1e-10)
-    assert libraries[0].stat().st_mtime_ns == stamp and len(list(tmp_path.iterdir())) == 1
+    assert libraries[0].stat().st_mtime_ns == stamp
+    assert sorted(p.name for p in tmp_path.iterdir()) == [libraries[0].name,
+                                                          libraries[0].name + ".sha256"]
 
 
 def test_without_a_compiler_it_warns_and_solves_interpreted(
@@ -114,7 +120,9 @@ def test_compiled_rrt_kernels_give_the_interpreted_numbers_and_are_built_once(
     again = _kernel_outputs(CompiledKernels(PAPER, codegen=tmp_path))
     for a, b in zip(built, again, strict=True):
         np.testing.assert_array_equal(a, b)
-    assert sorted(tmp_path.iterdir()) == libraries
+    assert sorted(tmp_path.glob("*.so")) == libraries
+    assert sorted(tmp_path.glob("*.sha256")) == [p.with_name(p.name + ".sha256")
+                                                 for p in libraries]
 
 
 def test_rrt_kernels_without_a_compiler_warn_once_and_run_interpreted(
@@ -148,3 +156,69 @@ class _Recording:
 
     def warm(self, candidates: int) -> None:
         pass
+
+
+# -- the cache's trust rule (convnav.ccache): nothing is loaded that someone else wrote --------
+
+
+def _built_library(cache: Path) -> tuple[Path, float]:
+    res = Topt(PAPER, codegen=cache).solve(*PAIR, SMALL)
+    (library,) = cache.glob("topt-*.so")
+    return library, res.objective
+
+
+@pytest.mark.parametrize("damage", ["planted", "empty", "no_manifest", "foreign_owner",
+                                    "group_writable"])
+def test_a_cached_library_that_is_not_provably_ours_is_rebuilt_not_loaded(
+        damage: str, tmp_path: Path, quick_flags: None) -> None:
+    library, objective = _built_library(tmp_path)
+    good = library.read_bytes()
+    manifest = library.with_name(library.name + ".sha256")
+    if damage == "planted":  # another build (or anyone's bytes) under the digest's name
+        library.write_bytes(good[: len(good) // 2] + b"\0" * (len(good) - len(good) // 2))
+    elif damage == "empty":
+        library.write_bytes(b"")
+    elif damage == "no_manifest":
+        manifest.unlink()
+    elif damage == "foreign_owner":
+        if os.geteuid() != 0:
+            pytest.skip("changing a file's owner needs root")
+        os.chown(library, 12345, -1)
+    else:
+        library.chmod(0o770)
+    with pytest.warns(CodegenWarning, match="is not loaded .*; rebuilding it"):
+        again = Topt(PAPER, codegen=tmp_path).solve(*PAIR, SMALL)
+    assert again.objective == pytest.approx(objective, rel=1e-10)
+    assert library.read_bytes() == good and library.stat().st_uid == os.geteuid()
+    assert manifest.read_text().strip() == hashlib.sha256(good).hexdigest()
+
+
+def test_a_cache_directory_others_can_write_is_refused_with_one_line(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o777)
+    with pytest.raises(CacheTrustError, match="writable by other users"):
+        Topt(PAPER, codegen=shared)
+    link = tmp_path / "link"
+    link.symlink_to(tmp_path / "mine")
+    with pytest.raises(CacheTrustError, match="symbolic link"):
+        compiled.kernels_for(PAPER, 4, codegen=link)
+    monkeypatch.setenv(compiled.ENV, str(shared))
+    argv = ["plan", "--method", "b-rrt", "--start", "-1.5", "0.3", "--goal", "-1.4", "0.4",
+            "--out", str(tmp_path / "p.json")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "CONVNAV_RRT_CODEGEN" in err and err.count("\n") == 1
+    assert not (tmp_path / "p.json").exists() and list(shared.iterdir()) == []
+
+
+def test_a_relative_cache_path_builds_and_is_reused(
+        tmp_path: Path, quick_flags: None, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    res = Topt(PAPER, codegen="rel/cache").solve(*PAIR, SMALL)
+    assert res.converged
+    (library,) = (tmp_path / "rel" / "cache").glob("topt-*.so")
+    assert stat.S_IMODE((tmp_path / "rel" / "cache").stat().st_mode) & 0o077 == 0
+    assert verified_library(library) is None

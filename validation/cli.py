@@ -311,6 +311,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
+        from convnav.ccache import check_cache_environment
+
+        check_cache_environment()  # before any work: no code from a cache others can write
         handler = {"compare": _compare, "rollout": _rollout, "record": _record,
                    "calibrate": _calibrate, "experiment": _experiment}[args.command]
         return handler(args)

@@ -40,7 +40,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from convnav.ccache import cache_dir, compiled_library
+from convnav.ccache import RRT_ENV, cache_dir, compiled_library
 from convnav.formulas import divergences
 from convnav.hill import Hill
 from convnav.planners.propagate import SUBSTEPS
@@ -105,7 +105,7 @@ def _unit_divergences(fun: HillFunctions, z: ca.SX, th: ca.SX, p: ca.SX) -> tupl
     return divergences(w[0, 0], w[0, 1], w[1, 0], w[1, 1])
 
 
-ENV = "CONVNAV_RRT_CODEGEN"
+ENV = RRT_ENV
 CODEGEN_FLAGS = ("-O1", "-fPIC", "-shared")
 _CACHE: dict[tuple[str, Path | None], CompiledKernels] = {}
 

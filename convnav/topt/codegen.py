@@ -24,11 +24,11 @@ from typing import Any
 
 import casadi as ca
 
-from convnav.ccache import CodegenWarning, cache_dir, compiled_library
+from convnav.ccache import TOPT_ENV, CodegenWarning, cache_dir, compiled_library
 
 __all__ = ["ENV", "FLAGS", "CodegenWarning", "codegen_dir", "compiled_nlpsol"]
 
-ENV = "CONVNAV_TOPT_CODEGEN"
+ENV = TOPT_ENV
 FLAGS = ("-O1", "-fPIC", "-shared")
 
 
