@@ -59,23 +59,21 @@ def test_physics_agrees_with_the_kinematic_prediction(name: str) -> None:
 
 
 def test_strong_contraction_is_confirmed_down_to_the_resolution_floor() -> None:
-    """T-OPT m8 on a calibration pair squeezes the cloud to kinematic log E_a -7.57: a line
-    a fraction of a millimetre wide, so millimetre effects move log E_a (on the m8 test plan
-    d log E_a measured 0.087 and 0.314 at settle 1.0 s and 1.37 s; the run-to-run noise is
-    itself ~0.3 there). Measured here: physics -7.96 (d -0.40), d log E_m +0.012, nominal
-    end 0.006. With the package's 12-robot calibration (floor -6.34) the verdict is
-    below_resolution: physics confirms the convergence down to what it can resolve. With
-    MuJoCo's default soft contacts the m8 test plan was off by 1.39, with a 0.1 s tilt
-    filter by 1.62: both would fail the 0.6 here."""
-    c = compare(read_plan(DATA / "saturated_topt_m8.json"), options=OPTIONS)
+    """T-OPT m2 on calibration pair 10 squeezes the cloud to kinematic log E_a -8.39: a line
+    a fraction of a millimetre wide. In the 12-robot calibration physics measured -7.92 and
+    -7.94 (two settle times): above the kinematic figure by ~0.5, within the floor (-6.34)
+    plus the tolerance. The verdict is below_resolution: physics confirms the convergence
+    down to what it can resolve. (The m8 plan of pair 6, physics -7.96 against kinematic
+    -7.57, is 0.39 tighter than the model: a disagreement under the rule's lower edge.)"""
+    c = compare(read_plan(DATA / "saturated_topt_m2.json"), options=OPTIONS)
     assert c.physics.valid
-    assert c.kinematic.log_E_a < -7
-    assert abs(c.delta_log_E_a) <= 0.6, c.delta_log_E_a
+    assert c.kinematic.log_E_a < -8
     assert abs(c.delta_log_E_m) <= 0.05
-    assert c.nominal_end_difference <= 0.02
+    assert c.nominal_end_difference <= 0.02 and c.nominal_followed
     floor = c.resolution.log_E_a
     assert floor is not None and "12 robots" in c.resolution.source
-    assert c.kinematic.log_E_a < floor and c.physics.log_E_a <= floor + 0.15
+    assert c.kinematic.log_E_a < floor
+    assert c.kinematic.log_E_a - 0.15 <= c.physics.log_E_a <= floor + 0.15, c.physics.log_E_a
     assert c.verdict is Verdict.BELOW_RESOLUTION
 
 

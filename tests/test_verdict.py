@@ -16,6 +16,7 @@ from validation.verdict import (
     Verdict,
     configuration,
     judge,
+    nominal_followed,
     resolution_for,
 )
 
@@ -33,7 +34,9 @@ A, B, D = Verdict.AGREES, Verdict.BELOW_RESOLUTION, Verdict.DISAGREES
         (-8.0, -7.0, 0.0, 0.0 + TOLERANCE + 1e-9, -6.0, D),  # below, but E_m disagrees
         (-5.0, -4.0, 0.0, 0.0, -6.0, D),  # kinematic above the floor: no excuse
         (-6.0, -5.5, 0.0, 0.0, -6.0, D),  # exactly at the floor is not below it
-        (-8.0, -9.0, 0.0, 0.0, -6.0, B),  # physics more convergent, still below
+        (-8.0, -8.0 - TOLERANCE, 0.0, 0.0, -6.0, B),  # physics tighter, at the lower edge
+        (-8.0, -8.0 - TOLERANCE - 1e-9, 0.0, 0.0, -6.0, D),  # ... and just past it
+        (-7.9, -9.5, 0.0, 0.0, -6.0, D),  # physics far tighter than the model: a bug
         (-8.0, -6.5, 0.0, 0.0, None, D),  # no calibration: no below_resolution
         (-8.0, -math.inf, 0.0, 0.0, -6.0, D),  # a collapsed physics cloud is not a figure
         (math.nan, -6.5, 0.0, 0.0, -6.0, D),
@@ -43,6 +46,14 @@ def test_the_rule_is_applied_exactly(kin_a: float, phys_a: float, kin_m: float,
                                      phys_m: float, floor: float | None,
                                      expect: Verdict) -> None:
     assert judge(kin_a, phys_a, kin_m, phys_m, floor) is expect
+
+
+def test_a_nominal_robot_that_did_not_follow_its_plan_never_agrees() -> None:
+    assert judge(-2.0, -2.0, 0.1, 0.1, -6.0) is A
+    assert judge(-2.0, -2.0, 0.1, 0.1, -6.0, followed=False) is D
+    assert judge(-8.0, -6.0, 0.0, 0.0, -6.0, followed=False) is D
+    assert nominal_followed(0.05, 2.5) and not nominal_followed(0.0501, 2.5)
+    assert not nominal_followed(math.nan, 2.5)
 
 
 def _write(path: Path, entries: list[dict]) -> Path:

@@ -19,7 +19,7 @@ from convnav.plan import Plan
 from convnav.simulate import SimulationResult, simulate
 from validation.swarm import SwarmOptions, SwarmResult, rollout
 from validation.terrain import Terrain, build_terrain
-from validation.verdict import Resolution, Verdict, judge, resolution_for
+from validation.verdict import Resolution, Verdict, judge, nominal_followed, resolution_for
 
 
 @dataclass(frozen=True)
@@ -38,7 +38,14 @@ class Comparison:
     def verdict(self) -> Verdict:
         """agrees, below_resolution or disagrees (the rule of ``validation.verdict``)."""
         return judge(self.kinematic.log_E_a, self.physics.log_E_a, self.kinematic.log_E_m,
-                     self.physics.log_E_m, self.resolution.log_E_a)
+                     self.physics.log_E_m, self.resolution.log_E_a,
+                     followed=self.nominal_followed)
+
+    @property
+    def nominal_followed(self) -> bool:
+        """The nominal robot ended within 2% of the path length of the kinematic end
+        (``validation.verdict.nominal_followed``): it followed its plan."""
+        return nominal_followed(self.nominal_end_difference, self.kinematic.path_length)
 
     @property
     def nominal_end_difference(self) -> float:
@@ -73,6 +80,7 @@ class Comparison:
                 "delta_log_E_a": json_number(self.delta_log_E_a),
                 "delta_log_E_m": json_number(self.delta_log_E_m),
                 "nominal_end_difference": self.nominal_end_difference,
+                "nominal_followed": self.nominal_followed,
                 "end_differences": self.end_differences.tolist(),
                 "time_scale": self.physics.time_scale,
                 "sensing": self.options.sensing,

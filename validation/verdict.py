@@ -12,9 +12,12 @@ With d = physics - kinematic and TOLERANCE = 0.15 (natural-log units), the verdi
 
 * ``agrees``: |d log E_a| <= 0.15 and |d log E_m| <= 0.15;
 * ``below_resolution``: not ``agrees``, the kinematic log E_a is below the floor, physics
-  log E_a <= floor + 0.15 and |d log E_m| <= 0.15: physics confirms the convergence down
-  to what it can resolve;
-* ``disagrees``: anything else (and any comparison with a non-finite figure).
+  log E_a lies in [kinematic - 0.15, floor + 0.15] and |d log E_m| <= 0.15: physics
+  confirms the convergence down to what it can resolve. A physics cloud much tighter than
+  the model's (physics < kinematic - 0.15) is a disagreement, not a confirmation;
+* ``disagrees``: anything else, any comparison with a non-finite figure, and any whose
+  nominal robot did not follow its plan: a nominal physics end farther than
+  ``FOLLOW_FRACTION`` (2%) of the kinematic path length from the kinematic end.
 
 A configuration without a calibration gets a floor of None, and then only ``agrees`` or
 ``disagrees``.
@@ -37,6 +40,7 @@ from validation.swarm import SwarmOptions
 from validation.terrain import CONTACT
 
 TOLERANCE = 0.15
+FOLLOW_FRACTION = 0.02  # of the kinematic path length: the nominal end's allowed offset
 CALIBRATION_FORMAT = "convnav-physics-calibration/1"
 DEFAULT_CALIBRATION = Path(__file__).resolve().parent / "calibration.json"
 
@@ -72,18 +76,28 @@ class Resolution:
 
 
 def judge(kin_log_E_a: float, phys_log_E_a: float, kin_log_E_m: float, phys_log_E_m: float,
-          floor_log_E_a: float | None) -> Verdict:
-    """The verdict of the rule in the module docstring, applied exactly."""
+          floor_log_E_a: float | None, *, followed: bool = True) -> Verdict:
+    """The verdict of the rule in the module docstring, applied exactly. ``followed``: the
+    nominal physics robot ended within FOLLOW_FRACTION of the path length of the kinematic
+    nominal's end (``nominal_followed``)."""
     values = (kin_log_E_a, phys_log_E_a, kin_log_E_m, phys_log_E_m)
-    if not all(math.isfinite(v) for v in values):
+    if not followed or not all(math.isfinite(v) for v in values):
         return Verdict.DISAGREES
     d_a, d_m = phys_log_E_a - kin_log_E_a, phys_log_E_m - kin_log_E_m
     if abs(d_a) <= TOLERANCE and abs(d_m) <= TOLERANCE:
         return Verdict.AGREES
     if (floor_log_E_a is not None and kin_log_E_a < floor_log_E_a
-            and phys_log_E_a <= floor_log_E_a + TOLERANCE and abs(d_m) <= TOLERANCE):
+            and kin_log_E_a - TOLERANCE <= phys_log_E_a <= floor_log_E_a + TOLERANCE
+            and abs(d_m) <= TOLERANCE):
         return Verdict.BELOW_RESOLUTION
     return Verdict.DISAGREES
+
+
+def nominal_followed(end_difference: float, path_length: float) -> bool:
+    """Whether a nominal robot that ended ``end_difference`` from the kinematic nominal's
+    end followed a plan of kinematic ``path_length`` (both in plan units)."""
+    return bool(math.isfinite(end_difference)
+                and end_difference <= FOLLOW_FRACTION * path_length)
 
 
 def _model_digest() -> str:

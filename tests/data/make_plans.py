@@ -13,6 +13,7 @@ not silently change what the physics tests check. Each plan is on the paper hill
 | jagged_rrt_m3.json | B-RRT method 3 (seed 3): many short, jagged actions |
 | straight_p2.json | a straight line driven at p = 2 throughout: p far from 1 |
 | saturated_topt_m8.json | T-OPT m8, calibration pair 6 (seed 11): log E_a -7.57, saturated |
+| saturated_topt_m2.json | T-OPT m2, calibration pair 10 (seed 11): log E_a -8.39, saturated |
 
 ``python -m tests.data.make_plans NAME ...`` regenerates only the named files.
 """
@@ -49,7 +50,7 @@ def straight_p2(hill: PaperHill, start: tuple[float, float], goal: tuple[float, 
 
 def main(names: list[str] | None = None) -> None:
     hill = PaperHill()
-    calibration_pair = random_pairs(hill, 60, 11)[6]
+    calibration_pairs = random_pairs(hill, 60, 11)
     a, b = (-1.2, 0.6), (0.2, 1.4)
     plans = {
         "convergent_topt_m2": plan_method("m2", hill, a, b).plan,
@@ -57,7 +58,8 @@ def main(names: list[str] | None = None) -> None:
         "divergent_straight": straight_line_plan(hill, (-1.5, 0.3), (-0.5, 1.0)),
         "jagged_rrt_m3": plan_method("m3", hill, (-0.3, 2.2), (0.3, 2.0), seed=3).plan,
         "straight_p2": straight_p2(hill, (0.9, 0.5), (1.5, 1.3)),
-        "saturated_topt_m8": plan_method("m8", hill, *calibration_pair).plan,
+        "saturated_topt_m8": plan_method("m8", hill, *calibration_pairs[6]).plan,
+        "saturated_topt_m2": plan_method("m2", hill, *calibration_pairs[10]).plan,
     }
     for name, plan in plans.items():
         if names and name not in names:
