@@ -10,21 +10,25 @@ from numpy.typing import ArrayLike, NDArray
 
 from convnav.errors import HillError
 from convnav.hill import Domain, as_points, sym2, sym3
+from convnav.spline import UniformSpline
 
 FloatArray = NDArray[np.float64]
+CHUNK = 65536  # points per spline call when a whole lattice is checked
 
 
 class GridHill:
     """A hill interpolated from a regular grid of heights (a DEM or heightmap).
 
     ``heights`` has shape (ny, nx): rows run along y and columns along x, the same
-    convention as a MuJoCo heightfield and as ``numpy.meshgrid(x, y)``. The surface is an
-    interpolating tensor-product spline of degree ``degree`` (5 by default: quintic, so the
-    Hessian and the third derivatives that the divergence gradients need are continuous;
-    3 gives a bicubic spline, C2). Heights are in plan units, the same units as x and y.
+    convention as a MuJoCo heightfield and as ``numpy.meshgrid(x, y)``. The surface is the
+    interpolating tensor-product B-spline of degree ``degree`` on the grid's nodes
+    (``convnav.spline``: 5 by default, quintic, so the Hessian and the third derivatives
+    that the divergence gradients need are continuous; 3 gives a bicubic spline, C2).
+    Heights are in plan units, the same units as x and y. Every query costs the same
+    whatever the grid's size, and T-OPT's CasADi model is the same surface.
 
-    Outside the grid the spline's boundary pieces are extended; the domain says where the
-    data is.
+    Just outside the grid the spline continues smoothly (mirror-extended coefficients);
+    the domain says where the data is.
     """
 
     def __init__(
@@ -36,8 +40,6 @@ class GridHill:
         degree: int = 5,
         source: str | None = None,
     ) -> None:
-        from scipy.interpolate import RectBivariateSpline
-
         raw = np.asarray(heights)
         if raw.dtype.kind not in "iuf":
             raise HillError(f"grid hill `heights` must be real numbers, got dtype {raw.dtype} "
@@ -62,7 +64,8 @@ class GridHill:
         self._heights = z
         self._degree = degree
         self.source = source
-        self._spline = RectBivariateSpline(self._x, self._y, z.T, kx=degree, ky=degree, s=0)
+        self.spline = UniformSpline(z, self._domain.x_min, self._x[1] - self._x[0],
+                                    self._domain.y_min, self._y[1] - self._y[0], degree)
         self._check_slope()
 
     def _check_slope(self) -> None:
@@ -74,7 +77,8 @@ class GridHill:
         xs = np.linspace(d.x_min, d.x_max, 2 * self._x.size - 1)
         ys = np.linspace(d.y_min, d.y_max, 2 * self._y.size - 1)
         q = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
-        slope = np.linalg.norm(self.gradient(q), axis=-1)
+        slope = np.concatenate([np.linalg.norm(self.gradient(q[i:i + CHUNK]), axis=-1)
+                                for i in range(0, q.shape[0], CHUNK)])
         i = int(np.argmin(slope))
         extent = max(d.x_max - d.x_min, d.y_max - d.y_min)
         floor = 1e-9 * (1.0 + float(np.max(np.abs(self._heights)))) / extent  # round-off
@@ -137,27 +141,31 @@ class GridHill:
         """(ny, nx)."""
         return (self._heights.shape[0], self._heights.shape[1])
 
-    def _ev(self, q: ArrayLike, dx: int, dy: int) -> FloatArray:
-        a = as_points(q)
-        flat = a.reshape(-1, 2)
-        v = self._spline.ev(flat[:, 0], flat[:, 1], dx=dx, dy=dy)
-        return np.asarray(v, dtype=float).reshape(a.shape[:-1])
-
     def height(self, q: ArrayLike) -> FloatArray:
         """h(q) from the spline, shape (...)."""
-        return self._ev(q, 0, 0)
+        a = as_points(q)
+        return self.spline.table(a, 0)[..., 0, 0]
 
     def gradient(self, q: ArrayLike) -> FloatArray:
         """grad h(q) from the spline, shape (..., 2)."""
-        return np.stack([self._ev(q, 1, 0), self._ev(q, 0, 1)], axis=-1)
+        t = self.spline.table(as_points(q), 1)
+        return np.stack([t[..., 0, 1], t[..., 1, 0]], axis=-1)
 
     def hessian(self, q: ArrayLike) -> FloatArray:
         """The spline's Hessian at q, shape (..., 2, 2)."""
-        return sym2(self._ev(q, 2, 0), self._ev(q, 1, 1), self._ev(q, 0, 2))
+        t = self.spline.table(as_points(q), 2)
+        return sym2(t[..., 0, 2], t[..., 1, 1], t[..., 2, 0])
+
+    def gradient_and_hessian(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """(grad h, Hessian) at q from one pass over the spline: (..., 2), (..., 2, 2)."""
+        t = self.spline.table(as_points(q), 2)
+        return (np.stack([t[..., 0, 1], t[..., 1, 0]], axis=-1),
+                sym2(t[..., 0, 2], t[..., 1, 1], t[..., 2, 0]))
 
     def third_derivatives(self, q: ArrayLike) -> FloatArray:
         """The spline's third derivatives at q, shape (..., 2, 2, 2)."""
-        return sym3(self._ev(q, 3, 0), self._ev(q, 2, 1), self._ev(q, 1, 2), self._ev(q, 0, 3))
+        t = self.spline.table(as_points(q), 3)
+        return sym3(t[..., 0, 3], t[..., 1, 2], t[..., 2, 1], t[..., 3, 0])
 
     def spec(self) -> dict[str, Any]:
         """The plan file's hill object (heights inline unless loaded from a file)."""

@@ -23,7 +23,6 @@ from collections.abc import Callable
 from typing import Any
 
 import casadi as ca
-import numpy as np
 
 from convnav.errors import InvalidParameterError
 from convnav.formulas import rk4, rotate, symmetric_entries
@@ -38,14 +37,10 @@ def symbolic_height(hill: Hill) -> Callable[[Sym], Sym]:
     if isinstance(hill, PaperHill):
         return lambda q: 3.0 * q[1] + ca.sin(q[0] + q[0] * q[1])
     if isinstance(hill, GridHill):
-        d = hill.domain
-        ny, nx = hill.shape
-        xs = np.linspace(d.x_min, d.x_max, nx)
-        ys = np.linspace(d.y_min, d.y_max, ny)
-        deg = hill.degree
-        f = ca.interpolant("h", "bspline", [xs, ys], hill.heights.T.ravel(order="F"),
-                           {"degree": [deg, deg]})
-        return lambda q: f(q)
+        # the very surface the simulator evaluates (same knots and coefficients), called
+        # as a function from the SX graphs (a B-spline node cannot be inlined into SX)
+        f = hill.spline.casadi_function()
+        return lambda q: f.call([q], False, True)[0]
     custom = getattr(hill, "casadi_height", None)
     if callable(custom):
         return lambda q: custom(q)

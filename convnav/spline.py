@@ -1,0 +1,190 @@
+"""A height grid as a smooth surface: a tensor-product B-spline on the grid's own nodes.
+
+The surface is h(x, y) = sum_ij c_ij B((x - x_i) / dx) B((y - y_j) / dy), with B the
+centred cardinal B-spline of odd degree k (3: C2, 5: C4) on uniform knots through the grid
+nodes and (k - 1) / 2 nodes beyond each edge. It interpolates every height. The
+coefficients come from one banded solve per axis (``scipy.interpolate.make_interp_spline``
+on those knots, O(cells)), with the (k - 1) / 2 end conditions per edge taken from the data:
+the first and (for k = 5) second derivative of the polynomial of degree k through the
+last k + 1 heights, so that an edge keeps its slope and curvature (no artificial flat rim,
+as a mirror boundary would make). Beyond the last node the edge pieces continue.
+
+Evaluation is vectorized over points and gives the height and every derivative up to
+third order in one pass: per point, the k + 1 basis values (and their derivatives) per
+axis and the (k + 1) x (k + 1) coefficient patch, so its cost is independent of the
+grid's size. The same surface is available to CasADi (``casadi_function``) as a B-spline
+on the same knots and coefficients, so T-OPT, the RRT kernels and the simulator all see
+exactly one surface.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import cache
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from convnav.errors import HillError
+
+FloatArray = NDArray[np.float64]
+ORDERS = ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2), (3, 0), (2, 1), (1, 2), (0, 3))
+
+
+@cache
+def _pieces(k: int) -> FloatArray:
+    """The k + 1 polynomial pieces of the cardinal B-spline of degree k on knots 0 .. k + 1,
+    as power-basis coefficients in t in [0, 1): row j is the piece on [j, j + 1)."""
+    from scipy.interpolate import BSpline
+
+    b = BSpline.basis_element(np.arange(k + 2, dtype=float), extrapolate=False)
+    t = (np.arange(k + 1) + 0.5) / (k + 1)
+    vander = np.vander(t, k + 1, increasing=True)
+    rows = [np.linalg.solve(vander, np.nan_to_num(b(j + t))) for j in range(k + 1)]
+    return np.asarray(rows)
+
+
+@cache
+def _derivative_matrices(k: int) -> FloatArray:
+    """D[d] (k + 1, k + 1): the power-basis coefficients of the d-th derivative of each
+    basis offset r = 0 .. k (offset r uses piece k - r), for d = 0 .. 3."""
+    pieces = _pieces(k)[::-1]  # offset r -> piece k - r
+    out = np.zeros((4, k + 1, k + 1))
+    for d in range(4):
+        for r in range(k + 1):
+            c = pieces[r]
+            for _ in range(d):
+                c = np.polynomial.polynomial.polyder(c)
+            out[d, r, : c.size] = c
+    return out
+
+
+@cache
+def _stacked(k: int, orders: int) -> FloatArray:
+    """The derivative matrices for orders 0 .. orders - 1 side by side, (k + 1, orders (k + 1)):
+    the power basis (n, k + 1) times this gives every basis value and derivative."""
+    d = _derivative_matrices(k)[:orders]  # (orders, r, c)
+    return np.ascontiguousarray(np.transpose(d, (2, 0, 1)).reshape(k + 1, -1))
+
+
+def _basis(t: FloatArray, k: int, orders: int) -> FloatArray:
+    """Basis values at fractional offsets t (n,) for derivative orders 0 .. orders - 1:
+    shape (n, orders, k + 1), in index units."""
+    powers = t[:, None] ** np.arange(k + 1)  # (n, k + 1)
+    return (powers @ _stacked(k, orders)).reshape(t.size, orders, k + 1)
+
+
+def _end_derivatives(z: FloatArray, k: int) -> tuple[FloatArray, FloatArray]:
+    """(first, second) derivatives in index units at index 0 of each column of z (n, m), of
+    the polynomial of degree min(k, n - 1) through the first heights."""
+    d = min(k, z.shape[0] - 1)
+    x = np.arange(d + 1, dtype=float)
+    a = np.linalg.solve(np.vander(x, d + 1, increasing=True), z[: d + 1])
+    second = 2.0 * a[2] if d >= 2 else np.zeros(z.shape[1])
+    return a[1], second
+
+
+def _interpolate(z: FloatArray, k: int, axis: int) -> FloatArray:
+    """B-spline coefficients along ``axis`` on uniform knots through the nodes and
+    (k - 1) / 2 beyond each end (n + k - 1 per line), interpolating z, with end conditions
+    from the data (module docstring)."""
+    from scipy.interpolate import make_interp_spline
+
+    lines = np.moveaxis(z, axis, 0).reshape(z.shape[axis], -1)
+    n = lines.shape[0]
+    x = np.arange(n, dtype=float)
+    knots = np.arange(-k, n + k, dtype=float)
+    d1l, d2l = _end_derivatives(lines, k)
+    d1r, d2r = _end_derivatives(lines[::-1], k)
+    left, right = [(1, d1l)], [(1, -d1r)]
+    if k == 5:
+        left.append((2, d2l))
+        right.append((2, d2r))
+    c = make_interp_spline(x, lines, k=k, t=knots, bc_type=(left, right)).c
+    shape = list(np.moveaxis(z, axis, 0).shape)
+    shape[0] = c.shape[0]
+    return np.ascontiguousarray(np.moveaxis(c.reshape(shape), 0, axis))
+
+
+class UniformSpline:
+    """The B-spline surface of a regular grid (see the module docstring).
+
+    ``heights`` (ny, nx): rows along y, columns along x; node (j, i) is at
+    (x0 + i dx, y0 + j dy). ``degree`` 3 or 5.
+    """
+
+    def __init__(self, heights: ArrayLike, x0: float, dx: float, y0: float, dy: float,
+                 degree: int = 5) -> None:
+        z = np.asarray(heights, dtype=float)
+        if degree not in (3, 5):
+            raise HillError(f"spline `degree` must be 3 or 5, got {degree!r}")
+        self.degree = degree
+        self.x0, self.dx, self.y0, self.dy = float(x0), float(dx), float(y0), float(dy)
+        self.shape = z.shape
+        self.pad = (degree - 1) // 2  # coefficients beyond the first node, per side
+        self.coef = _interpolate(_interpolate(z, degree, axis=1), degree, axis=0)
+        self._flat = self.coef.ravel()
+        r = np.arange(degree + 1)
+        self._offsets = (r[:, None] * self.coef.shape[1] + r[None, :]).ravel()[None, :]
+        self._origin = np.array([self.x0, self.y0])
+        self._step = np.array([self.dx, self.dy])
+        self._exponents = np.arange(degree + 1)
+        # the first interval index m the coefficients cover, per axis (x, y)
+        self._m_low = 0
+        self._m_high = np.array([z.shape[1], z.shape[0]]) - 2
+        oy, ox = np.mgrid[0:4, 0:4]
+        self._scale = 1.0 / (self.dx**ox * self.dy**oy)
+
+    # -- numpy -----------------------------------------------------------------------------
+    def table(self, q: ArrayLike, max_order: int = 2) -> FloatArray:
+        """T[..., b, a] = d^(a+b) h / dx^a dy^b at points q (..., 2) for a, b <= max_order
+        (<= 3); entries with a + b > max_order are products of lower-order factors, not
+        derivatives, and must not be read. Shape (..., max_order + 1, max_order + 1)."""
+        a = np.asarray(q, dtype=float)
+        flat = a.reshape(-1, 2)
+        k = self.degree
+        u = (flat - self._origin) / self._step  # node coordinates (n, 2)
+        m = np.clip(np.floor(u), self._m_low, self._m_high)
+        t = u - m
+        start = m.astype(np.intp) + (self.pad - (k - 1) // 2)
+        orders = max_order + 1
+        powers = t[:, :, None] ** self._exponents  # (n, 2, k + 1)
+        basis = (powers @ _stacked(k, orders)).reshape(-1, 2, orders, k + 1)
+        index = start[:, 1] * self.coef.shape[1] + start[:, 0]
+        patch = self._flat[index[:, None] + self._offsets].reshape(-1, k + 1, k + 1)
+        rows = basis[:, 1] @ patch  # (n, y-order, x-node): y contracted
+        out = rows @ np.swapaxes(basis[:, 0], 1, 2)  # (n, y-order, x-order)
+        out *= self._scale[:orders, :orders]
+        return out.reshape(*a.shape[:-1], orders, orders)
+
+    def derivatives(self, q: ArrayLike, max_order: int = 2) -> dict[tuple[int, int], FloatArray]:
+        """h and its partial derivatives d^(a+b) h / dx^a dy^b with a + b <= max_order
+        (<= 3) at points q (..., 2): {(a, b): array (...)}."""
+        t = self.table(q, max_order)
+        return {(ox, oy): t[..., oy, ox] for ox, oy in ORDERS if ox + oy <= max_order}
+
+    # -- CasADi ----------------------------------------------------------------------------
+    def knots(self) -> tuple[list[float], list[float]]:
+        """The knot vectors (x, y) of the padded coefficients, in plan units."""
+        k = self.degree
+        ncy, ncx = self.coef.shape
+        shift = self.pad + (k + 1) / 2
+        kx = [self.x0 + (j - shift) * self.dx for j in range(ncx + k + 1)]
+        ky = [self.y0 + (j - shift) * self.dy for j in range(ncy + k + 1)]
+        return kx, ky
+
+    def casadi_function(self, name: str = "h") -> object:
+        """An MX CasADi Function q (2,) -> h(q) on the same knots and coefficients (called
+        from SX graphs as a function call, never inlined: ``symbolic_height``)."""
+        import casadi as ca
+
+        q = ca.MX.sym("q", 2)
+        kx, ky = self.knots()
+        expr = ca.bspline(q, ca.DM(self.coef.ravel(order="C")), [kx, ky],
+                          [self.degree, self.degree], 1, {})
+        return ca.Function(name, [q], [expr])
+
+
+def lattice_size(extent: float, spacing: float) -> int:
+    """Nodes of a lattice of ``spacing`` over ``extent`` (both ends included)."""
+    return math.ceil(extent / spacing - 1e-9) + 1
