@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from functools import cache
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -173,7 +174,7 @@ class UniformSpline:
         ky = [self.y0 + (j - shift) * self.dy for j in range(ncy + k + 1)]
         return kx, ky
 
-    def casadi_function(self, name: str = "h") -> object:
+    def casadi_function(self, name: str = "h") -> Any:
         """An MX CasADi Function q (2,) -> h(q) on the same knots and coefficients (called
         from SX graphs as a function call, never inlined: ``symbolic_height``)."""
         import casadi as ca
