@@ -100,6 +100,8 @@ class GridHill:
         in .npy and that starts with the .npy magic string (nothing else is opened)."""
         import stat
 
+        from convnav.dem import read_npy_stream
+
         p = Path(path)
         if p.suffix != ".npy":
             raise HillError(f"grid hill file {p}: the name must end in .npy")
@@ -116,10 +118,10 @@ class GridHill:
                 if fh.read(6) != b"\x93NUMPY":
                     raise HillError(f"grid hill file {p} is not a .npy array (no .npy header)")
                 fh.seek(0)
-                z = np.load(fh, allow_pickle=False)
-        except (OSError, ValueError, EOFError) as exc:
+                z = read_npy_stream(fh, f"grid hill file {p}")
+        except OSError as exc:
             raise HillError(f"grid hill file {p} is not a readable .npy array: {exc}") from None
-        return cls(z, x_range, y_range, degree=degree, source=str(path))
+        return cls(z, x_range, y_range, degree=degree, source=str(Path(path).absolute()))
 
     @property
     def domain(self) -> Domain:
@@ -179,4 +181,8 @@ class GridHill:
         out["y"] = [d.y_min, d.y_max]
         if self._degree != 5:
             out["degree"] = self._degree
+        if self.source is not None:
+            from convnav.dem import heights_digest
+
+            out["sha256"] = heights_digest(self._heights)
         return out

@@ -197,16 +197,18 @@ def curvature_sign(hill: Hill, q: ArrayLike) -> NDArray[np.int_]:
     return np.sign(curvature_numerator(hill, q)).astype(int)
 
 
-HILL_KINDS = ("paper", "grid")
+HILL_KINDS = ("paper", "grid", "dem")
 
 
 def hill_from_spec(spec: dict[str, Any], base_dir: str | Path | None = None) -> Hill:
     """Build the hill that a plan file's ``hill`` object describes.
 
-    Kinds: ``{"kind": "paper"}`` (eq. 24) and ``{"kind": "grid", "path": "heights.npy" |
-    "heights": [[...], ...], "x": [x_min, x_max], "y": [y_min, y_max], "degree": 5}``. A
-    relative ``path`` is taken relative to ``base_dir`` (the plan file's folder).
-    Errors name the field as ``hill.<key>``.
+    Kinds: ``{"kind": "paper"}`` (eq. 24), ``{"kind": "grid", "path": "heights.npy" |
+    "heights": [[...], ...], "x": [x_min, x_max], "y": [y_min, y_max], "degree": 5,
+    "sha256": ...}`` and ``{"kind": "dem", ...}`` (a DEM in metres, ``convnav.dem``). A
+    relative ``path`` is taken relative to ``base_dir`` (the plan file's folder); a hill
+    built from a file records its absolute path and the digest of its heights, which is
+    checked when the spec carries one. Errors name the field as ``hill.<key>``.
     """
     if not isinstance(spec, dict):
         raise HillError(f"`hill` must be an object, got {type(spec).__name__}")
@@ -216,46 +218,59 @@ def hill_from_spec(spec: dict[str, Any], base_dir: str | Path | None = None) -> 
         if extra:
             raise HillError(f"`hill.{extra[0]}` is not a field of the paper hill")
         return PaperHill()
-    if kind == "grid":
-        from convnav.grid_hill import GridHill
+    if kind == "dem":
+        from convnav.dem import dem_from_spec
 
-        allowed = {"kind", "path", "heights", "x", "y", "degree"}
-        extra = sorted(set(spec) - allowed)
-        if extra:
-            raise HillError(
-                f"`hill.{extra[0]}` is not a field of a grid hill (allowed: {sorted(allowed)})"
-            )
-        ranges = {}
-        for key in ("x", "y"):
-            r = spec.get(key)
-            if (
-                not isinstance(r, list)
-                or len(r) != 2
-                or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in r)
-            ):
-                raise HillError(f"`hill.{key}` must be [min, max], got {r!r}")
-            if not (math.isfinite(r[0]) and math.isfinite(r[1]) and r[0] < r[1]):
-                raise HillError(f"`hill.{key}` must be finite with min < max, got {r!r}")
-            ranges[key] = (float(r[0]), float(r[1]))
-        degree = spec.get("degree", 5)
-        if isinstance(degree, bool) or not isinstance(degree, int) or degree not in (3, 5):
-            raise HillError(f"`hill.degree` must be the integer 3 or 5, got {degree!r}")
-        has_path, has_heights = "path" in spec, "heights" in spec
-        if has_path == has_heights:
-            raise HillError("a grid hill needs exactly one of `hill.path` and `hill.heights`")
-        if has_path:
-            raw = spec["path"]
-            if not isinstance(raw, str) or not raw:
-                raise HillError(f"`hill.path` must be a file name, got {raw!r}")
-            p = Path(raw)
-            if not p.is_absolute() and base_dir is not None:
-                p = Path(base_dir) / p
-            hill = GridHill.from_npy(p, ranges["x"], ranges["y"], degree=degree)
-            hill.source = raw
-            return hill
+        return dem_from_spec(spec, base_dir)
+    if kind == "grid":
+        return _grid_from_spec(spec, base_dir)
+    raise HillError(f"`hill.kind` must be one of {list(HILL_KINDS)}, got {kind!r}")
+
+
+def _grid_from_spec(spec: dict[str, Any], base_dir: str | Path | None) -> Hill:
+    from convnav.dem import heights_digest
+    from convnav.grid_hill import GridHill
+
+    allowed = {"kind", "path", "heights", "x", "y", "degree", "sha256"}
+    extra = sorted(set(spec) - allowed)
+    if extra:
+        raise HillError(
+            f"`hill.{extra[0]}` is not a field of a grid hill (allowed: {sorted(allowed)})"
+        )
+    ranges = {}
+    for key in ("x", "y"):
+        r = spec.get(key)
+        if (
+            not isinstance(r, list)
+            or len(r) != 2
+            or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in r)
+        ):
+            raise HillError(f"`hill.{key}` must be [min, max], got {r!r}")
+        if not (math.isfinite(r[0]) and math.isfinite(r[1]) and r[0] < r[1]):
+            raise HillError(f"`hill.{key}` must be finite with min < max, got {r!r}")
+        ranges[key] = (float(r[0]), float(r[1]))
+    degree = spec.get("degree", 5)
+    if isinstance(degree, bool) or not isinstance(degree, int) or degree not in (3, 5):
+        raise HillError(f"`hill.degree` must be the integer 3 or 5, got {degree!r}")
+    has_path, has_heights = "path" in spec, "heights" in spec
+    if has_path == has_heights:
+        raise HillError("a grid hill needs exactly one of `hill.path` and `hill.heights`")
+    if has_path:
+        raw = spec["path"]
+        if not isinstance(raw, str) or not raw:
+            raise HillError(f"`hill.path` must be a file name, got {raw!r}")
+        p = Path(raw).expanduser()
+        if not p.is_absolute() and base_dir is not None:
+            p = Path(base_dir) / p
+        hill = GridHill.from_npy(p.absolute(), ranges["x"], ranges["y"], degree=degree)
+    else:
         try:
             z = np.asarray(spec["heights"], dtype=float)
         except (TypeError, ValueError):
             raise HillError("`hill.heights` must be a rectangular array of numbers") from None
-        return GridHill(z, ranges["x"], ranges["y"], degree=degree)
-    raise HillError(f"`hill.kind` must be one of {list(HILL_KINDS)}, got {kind!r}")
+        hill = GridHill(z, ranges["x"], ranges["y"], degree=degree)
+    want = spec.get("sha256")
+    if want is not None and want != heights_digest(hill.heights):
+        raise HillError(f"`hill.sha256`: the grid {spec.get('path', '(inline)')} holds other "
+                        "heights than the plan was made on")
+    return hill

@@ -132,7 +132,7 @@ def solve_topt(solver: Any, start: ArrayLike, goal: ArrayLike, options: Any, *,
     from dataclasses import replace
 
     from convnav.planners.search import plan_rrt
-    from convnav.topt.solve import with_effort
+    from convnav.topt.result import with_effort
 
     res = solver.solve(start, goal, options, method=method, **kwargs)
     if (res.feasible or res.certificate is not None or kwargs.get("init") is not None

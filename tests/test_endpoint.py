@@ -77,14 +77,14 @@ def test_endpoint_objective_lowers_the_end_spread_where_the_direction_rotates(
 def test_guess_solve_is_cut_off_only_without_divergence_constraints(
         topt: Topt, monkeypatch) -> None:
     seen: list[tuple[Objective, int, Mode]] = []
-    solve = Topt.solve
+    solve = Topt._solve  # every solve, the inner ones included, runs through it
 
     def spy(self: Topt, *args, **kwargs):  # type: ignore[no-untyped-def]
         o = args[2]
         seen.append((o.objective, o.max_iter, o.mode))
         return solve(self, *args, **kwargs)
 
-    monkeypatch.setattr(Topt, "solve", spy)
+    monkeypatch.setattr(Topt, "_solve", spy)
     for name in ("m2e", "m8e"):
         seen.clear()
         res = topt.solve(*PAIR, topt_preset(name))

@@ -105,7 +105,16 @@ def test_grid_hill_from_npy_spec_round_trip(tmp_path) -> None:
     hill = hill_from_spec(spec, base_dir=tmp_path)
     q = np.array([[0.1, 1.2], [-1.3, 0.4]])
     np.testing.assert_allclose(hill.height(q), grid.height(q), atol=1e-12)
-    assert hill.spec() == spec
+    # the plan's copy names the file absolutely, with the heights' digest
+    written = hill.spec()
+    assert written["path"] == str(tmp_path / "dem.npy") and len(written["sha256"]) == 64
+    assert {k: v for k, v in written.items() if k not in ("path", "sha256")} == {
+        k: v for k, v in spec.items() if k != "path"}
+    elsewhere = hill_from_spec(written, base_dir=tmp_path / "another" / "folder")
+    np.testing.assert_allclose(elsewhere.height(q), grid.height(q), atol=1e-12)
+    np.save(tmp_path / "dem.npy", grid.heights + 1.0)  # the file changed since
+    with pytest.raises(HillError, match=r"hill\.sha256"):
+        hill_from_spec(written)
     inline = hill_from_spec(grid.spec())
     np.testing.assert_allclose(inline.gradient(q), grid.gradient(q), atol=1e-12)
 

@@ -52,8 +52,9 @@ def test_a_nominal_robot_that_did_not_follow_its_plan_never_agrees() -> None:
     assert judge(-2.0, -2.0, 0.1, 0.1, -6.0) is A
     assert judge(-2.0, -2.0, 0.1, 0.1, -6.0, followed=False) is D
     assert judge(-8.0, -6.0, 0.0, 0.0, -6.0, followed=False) is D
-    assert nominal_followed(0.05, 2.5) and not nominal_followed(0.0501, 2.5)
-    assert not nominal_followed(math.nan, 2.5)
+    assert nominal_followed(0.05, 2.5, 0.01) and not nominal_followed(0.0501, 2.5, 0.01)
+    assert nominal_followed(0.05, 0.3, 0.05) and not nominal_followed(0.0501, 0.3, 0.05)
+    assert not nominal_followed(math.nan, 2.5, 0.05)
 
 
 def _write(path: Path, entries: list[dict]) -> Path:

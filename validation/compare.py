@@ -43,9 +43,10 @@ class Comparison:
 
     @property
     def nominal_followed(self) -> bool:
-        """The nominal robot ended within 2% of the path length of the kinematic end
-        (``validation.verdict.nominal_followed``): it followed its plan."""
-        return nominal_followed(self.nominal_end_difference, self.kinematic.path_length)
+        """The nominal robot ended within the goal half width or 2% of the path length of
+        the kinematic end (``validation.verdict.nominal_followed``): it followed its plan."""
+        return nominal_followed(self.nominal_end_difference, self.kinematic.path_length,
+                                self.plan.goal_half_width)
 
     @property
     def nominal_end_difference(self) -> float:

@@ -16,8 +16,9 @@ With d = physics - kinematic and TOLERANCE = 0.15 (natural-log units), the verdi
   confirms the convergence down to what it can resolve. A physics cloud much tighter than
   the model's (physics < kinematic - 0.15) is a disagreement, not a confirmation;
 * ``disagrees``: anything else, any comparison with a non-finite figure, and any whose
-  nominal robot did not follow its plan: a nominal physics end farther than
-  ``FOLLOW_FRACTION`` (2%) of the kinematic path length from the kinematic end.
+  nominal robot did not follow its plan: a nominal physics end farther from the kinematic
+  end than the larger of the goal square's half width and ``FOLLOW_FRACTION`` (2%) of the
+  kinematic path length.
 
 A configuration without a calibration gets a floor of None, and then only ``agrees`` or
 ``disagrees``.
@@ -78,8 +79,8 @@ class Resolution:
 def judge(kin_log_E_a: float, phys_log_E_a: float, kin_log_E_m: float, phys_log_E_m: float,
           floor_log_E_a: float | None, *, followed: bool = True) -> Verdict:
     """The verdict of the rule in the module docstring, applied exactly. ``followed``: the
-    nominal physics robot ended within FOLLOW_FRACTION of the path length of the kinematic
-    nominal's end (``nominal_followed``)."""
+    nominal physics robot ended near enough the kinematic nominal's end
+    (``nominal_followed``)."""
     values = (kin_log_E_a, phys_log_E_a, kin_log_E_m, phys_log_E_m)
     if not followed or not all(math.isfinite(v) for v in values):
         return Verdict.DISAGREES
@@ -93,11 +94,13 @@ def judge(kin_log_E_a: float, phys_log_E_a: float, kin_log_E_m: float, phys_log_
     return Verdict.DISAGREES
 
 
-def nominal_followed(end_difference: float, path_length: float) -> bool:
+def nominal_followed(end_difference: float, path_length: float,
+                     goal_half_width: float) -> bool:
     """Whether a nominal robot that ended ``end_difference`` from the kinematic nominal's
-    end followed a plan of kinematic ``path_length`` (both in plan units)."""
+    end followed a plan of kinematic ``path_length``: within the larger of the goal half
+    width and FOLLOW_FRACTION of the path length (all in plan units)."""
     return bool(math.isfinite(end_difference)
-                and end_difference <= FOLLOW_FRACTION * path_length)
+                and end_difference <= max(goal_half_width, FOLLOW_FRACTION * path_length))
 
 
 def _model_digest() -> str:

@@ -314,3 +314,15 @@ class ToptNlp:
         z = np.asarray(w, dtype=float)[: NZ * self.n].reshape(self.n, NZ)
         return z[:, 0:2].copy(), z[:, 2:4] / self.horizon, z[:, 4].copy()
 
+
+def violation_report(
+    nlp: ToptNlp, w: NDArray[np.float64], lbx: NDArray[np.float64],
+    ubx: NDArray[np.float64], prm: NDArray[np.float64],
+) -> dict[str, float]:
+    """Largest violation of each constraint block and of the bounds, at w."""
+    g = np.asarray(nlp.f_g(w, prm)).ravel()
+    over = np.maximum(g - nlp.ubg, 0.0) + np.maximum(nlp.lbg - g, 0.0)
+    out = {b.name: float(np.max(over[b.start:b.stop], initial=0.0)) for b in nlp.blocks}
+    bound = np.maximum(w - ubx, 0.0) + np.maximum(lbx - w, 0.0)
+    out["bounds"] = float(np.max(bound, initial=0.0))
+    return out

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from typing import Any
 
@@ -93,3 +93,16 @@ def solve_summary(
         "initial_violation": initial_violation,
         **({"stats": stats} if stats else {}),
     }
+
+
+def with_effort(result: ToptResult, before: list[ToptResult]) -> ToptResult:
+    """``result`` with the iterations and solve time of the solves before it added, and
+    their statuses in ``stats["earlier_solves"]``."""
+    return replace(result, iterations=result.iterations + sum(r.iterations for r in before),
+                   solve_time_s=result.solve_time_s + sum(r.solve_time_s for r in before),
+                   build_time_s=result.build_time_s + sum(r.build_time_s for r in before),
+                   stats={**result.stats, "earlier_solves": [
+                       {"objective": r.plan.meta["options"]["objective"],
+                        "init": r.plan.meta["init"], "status": r.status.value,
+                        "iterations": r.iterations, "solve_time_s": r.solve_time_s}
+                       for r in before]})

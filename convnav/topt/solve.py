@@ -24,12 +24,13 @@ from convnav.errors import InvalidParameterError
 from convnav.hill import Hill
 from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan
 from convnav.planning import PlanningProblem
+from convnav.scale import default_goal_half_width, working_hill
 from convnav.simulate import simulate
 from convnav.symbolic import HillFunctions
 from convnav.topt.backend import Backend, BackendOutput
 from convnav.topt.backends import REGISTRY
 from convnav.topt.codegen import codegen_dir
-from convnav.topt.nlp import TERM_NAMES, ToptNlp
+from convnav.topt.nlp import TERM_NAMES, ToptNlp, violation_report
 from convnav.topt.problem import (
     Guess,
     Mode,
@@ -41,7 +42,14 @@ from convnav.topt.problem import (
     options_summary,
     straight_line_guess,
 )
-from convnav.topt.result import FEASIBILITY_TOL, Status, ToptResult, solve_summary
+from convnav.topt.result import (
+    FEASIBILITY_TOL,
+    Status,
+    ToptResult,
+    solve_summary,
+    with_effort,
+)
+from convnav.topt.units import init_in_map_units, result_in_plan_units
 from convnav.waypoints import segments_from_waypoints
 
 BACKENDS = tuple(REGISTRY)
@@ -63,6 +71,8 @@ class Topt:
 
     def __init__(self, hill: Hill, codegen: str | Path | None = None) -> None:
         self.hill = hill
+        # the hill the NLPs are built on: the map in map units (convnav.scale)
+        self.work, self.scale = working_hill(hill)
         self.codegen_dir = codegen_dir(codegen)
         self._funs: HillFunctions | None = None
         self._nlps: dict[tuple[object, ...], ToptNlp] = {}
@@ -75,7 +85,7 @@ class Topt:
             return self._nlps[key], 0.0
         t = time.perf_counter()
         if self._funs is None:
-            self._funs = HillFunctions(self.hill)
+            self._funs = HillFunctions(self.work)
         nlp = ToptNlp(self._funs, options)
         self._nlps[key] = nlp
         return nlp, time.perf_counter() - t
@@ -100,11 +110,33 @@ class Topt:
         backend: str = "ipopt",
         init: Plan | Guess | None = None,
         method: str | None = None,
-        goal_half_width: float = DEFAULT_GOAL_HALF_WIDTH,
+        goal_half_width: float | None = None,
     ) -> ToptResult:
         """Solve one T-OPT problem from ``start`` to the goal square of half width
-        ``goal_half_width`` around ``goal``. Never raises for an infeasible problem: the
-        result's status says what happened. Raises InvalidParameterError for bad input."""
+        ``goal_half_width`` (plan units; default ``default_goal_half_width``) around
+        ``goal``. Never raises for an infeasible problem: the result's status says what
+        happened. Raises InvalidParameterError for bad input. On a map that is not the
+        paper's size the problem is solved in map units (``convnav.scale``)."""
+        eta = default_goal_half_width(self.hill) if goal_half_width is None else goal_half_width
+        PlanningProblem(self.hill, start, goal, eta)  # checked in the user's units
+        s = self.scale
+        res = self._solve(np.asarray(start, dtype=float) / s, np.asarray(goal, dtype=float) / s,
+                          options, backend=backend, method=method, goal_half_width=eta / s,
+                          init=init_in_map_units(init, s, self.work.spec()))
+        return result_in_plan_units(res, s, self.hill.spec())
+
+    def _solve(
+        self,
+        start: ArrayLike,
+        goal: ArrayLike,
+        options: ToptOptions | None = None,
+        *,
+        backend: str = "ipopt",
+        init: Plan | Guess | None = None,
+        method: str | None = None,
+        goal_half_width: float = DEFAULT_GOAL_HALF_WIDTH,
+    ) -> ToptResult:
+        """``solve`` in map units, on ``self.work``."""
         options = options or ToptOptions()
         if options.objective is Objective.ENDPOINT and init is None:
             return self._solve_endpoint(start, goal, options, backend, method,
@@ -112,7 +144,7 @@ class Topt:
         if backend not in BACKENDS:
             raise InvalidParameterError(f"`backend` must be one of {list(BACKENDS)}, "
                                         f"got {backend!r}")
-        problem = PlanningProblem(self.hill, start, goal, goal_half_width)
+        problem = PlanningProblem(self.work, start, goal, goal_half_width)
         if not options.goal_tolerance < problem.goal_half_width:
             raise InvalidParameterError(
                 f"`goal_tolerance` must be < the goal half width {problem.goal_half_width}, "
@@ -121,7 +153,7 @@ class Topt:
         if init is None:
             guess = straight_line_guess(problem, options)
         elif isinstance(init, Plan):
-            guess = guess_from_plan(init, self.hill, options)
+            guess = guess_from_plan(init, self.work, options)
         elif isinstance(init, Guess):
             guess = init
         else:
@@ -134,9 +166,9 @@ class Topt:
                       guess.source)
         if options.path_wise:
             t0 = time.perf_counter()
-            cells = curvature_cells(self.hill)  # cached per hill: built once per process
+            cells = curvature_cells(self.work)  # cached per hill: built once per process
             t1 = time.perf_counter()
-            cert = certify(self.hill, q0, problem.goal, problem.goal_half_width,
+            cert = certify(self.work, q0, problem.goal, problem.goal_half_width,
                            options.p_bounds, cells)
             if cert is not None:
                 return replace(
@@ -145,7 +177,7 @@ class Topt:
                                      extra_time=(time.perf_counter() - t1, t1 - t0)),
                     certificate=cert)
             if init is None:
-                guess = cell_map_guess(self.hill, problem, options, cells) or guess
+                guess = cell_map_guess(self.work, problem, options, cells) or guess
             before = time.perf_counter() - t1  # the check and the guess are solve time
         else:
             reason = self._impossible(q0, options)
@@ -187,7 +219,7 @@ class Topt:
         cap = ENDPOINT_GUESS_ITERATIONS if options.mode is Mode.NONE else options.max_iter
         guess_options = replace(options, objective=Objective.CONVERGENT,
                                 max_iter=min(options.max_iter, cap))
-        paper = self.solve(start, goal, guess_options, backend=backend, method=method,
+        paper = self._solve(start, goal, guess_options, backend=backend, method=method,
                            goal_half_width=goal_half_width)
         usable = paper.feasible or (paper.status is Status.ITERATION_LIMIT
                                     and bool(np.all(np.isfinite(paper.positions))))
@@ -195,7 +227,7 @@ class Topt:
             return paper if paper.certificate is not None else self._endpoint_retry(
                 start, goal, options, backend, method, goal_half_width, [paper])
         warm = Guess(paper.positions, paper.velocities, paper.powers, "paper_cost_solution")
-        res = self.solve(start, goal, options, backend=backend, init=warm, method=method,
+        res = self._solve(start, goal, options, backend=backend, init=warm, method=method,
                          goal_half_width=goal_half_width)
         if res.feasible:
             return with_effort(res, [paper])
@@ -205,9 +237,9 @@ class Topt:
     def _endpoint_retry(self, start: ArrayLike, goal: ArrayLike, options: ToptOptions,
                         backend: str, method: str | None, goal_half_width: float,
                         before: list[ToptResult]) -> ToptResult:
-        problem = PlanningProblem(self.hill, start, goal, goal_half_width)
-        res = self.solve(start, goal, options, backend=backend, method=method,
-                         init=straight_line_guess(problem, options),
+        problem = PlanningProblem(self.work, start, goal, goal_half_width)
+        res = self._solve(start, goal, options, backend=backend, method=method,
+                          init=straight_line_guess(problem, options),
                          goal_half_width=goal_half_width)
         return with_effort(res, before)
 
@@ -218,7 +250,7 @@ class Topt:
         if not (options.path_wise and result.feasible):
             return result
         t = time.perf_counter()
-        sim = simulate(result.plan, self.hill, particles=3)
+        sim = simulate(result.plan, self.work, particles=3)
         stats = {**result.stats, "path_max_D_m": sim.path_max_D_m}
         result = replace(result, solve_time_s=result.solve_time_s + time.perf_counter() - t)
         if sim.path_contracting:
@@ -238,8 +270,8 @@ class Topt:
         lo, hi = options.p_bounds
         if lo == hi == 1.0:
             return "D_m < 0 is impossible with p = 1 (Lemma 1)"
-        if not (strict_contraction_possible(self.hill, q0, lo)
-                or strict_contraction_possible(self.hill, q0, hi)):
+        if not (strict_contraction_possible(self.work, q0, lo)
+                or strict_contraction_possible(self.work, q0, hi)):
             return (f"D_m < 0 is impossible at the start for p in [{lo}, {hi}]: "
                     "det(H) (p - 1) < 0 fails there (Lemma 2, eq. 15)")
         return None
@@ -261,7 +293,7 @@ class Topt:
         plan (it meets every constraint; its objective is the path term alone), with
         ``solver_status`` and ``stats["cost_phase"]`` saying so."""
         guess = Guess(guess.positions, guess.velocities,
-                      contraction_seeking_powers(self.hill, guess.positions, options),
+                      contraction_seeking_powers(self.work, guess.positions, options),
                       f"{guess.source}_dm_powers")
         cap = min(options.max_iter, PHASE1_MAX_ITER) if options.path_wise else options.max_iter
         first = self._solve_once(
@@ -301,7 +333,7 @@ class Topt:
         nlp, build_time = self.nlp(options)
         build_time += extra_time[1]
         lbx, ubx = nlp.bounds(problem, options)
-        w0 = np.clip(nlp.pack(self.hill, guess, options), lbx, ubx)
+        w0 = np.clip(nlp.pack(self.work, guess, options), lbx, ubx)
         prm = nlp.parameters(options)
         solve_time = extra_time[0]
         if skip is not None:
@@ -338,7 +370,7 @@ class Topt:
         objective = float(np.asarray(nlp.f_obj(w, prm)[0]).item())
         init_obj = float(np.asarray(nlp.f_obj(w0, prm)[0]).item())
         pos, vel, powers = nlp.unpack(w)
-        seg = segments_from_waypoints(self.hill, pos, vel, powers, options.grid.dt)
+        seg = segments_from_waypoints(self.work, pos, vel, powers, options.grid.dt)
         term_map = dict(zip(TERM_NAMES, terms, strict=True))
         summary = solve_summary(out.status, out.solver_status, backend, objective, term_map,
                                 violations, out.iterations, solve_time, build_time, init_obj,
@@ -346,7 +378,7 @@ class Topt:
         meta = {"planner": "topt", "options": options_summary(options), "init": guess.source,
                 "solve": summary}
         plan = Plan(
-            hill=self.hill.spec(), start=problem.start_point, goal=problem.goal_point,
+            hill=self.work.spec(), start=problem.start_point, goal=problem.goal_point,
             segments=seg, goal_half_width=problem.goal_half_width, waypoints=pos,
             method=method or f"topt-{options.mode.value}", meta=meta,
         )
@@ -357,29 +389,3 @@ class Topt:
             build_time_s=build_time, plan=plan, positions=pos, velocities=vel, powers=powers,
             initial_objective=init_obj, initial_violation=init_viol, stats=out.stats,
         )
-
-
-def with_effort(result: ToptResult, before: list[ToptResult]) -> ToptResult:
-    """``result`` with the iterations and solve time of the solves before it added, and
-    their statuses in ``stats["earlier_solves"]``."""
-    return replace(result, iterations=result.iterations + sum(r.iterations for r in before),
-                   solve_time_s=result.solve_time_s + sum(r.solve_time_s for r in before),
-                   build_time_s=result.build_time_s + sum(r.build_time_s for r in before),
-                   stats={**result.stats, "earlier_solves": [
-                       {"objective": r.plan.meta["options"]["objective"],
-                        "init": r.plan.meta["init"], "status": r.status.value,
-                        "iterations": r.iterations, "solve_time_s": r.solve_time_s}
-                       for r in before]})
-
-
-def violation_report(
-    nlp: ToptNlp, w: NDArray[np.float64], lbx: NDArray[np.float64],
-    ubx: NDArray[np.float64], prm: NDArray[np.float64],
-) -> dict[str, float]:
-    """Largest violation of each constraint block and of the bounds, at w."""
-    g = np.asarray(nlp.f_g(w, prm)).ravel()
-    over = np.maximum(g - nlp.ubg, 0.0) + np.maximum(nlp.lbg - g, 0.0)
-    out = {b.name: float(np.max(over[b.start:b.stop], initial=0.0)) for b in nlp.blocks}
-    bound = np.maximum(w - ubx, 0.0) + np.maximum(lbx - w, 0.0)
-    out["bounds"] = float(np.max(bound, initial=0.0))
-    return out
