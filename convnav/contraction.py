@@ -22,8 +22,14 @@ would contradict.
 
 A certificate (``certify``) proves that no path with D_m < 0 everywhere joins the start to
 the goal square: p = 1 only (Lemma 1), the start on a zero-curvature curve, a start cell
-whose sign needs a p outside the bounds, or a goal square that meets no lattice node of
-the start's cell.
+whose sign needs a p outside the bounds, or a goal square that meets no lattice square of
+the start's region. For the last, the regions are taken generously (*reach labels*):
+lattice nodes near the zero-curvature curve (|det H| at most its gradient times the
+lattice diagonal) count for both signs, and every node of every lattice square that meets
+the goal square counts, so a cell that enters the goal square in a sliver between nodes,
+or joins itself through a neck thinner than the lattice, keeps the certificate withheld.
+``tests/test_contraction.py`` checks certificates against the exact cells of the paper
+hill (bands in u) and of a separable grid hill with a sliver.
 """
 
 from __future__ import annotations
@@ -44,6 +50,7 @@ from convnav.hill import Hill, curvature_numerator
 FloatArray = NDArray[np.float64]
 DEFAULT_SPACING = 0.005  # plan units
 MAX_NODES = 4_000_000
+CHUNK = 65_536
 ZERO_FRACTION = 1e-12  # |det H| below this fraction of its largest value counts as zero
 
 
@@ -70,6 +77,7 @@ class CurvatureCells:
     labels: NDArray[np.int32]
     cell_sign: NDArray[np.int8]
     spacing: float
+    reach: NDArray[np.int32] | None = None
 
     @property
     def n_cells(self) -> int:
@@ -98,6 +106,29 @@ class CurvatureCells:
             if found.size > 1:
                 return -1
         return -1
+
+    def _square_nodes(self, center: ArrayLike, half_width: float) -> tuple[slice, slice]:
+        """The lattice nodes of every lattice square that meets the square
+        |q - center|_inf <= half_width (clipped to the lattice)."""
+        c = np.asarray(center, dtype=float).reshape(2)
+        lo = (np.array([c[0] - half_width, c[1] - half_width]) - [self.x[0], self.y[0]])
+        hi = (np.array([c[0] + half_width, c[1] + half_width]) - [self.x[0], self.y[0]])
+        i0 = np.clip(np.floor(lo / self.spacing).astype(int), 0, None)
+        i1 = np.ceil(hi / self.spacing).astype(int) + 1
+        return slice(int(i0[1]), int(min(i1[1], self.y.size))), \
+            slice(int(i0[0]), int(min(i1[0], self.x.size)))
+
+    def reach_labels(self, sign: int, q: ArrayLike | None = None, *,
+                     center: ArrayLike | None = None, half_width: float = 0.0) -> set[int]:
+        """The reach labels (``curvature_cells``) of the given sign at the nodes of the
+        lattice square holding point q, or of every lattice square meeting the square
+        around ``center``; 0 (none) left out."""
+        assert self.reach is not None
+        where = center if q is None else q
+        assert where is not None
+        rows, cols = self._square_nodes(where, half_width if q is None else 0.0)
+        lab = self.reach[0 if sign > 0 else 1][rows, cols]
+        return {int(v) for v in np.unique(lab) if v > 0}
 
     def cells_in_square(self, hill: Hill, center: ArrayLike, half_width: float) -> set[int]:
         """The cells that the square |q - center|_inf <= half_width (clipped to the
@@ -145,9 +176,33 @@ def curvature_cells(hill: Hill, spacing: float = DEFAULT_SPACING) -> CurvatureCe
     neg, n_neg = ndimage.label(sign < 0, structure=eight)
     labels = np.where(neg > 0, neg + n_pos, pos).astype(np.int32)
     cell_sign = np.concatenate([[0], np.ones(n_pos), -np.ones(n_neg)]).astype(np.int8)
-    cells = CurvatureCells(x, y, sign, labels, cell_sign, float(spacing))
+    # Nodes where the zero-curvature curve may pass within a lattice diagonal (|det H| no
+    # larger than its gradient times the diagonal) join the regions of both signs in the
+    # reach labels that certificates use, so that a cell joined through a neck thinner than
+    # the lattice is not split: the lattice may merge cells there, never split them.
+    slope = _det_gradient_norm(hill, grid)
+    uncertain = (sign == 0) | (np.abs(det) <= slope * spacing * math.sqrt(2.0))
+    reach = np.stack([ndimage.label((sign > 0) | uncertain, structure=eight)[0],
+                      ndimage.label((sign < 0) | uncertain, structure=eight)[0]]
+                     ).astype(np.int32)
+    cells = CurvatureCells(x, y, sign, labels, cell_sign, float(spacing), reach)
     _CACHE[key] = cells
     return cells
+
+
+def _det_gradient_norm(hill: Hill, grid: FloatArray) -> FloatArray:
+    """|grad det H| at the lattice nodes (ny, nx), from the third derivatives (in chunks,
+    so a large lattice never holds more than CHUNK points' derivatives at once)."""
+    flat = grid.reshape(-1, 2)
+    out = np.empty(flat.shape[0])
+    for i in range(0, flat.shape[0], CHUNK):
+        q = flat[i:i + CHUNK]
+        h, t = hill.hessian(q), hill.third_derivatives(q)
+        # d det H / dq_k = h_yy T_xxk + h_xx T_yyk - 2 h_xy T_xyk
+        d = (h[:, 1, 1, None] * t[:, 0, 0, :] + h[:, 0, 0, None] * t[:, 1, 1, :]
+             - 2.0 * h[:, 0, 1, None] * t[:, 0, 1, :])
+        out[i:i + CHUNK] = np.linalg.norm(d, axis=-1)
+    return out.reshape(grid.shape[:-1])
 
 
 @dataclass(frozen=True)
@@ -205,6 +260,12 @@ def certify(hill: Hill, start: ArrayLike, goal: ArrayLike, goal_half_width: floa
     c0 = cells.cell_of(hill, q0)
     if c0 <= 0:
         return None
+    # The proof: the start's region (the reach labels of sign s at its lattice square's
+    # nodes) shares no label with any lattice square that meets the goal square.
+    if cells.reach is not None:
+        mine = cells.reach_labels(s, q0)
+        if not mine or mine & cells.reach_labels(s, center=goal, half_width=goal_half_width):
+            return None
     found = cells.cells_in_square(hill, goal, goal_half_width)
     if -1 in found or c0 in found:
         return None

@@ -47,6 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from convnav.errors import HillError
+from convnav.flat import DEFAULT_MIN_SLOPE_DEG
 from convnav.grid_hill import GridHill
 
 FloatArray = NDArray[np.float64]
@@ -57,7 +58,6 @@ SUFFIXES = (".npy", ".npz", ".tif", ".tiff")
 DEM_FIELDS = ("kind", "path", "sample", "array", "cell_m", "z_unit_m", "first_row", "crop",
               "resample_m", "smooth_m", "plan_unit_m", "origin", "min_slope_deg", "degree",
               "sha256")
-DEFAULT_MIN_SLOPE_DEG = 1.0
 
 
 def _number(spec: dict[str, Any], key: str, default: float | None, *, low: float = 0.0,
@@ -261,6 +261,7 @@ class DemHill(GridHill):
         self.cell_m = cell_m
         self.plan_unit_m = plan_unit_m
         self.min_slope = math.tan(math.radians(min_slope_deg))
+        self.reach_fraction = 0.0  # no data beyond the edge: robots stop there
         super().__init__(heights_plan, x_range, y_range, degree=degree)
 
     def _check_slope(self) -> None:

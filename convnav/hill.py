@@ -128,9 +128,12 @@ class PaperHill:
     """The paper's hill, eq. (24): h(x, y) = 3 y + sin(x + x y) on [-2, 2] x [0, 2.5].
 
     Its gradient never vanishes on the domain (dh/dy = 3 + x cos(x + x y) >= 1), so the
-    power controller is defined everywhere on it. The formula is analytic, so queries
-    outside the domain (particles that wander off) are still answered exactly.
+    power controller is defined everywhere on it: it has no flat ground
+    (``convnav.flat``). The formula is analytic, so queries outside the domain (particles
+    that wander off) are still answered exactly.
     """
+
+    has_flat_ground = False
 
     @property
     def domain(self) -> Domain:

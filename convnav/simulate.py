@@ -7,11 +7,14 @@ is integrated segment by segment with the adaptive Dormand-Prince 5(4) method, t
 of MATLAB's ode45 (``scipy.integrate.solve_ivp(method="RK45")``), with all particles in
 one state vector so that each step is one vectorized field evaluation.
 
-Figures (PLAN_FORMAT.md):
+Figures (PLAN_FORMAT.md; the result types are ``convnav.simresult``'s):
 
 * E_a = area(convex hull of the particles at the end) / (pi r^2);
 * E_m = max distance of a particle at the end from the nominal end / r;
 * goal_reached: the nominal end lies in the goal square;
+* stalled: the particles that reached flat ground (``convnav.flat``) and stopped there, with
+  where and when (a terminal event of the integrator finds the moment); the nominal robot
+  reaching flat ground is a SimulationError naming the point;
 * path_length: the nominal's arc length, integrated as one more state, int |f| dt;
 * path_max_D_m: the largest D_m of the executed nominal path at the plan's own speed
   (each segment's theta, p, alpha), sampled at every accepted integrator step and at
@@ -30,19 +33,32 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 from scipy.integrate import solve_ivp
 
 from convnav.controller import power_field
 from convnav.divergence import divergence_heading
 from convnav.errors import ConvnavError, InvalidParameterError
+from convnav.flat import min_slope
 from convnav.formulas import rotate
-from convnav.geometry import convex_hull_area
 from convnav.hill import Domain, Hill
 from convnav.plan import Plan
+from convnav.simresult import (
+    ConvergenceLogs,
+    LinearizedPrediction,
+    SimulationResult,
+    Stall,
+    Trajectories,
+    circle_particles,
+    convergence_ratios,
+    log_ratio,
+)
+
+__all__ = ["ConvergenceLogs", "LinearizedPrediction", "SimulationError", "SimulationResult",
+           "Stall", "Trajectories", "circle_particles", "convergence_ratios", "log_ratio",
+           "simulate"]
 
 FloatArray = NDArray[np.float64]
 
@@ -51,123 +67,40 @@ class SimulationError(ConvnavError):
     """The integration could not continue (e.g. a robot reached a point where grad h = 0)."""
 
 
-@dataclass(frozen=True)
-class LinearizedPrediction:
-    """First-order prediction from the state transition matrix Phi (2, 2) of the nominal."""
-
-    phi: FloatArray
-
-    @property
-    def E_a(self) -> float:
-        """det(Phi): the predicted area ratio."""
-        return float(np.linalg.det(self.phi))
-
-    @property
-    def E_m(self) -> float:
-        """Largest singular value of Phi: the predicted max-distance ratio."""
-        return float(np.linalg.svd(self.phi, compute_uv=False)[0])
-
-
-@dataclass(frozen=True)
-class Trajectories:
-    """All paths at the integrator's accepted steps. T samples in total.
-
-    ``time`` (T,) [s]; ``segment`` (T,) the segment each sample ends; ``nominal`` (T, 2);
-    ``particles`` (T, n, 2); ``phi`` (T, 2, 2), the transition matrix along the nominal.
-    """
-
-    time: FloatArray
-    segment: NDArray[np.int_]
-    nominal: FloatArray
-    particles: FloatArray
-    phi: FloatArray
-
-
-def log_ratio(value: float) -> float:
-    """log of a convergence ratio; -inf for 0 (a cloud collapsed to a point)."""
-    return math.log(value) if value > 0.0 else -math.inf
-
-
-class ConvergenceLogs:
-    """log E_a and log E_m of a result that has E_a and E_m (kinematic or physics)."""
-
-    E_a: float
-    E_m: float
-
-    @property
-    def log_E_a(self) -> float:
-        """log E_a (-inf when E_a = 0)."""
-        return log_ratio(self.E_a)
-
-    @property
-    def log_E_m(self) -> float:
-        """log E_m (-inf when E_m = 0)."""
-        return log_ratio(self.E_m)
-
-
-@dataclass(frozen=True)
-class SimulationResult(ConvergenceLogs):
-    """Outcome of :func:`simulate`. Positions in plan units."""
-
-    E_a: float
-    E_m: float
-    goal_reached: bool
-    end: FloatArray
-    boundaries: FloatArray
-    particle_starts: FloatArray
-    particle_ends: FloatArray
-    radius: float
-    path_length: float
-    linearized: LinearizedPrediction
-    n_evaluations: int
-    trajectories: Trajectories | None = None
-    path_max_D_m: float = math.nan
-
-    @property
-    def path_contracting(self) -> bool:
-        """D_m < 0 at every sampled point of the executed nominal path."""
-        return bool(self.path_max_D_m < 0.0)
-
-
-def circle_particles(center: NDArray[np.float64], radius: float, n: int) -> FloatArray:
-    """n points evenly spaced on the circle of radius r around center, shape (n, 2)."""
-    ang = 2.0 * np.pi * np.arange(n) / n
-    return np.asarray(center, dtype=float) + radius * np.stack([np.cos(ang), np.sin(ang)], -1)
-
-
-def convergence_ratios(nominal_end: ArrayLike, particle_ends: ArrayLike,
-                       radius: float) -> tuple[float, float]:
-    """(E_a, E_m): hull area of the particle ends over pi r^2, and their largest distance
-    from the nominal end over r."""
-    ends = np.asarray(particle_ends, dtype=float)
-    e_a = convex_hull_area(ends) / (math.pi * radius * radius)
-    e_m = float(np.max(np.linalg.norm(ends - np.asarray(nominal_end), axis=-1))) / radius
-    return e_a, e_m
-
-
 SegmentObserver = Callable[[int, FloatArray, FloatArray, FloatArray, FloatArray], None]
 
 
 def _segment_rhs(
-    hill: Hill, npos: int, theta: float, p: float, alpha: float
+    hill: Hill, npos: int, theta: float, p: float, alpha: float, moving: NDArray[np.bool_]
 ) -> Callable[[float, FloatArray], FloatArray]:
     """The right-hand side for one segment: particle velocities, dPhi/dt, d(arc length)/dt.
+    Robots where ``moving`` (n + 1,) is False stand still (they stopped on flat ground).
 
     Written for speed (it is called ~1000 times per plan): one vectorized gradient call for
-    all robots, and scalar arithmetic for the nominal's 2 x 2 Jacobian (the same formula as
-    ``controller.normalized_gradient_jacobian``, which the tests compare it with).
+    all robots (with the nominal's Hessian in the same pass where the hill offers
+    ``gradient_and_hessian``), and scalar arithmetic for the nominal's 2 x 2 Jacobian (the
+    same formula as ``controller.normalized_gradient_jacobian``, which the tests compare it
+    with).
     """
     c, s = math.cos(theta), math.sin(theta)
     half_p = -0.5 * p
+    both = getattr(hill, "gradient_and_hessian", None)
+    still = None if moving.all() else ~moving
 
     def rhs(_t: float, z: FloatArray) -> FloatArray:
         pos = z[:npos].reshape(-1, 2)
-        g = hill.gradient(pos)
+        if both is not None:
+            g, hs_all = both(pos)
+            hs = hs_all[0]
+        else:
+            g = hill.gradient(pos)
+            hs = hill.hessian(z[:2])
         gx, gy = g[:, 0], g[:, 1]
         sc = alpha * (gx * gx + gy * gy) ** half_p
+        if still is not None:
+            sc = np.where(still, 0.0, sc)
         out = np.empty(npos + 5)
         out[0:npos:2], out[1:npos:2] = rotate(c, s, sc * gx, sc * gy)
-        hs = hill.hessian(z[:2])
         g0x, g0y = float(gx[0]), float(gy[0])
         nn = g0x * g0x + g0y * g0y
         h00, h01, h11 = float(hs[0, 0]), float(hs[0, 1]), float(hs[1, 1])
@@ -188,6 +121,18 @@ def _segment_rhs(
         return out
 
     return rhs
+
+
+def _flat_event(hill: Hill, npos: int, slope: float,
+                moving: NDArray[np.bool_]) -> Callable[[float, FloatArray], float]:
+    """Terminal event: the smallest |grad h|^2 - slope^2 over the moving robots."""
+    def flat(_t: float, z: FloatArray) -> float:
+        g = hill.gradient(z[:npos].reshape(-1, 2)[moving])
+        return float(np.min(np.sum(g * g, axis=-1))) - slope * slope
+
+    flat.terminal = True  # type: ignore[attr-defined]
+    flat.direction = -1  # type: ignore[attr-defined]
+    return flat
 
 
 MAX_PARTICLES = 10_000
@@ -222,12 +167,15 @@ def _segment_max_dm(hill: Hill, t: FloatArray, q: FloatArray, theta: float, p: f
 
 
 def reach(hill: Hill) -> Domain:
-    """Where the simulated robots may go: the hill's domain grown on every side by 25% of
-    its smaller side (0.625 plan units on the paper's map). Particle clouds of plans that
-    hug the map's edge legitimately spill over it (by r times E_m); a robot beyond this
-    margin means a plan that does not stay on its map, and the simulation stops there."""
+    """Where the simulated robots may go: the hill's domain grown on every side by
+    ``hill.reach_fraction`` (default 25%) of its smaller side (0.625 plan units on the
+    paper's map). Particle clouds of plans that hug the map's edge legitimately spill over
+    it; a particle that reaches this edge stops there (``stalled``, reason ``off_map``),
+    and the nominal robot reaching it ends the simulation (the plan does not stay on its
+    map). A DEM has no data beyond its edge, so its reach is its domain (fraction 0)."""
     d = hill.domain
-    m = REACH_FRACTION * min(d.x_max - d.x_min, d.y_max - d.y_min)
+    m = getattr(hill, "reach_fraction", REACH_FRACTION) * min(d.x_max - d.x_min,
+                                                              d.y_max - d.y_min)
     return Domain(d.x_min - m, d.x_max + m, d.y_min - m, d.y_max + m)
 
 
@@ -241,9 +189,10 @@ def _inside_margins(reach: Domain, pos: FloatArray) -> FloatArray:
                       np.minimum(pos[:, 1] - reach.y_min, reach.y_max - pos[:, 1]))
 
 
-def _leave_event(reach: Domain, npos: int) -> Callable[[float, FloatArray], float]:
+def _leave_event(reach: Domain, npos: int,
+                 moving: NDArray[np.bool_]) -> Callable[[float, FloatArray], float]:
     def leave(_t: float, z: FloatArray) -> float:
-        return float(np.min(_inside_margins(reach, z[:npos].reshape(-1, 2))))
+        return float(np.min(_inside_margins(reach, z[:npos].reshape(-1, 2)[moving])))
 
     leave.terminal = True  # type: ignore[attr-defined]
     leave.direction = -1  # type: ignore[attr-defined]
@@ -318,6 +267,16 @@ def simulate(
             f"{_point_text(q)}")
     budget = EVALUATION_BUDGET_BASE + EVALUATION_BUDGET_PER_SEGMENT * len(plan.segments)
     npos = 2 * (n + 1)
+    slope = min_slope(hill)
+    moving = np.ones(n + 1, dtype=bool)
+    stalls: list[Stall] = []
+    flat0 = np.sum(hill.gradient(np.vstack([start, starts])) ** 2, axis=-1) < slope**2
+    if flat0[0]:
+        raise SimulationError(f"the start {_point_text(start)} lies on flat ground "
+                              f"(|grad h| < {slope:.3g}, convnav.flat): no slope to follow")
+    for idx in np.flatnonzero(flat0).tolist():
+        moving[idx] = False
+        stalls.append(Stall(idx, 0.0, (float(starts[idx - 1, 0]), float(starts[idx - 1, 1]))))
     y = np.concatenate([start, starts.reshape(-1), np.eye(2).reshape(-1), [0.0]])
     seg = plan.segments
     boundaries = [start.copy()]
@@ -328,46 +287,48 @@ def simulate(
     nfev = 0
     t0 = 0.0
     path_dm = -math.inf
-    leave = _leave_event(where, npos)
     for k in range(len(seg)):
-        rhs = _budgeted(_segment_rhs(hill, npos, float(seg.theta[k]), float(seg.p[k]),
-                                     float(seg.alpha[k])), budget - nfev, k)
+        theta, p, alpha = float(seg.theta[k]), float(seg.p[k]), float(seg.alpha[k])
         t1 = t0 + float(seg.duration[k])
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            sol = solve_ivp(rhs, (t0, t1), y, method="RK45", rtol=rtol, atol=atol,
-                            events=leave)
-        nfev += int(sol.nfev)
-        if sol.status == 1:
-            z = sol.y_events[0][0]
-            i = int(np.argmin(_inside_margins(where, z[:npos].reshape(-1, 2))))
-            who = "the nominal robot" if i == 0 else f"particle {i}"
-            raise SimulationError(
-                f"segment {k}: {who} leaves the hill's domain at "
-                f"{_point_text(z[2 * i:2 * i + 2])}, t = {sol.t_events[0][0]:.6g} s "
-                f"(the plan does not stay on its map)")
-        if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):
-            raise SimulationError(
-                f"integration failed in segment {k} at t = {sol.t[-1]:.6g} s: {sol.message}"
-            )
-        y = sol.y[:, -1]
+        ts_parts, ys_parts = [np.array([t0])], [y[:, None].copy()]
+        tk = t0
+        while True:  # until the segment's end; a robot that stops restarts the rest
+            rhs = _budgeted(_segment_rhs(hill, npos, theta, p, alpha, moving.copy()),
+                            budget - nfev, k)
+            events = [_leave_event(where, npos, moving.copy()),
+                      _flat_event(hill, npos, slope, moving.copy())]
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                sol = solve_ivp(rhs, (tk, t1), y, method="RK45", rtol=rtol, atol=atol,
+                                events=events)
+            nfev += int(sol.nfev)
+            if sol.status not in (0, 1) or not np.all(np.isfinite(sol.y[:, -1])):
+                raise SimulationError(
+                    f"integration failed in segment {k} at t = {sol.t[-1]:.6g} s: "
+                    f"{sol.message}")
+            ts_parts.append(np.asarray(sol.t[1:], dtype=float))
+            ys_parts.append(np.asarray(sol.y[:, 1:], dtype=float))
+            if sol.status == 0:
+                y = sol.y[:, -1]
+                break
+            which = 0 if sol.t_events[0].size else 1
+            tk = float(sol.t_events[which][0])
+            y = np.asarray(sol.y_events[which][0], dtype=float)
+            ts_parts.append(np.array([tk]))
+            ys_parts.append(y[:, None].copy())
+            if which == 0:
+                _stop_off_map(where, y, npos, moving, stalls, k, tk)
+            else:
+                _stop_flat(hill, y, npos, slope, moving, stalls, k, tk)
+        ts, ys = np.concatenate(ts_parts), np.concatenate(ys_parts, axis=1)
         boundaries.append(y[:2].copy())
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            seg_dm = _segment_max_dm(hill, np.asarray(sol.t, dtype=float),
-                                     np.asarray(sol.y[:2].T, dtype=float), float(seg.theta[k]),
-                                     float(seg.p[k]), float(seg.alpha[k]))
+            seg_dm = _segment_max_dm(hill, ts, np.asarray(ys[:2].T), theta, p, alpha)
         path_dm = float(np.max([path_dm, seg_dm]))  # NaN (grad h = 0 on the way) stays NaN
         if record:
-            ts = np.asarray(sol.t[1:], dtype=float)
-            ys = np.asarray(sol.y[:, 1:], dtype=float)
-            chunks.append((ts, np.full(ts.size, k, dtype=int), ys))
+            chunks.append((ts[1:], np.full(ts.size - 1, k, dtype=int), ys[:, 1:]))
             if observer is not None:
-                observer(
-                    k,
-                    ts,
-                    ys[:2].T.copy(),
-                    ys[2:npos].T.reshape(-1, n, 2),
-                    ys[npos:npos + 4].T.reshape(-1, 2, 2),
-                )
+                observer(k, ts[1:], ys[:2, 1:].T.copy(), ys[2:npos, 1:].T.reshape(-1, n, 2),
+                         ys[npos:npos + 4, 1:].T.reshape(-1, 2, 2))
         t0 = t1
     end = y[:2].copy()
     ends = y[2:npos].reshape(n, 2).copy()
@@ -397,4 +358,40 @@ def simulate(
         n_evaluations=nfev,
         trajectories=traj,
         path_max_D_m=path_dm,
+        stalled=tuple(stalls),
     )
+
+
+def _stop_flat(hill: Hill, y: FloatArray, npos: int, slope: float,
+               moving: NDArray[np.bool_], stalls: list[Stall], k: int, t: float) -> None:
+    """At a flat-ground event: stop the robots that reached it (the one the event found,
+    and any other on flat ground); the nominal among them is a SimulationError."""
+    pos = y[:npos].reshape(-1, 2)
+    g2 = np.sum(hill.gradient(pos) ** 2, axis=-1)
+    live = np.flatnonzero(moving)
+    hit = live[g2[live] <= slope * slope * (1.0 + 1e-6)]
+    if hit.size == 0:
+        hit = live[[int(np.argmin(g2[live]))]]
+    if 0 in hit:
+        raise SimulationError(
+            f"segment {k}: the nominal robot reaches flat ground at {_point_text(pos[0])}, "
+            f"t = {t:.6g} s (|grad h| = {math.sqrt(g2[0]):.3g} < {slope:.3g}, "
+            "convnav.flat): the plan crosses ground too flat to steer by")
+    for i in hit:
+        moving[i] = False
+        stalls.append(Stall(int(i), t, (float(pos[i, 0]), float(pos[i, 1]))))
+
+
+def _stop_off_map(where: Domain, y: FloatArray, npos: int, moving: NDArray[np.bool_],
+                  stalls: list[Stall], k: int, t: float) -> None:
+    """At a leave event: stop the robot that reached the edge of the map; the nominal is a
+    SimulationError (the plan does not stay on its map)."""
+    pos = y[:npos].reshape(-1, 2)
+    live = np.flatnonzero(moving)
+    j = int(live[np.argmin(_inside_margins(where, pos[live]))])
+    if j == 0:
+        raise SimulationError(f"segment {k}: the nominal robot leaves the hill's domain at "
+                              f"{_point_text(pos[0])}, t = {t:.6g} s (the plan does not stay "
+                              "on its map)")
+    moving[j] = False
+    stalls.append(Stall(j, t, (float(pos[j, 0]), float(pos[j, 1])), "off_map"))

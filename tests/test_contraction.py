@@ -223,3 +223,73 @@ def test_bad_spacing_is_refused() -> None:
             curvature_cells(PAPER, spacing=bad)
     with pytest.raises(InvalidParameterError, match="lattice nodes"):
         curvature_cells(PAPER, spacing=1e-4)
+
+
+def _exact_paper_cross(start: np.ndarray, goal: np.ndarray, eta: float,
+                       roots: np.ndarray) -> bool:
+    """Exactly: the paper hill's cells are the bands of u = x (1 + y) between consecutive
+    roots; the goal square (clipped to the map) meets the start's band iff its u-range
+    (bilinear: its corners' extremes) meets the band's open interval."""
+    u0 = start[0] * (1 + start[1])
+    k = np.searchsorted(roots, u0)
+    lo = roots[k - 1] if k > 0 else -np.inf
+    hi = roots[k] if k < roots.size else np.inf
+    d = PAPER.domain
+    xs = np.clip([goal[0] - eta, goal[0] + eta], d.x_min, d.x_max)
+    ys = np.clip([goal[1] - eta, goal[1] + eta], d.y_min, d.y_max)
+    u = [x * (1 + y) for x in xs for y in ys]
+    return not (max(u) > lo and min(u) < hi)
+
+
+def test_no_certificate_on_the_paper_hill_is_unsound() -> None:
+    """4000 random pairs and goal half widths: every cross-cell certificate is checked
+    against the exact bands (3310 are issued). The paper's bands are wide, so here the
+    nodes-only certificates were sound too (3325 issued, none refuted: measured); the sliver
+    test below is the case that tells them apart."""
+    roots = _paper_bands()
+    cells = curvature_cells(PAPER)
+    rng = np.random.default_rng(2027)
+    d = PAPER.domain
+    issued = unsound = 0
+    for _ in range(4000):
+        start, goal = d.sample(rng, 2)
+        eta = float(rng.uniform(0.003, 0.1))
+        cert = certify(PAPER, start, goal, eta, (0.0, 2.0), cells)
+        if cert is None or cert.reason != "cross_cell":
+            continue
+        issued += 1
+        unsound += not _exact_paper_cross(start, goal, eta, roots)
+    assert issued > 1000 and unsound == 0, (issued, unsound)
+
+
+def _sliver_hill() -> GridHill:
+    """h = x^3 + G(y) + 2 y with G'' = -(y - 0.31)(y - 0.33): separable and polynomial of
+    degree <= 5, so the quintic spline reproduces it and det H = 6 x G''(y) exactly. The
+    cell {x > 0, 0.31 < y < 0.33} (K > 0) is a thin band."""
+    y1, y2 = 0.31, 0.33
+    xs, ys = np.linspace(-1, 1, 41), np.linspace(0, 1, 21)
+    gx, gy = np.meshgrid(xs, ys)
+    g = -(gy**4 / 12 - (y1 + y2) * gy**3 / 6 + y1 * y2 * gy**2 / 2)
+    return GridHill(gx**3 + g + 2 * gy, (-1, 1), (0, 1))
+
+
+def test_a_cell_that_enters_the_goal_square_in_a_sliver_is_not_certified() -> None:
+    """The start's band enters the goal square [-0.098, 0.002] x [0.25, 0.35] only as the
+    notch (0, 0.002] x (0.31, 0.33): no lattice node, corner, edge midpoint or centre of the
+    square lies in it, so a certificate built from those alone claims the goal lies in
+    other cells. The band reaches the goal square, so no certificate may be issued."""
+    hill = _sliver_hill()
+    q = np.array([[0.5, 0.32], [0.001, 0.32], [0.001, 0.3]])
+    det = hill.hessian(q)
+    dets = det[:, 0, 0] * det[:, 1, 1] - det[:, 0, 1] ** 2
+    assert dets[0] > 0 and dets[1] > 0 and dets[2] < 0  # the band, its notch, outside
+    cells = curvature_cells(hill)
+    start, goal = (0.5, 0.32), (-0.048, 0.3)
+    assert certify(hill, start, goal, 0.05, (0.0, 2.0), cells) is None
+    # the lattice's nodes (and the square's corners, edge midpoints and centre) alone
+    # would have certified it: the unsound certificate this guards against
+    nodes_only = certify(hill, start, goal, 0.05, (0.0, 2.0), replace(cells, reach=None))
+    assert nodes_only is not None and nodes_only.reason == "cross_cell"
+    # a goal square in the negative region beside the band is certified
+    far = certify(hill, start, (0.5, 0.6), 0.05, (0.0, 2.0), cells)
+    assert far is not None and far.reason == "cross_cell"

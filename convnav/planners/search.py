@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 from typing import NamedTuple
 
 import numpy as np
@@ -11,6 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from convnav.contraction import certify, curvature_cells
 from convnav.errors import InvalidParameterError
+from convnav.flat import planning_slope
 from convnav.hill import Domain, Hill
 from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan, Segments
 from convnav.planners.compiled import CompiledKernels, kernel_code, kernels_for
@@ -24,6 +26,7 @@ from convnav.planners.rrt import (
 )
 from convnav.planners.tree import Tree
 from convnav.planning import PlanningProblem
+from convnav.scale import default_goal_half_width, scale_plan, working_hill
 
 
 class Edge(NamedTuple):
@@ -80,13 +83,37 @@ class _Draws:
 def plan_rrt(
     hill: Hill, start: ArrayLike, goal: ArrayLike, options: RrtOptions | None = None, *,
     seed: int | np.random.Generator = 0, method: str | None = None, keep_tree: bool = False,
-    kernels: CompiledKernels | None = None, goal_half_width: float = DEFAULT_GOAL_HALF_WIDTH,
+    kernels: CompiledKernels | None = None, goal_half_width: float | None = None,
 ) -> RrtResult:
     """Grow a tree from ``start`` until a node lies in the goal square of half width
-    ``goal_half_width`` around ``goal`` (RRT), or k more iterations after that (RRT*),
-    within the iteration and time budgets. ``kernels`` are the compiled inner-loop
-    functions for this hill; by default they come from the process's cache
-    (``kernels_for``), built outside the timed region and reported as ``build_time_s``."""
+    ``goal_half_width`` (plan units; default ``default_goal_half_width``) around ``goal``
+    (RRT), or k more iterations after that (RRT*), within the iteration and time budgets.
+    ``kernels`` are the compiled inner-loop functions for this hill; by default they come
+    from the process's cache (``kernels_for``), built outside the timed region and reported
+    as ``build_time_s``. On a map that is not the paper's size the search runs in map units
+    (``convnav.scale``): the options' lengths (action size, rewire radius) are map units."""
+    eta = default_goal_half_width(hill) if goal_half_width is None else goal_half_width
+    PlanningProblem(hill, start, goal, eta)  # checked in the user's units
+    work, s = working_hill(hill)
+    if s == 1.0:
+        return _search(hill, start, goal, options, seed=seed, method=method,
+                       keep_tree=keep_tree, kernels=kernels, goal_half_width=eta)
+    res = _search(work, np.asarray(start, dtype=float) / s, np.asarray(goal, dtype=float) / s,
+                  options, seed=seed, method=method, keep_tree=keep_tree, kernels=kernels,
+                  goal_half_width=eta / s)
+    if res.tree is not None:
+        res.tree.pos[:] *= s
+    plan = None if res.plan is None else scale_plan(
+        res.plan, s, hill.spec(), {**res.plan.meta, "map_units": {"scale": s}})
+    return replace(res, plan=plan)
+
+
+def _search(
+    hill: Hill, start: ArrayLike, goal: ArrayLike, options: RrtOptions | None = None, *,
+    seed: int | np.random.Generator = 0, method: str | None = None, keep_tree: bool = False,
+    kernels: CompiledKernels | None = None, goal_half_width: float = DEFAULT_GOAL_HALF_WIDTH,
+) -> RrtResult:
+    """``plan_rrt`` in the hill's own units."""
     options = options or RrtOptions()
     problem = PlanningProblem(hill, start, goal, goal_half_width)
     rng = _rng(seed)
@@ -112,6 +139,7 @@ def plan_rrt(
                              tree=tree if keep_tree else None, build_time_s=build,
                              certificate=cert)
     code = kernel_code(options.constraint, options.path_wise)
+    floor = planning_slope(hill)  # candidates and branches keep off flat ground
     # the 3 powers a branch kernel tries: {0, 1, 2} within the bounds, repeated to 3
     star_powers = np.resize([p for p in STAR_POWERS if lo <= p <= hi] or [lo], 3)
     # RRT* extends like KD-RRT (nearest end wins, its bias acts in the branch costs) unless
@@ -137,7 +165,8 @@ def plan_rrt(
         i = tree.nearest(sample)
         qi = tree.pos[i]
         ends, integral, da, _, score = kern.candidates(qi, theta, powers, options.action_size,
-                                                       sample, extension_bias, box, code)
+                                                       sample, extension_bias, box, code,
+                                                       floor)
         b = int(score.argmin())
         if not math.isfinite(score[b]):
             continue
@@ -148,12 +177,13 @@ def plan_rrt(
         if options.star:
             # the nodes within r of the new one, for the choice of parent and the rewiring
             around = tree.within(new, options.rewire_radius)
-            parent, edge = _best_parent(kern, tree, options, i, new, edge, star_powers, around)
+            parent, edge = _best_parent(kern, tree, options, i, new, edge, star_powers, around,
+                                        floor)
         duration = edge.length * options.seconds_per_unit
         k = tree.add(new, parent, edge.theta, edge.p, edge.integral / duration, duration,
                      edge.length, edge.cost)
         if options.star and options.rewire:
-            _rewire(kern, tree, options, k, star_powers, around)
+            _rewire(kern, tree, options, k, star_powers, around, floor)
         if problem.in_goal(new):
             goal_nodes.append(k)
             if first is None:
@@ -197,13 +227,15 @@ def _neighbours(tree: Tree, options: RrtOptions, q: NDArray[np.float64],
 def _cheapest_branches(
     kern: CompiledKernels, options: RrtOptions, origins: NDArray[np.float64],
     th: NDArray[np.float64], length: NDArray[np.float64], branch_powers: NDArray[np.float64],
+    floor: float,
 ) -> tuple[NDArray[np.float64], NDArray[np.int_], NDArray[np.float64]]:
     """Each exact branch's cost at its cheapest allowed power (inf where none is allowed),
     that power's column and I at every power: branch cost = length exp(b D_a)."""
-    da, dm, dm_path, integral = kern.branches(origins, th, length, branch_powers)
+    da, dm, dm_path, integral, slope2 = kern.branches(origins, th, length, branch_powers)
     cost = length[:, None] * np.exp(options.bias * da)
     cost[~constraint_allows(options.constraint, da,
                             dm_path if options.path_wise else dm)] = np.inf
+    cost[slope2 < floor * floor] = np.inf  # the branch crosses flat ground
     pick = np.argmin(cost, axis=1)
     return cost[np.arange(pick.size), pick], pick, integral
 
@@ -211,7 +243,7 @@ def _cheapest_branches(
 def _best_parent(
     kern: CompiledKernels, tree: Tree, options: RrtOptions, nearest: int,
     new: NDArray[np.float64], edge: Edge, star_powers: NDArray[np.float64],
-    around: NDArray[np.int_],
+    around: NDArray[np.int_], floor: float,
 ) -> tuple[int, Edge]:
     """RRT*'s choice of parent for the candidate: the cheapest exact branch from a node
     within r, or the candidate's own edge when none is cheaper. With the biased extension
@@ -235,7 +267,7 @@ def _best_parent(
     if near.size == 0:
         return nearest, edge
     cost, pick, integral = _cheapest_branches(kern, options, tree.pos[near], th, length,
-                                              star_powers)
+                                              star_powers, floor)
     total = tree.cost[near] + cost
     j = int(np.argmin(total))
     if not math.isfinite(total[j]) or total[j] >= edge.cost:
@@ -246,7 +278,7 @@ def _best_parent(
 
 
 def _rewire(kern: CompiledKernels, tree: Tree, options: RrtOptions, k: int,
-            star_powers: NDArray[np.float64], around: NDArray[np.int_]) -> None:
+            star_powers: NDArray[np.float64], around: NDArray[np.int_], floor: float) -> None:
     """RRT*'s second half: near nodes (``around``, those within r of the new node k before
     it was added) that are cheaper to reach through k take an exact branch from it (same
     branch cost and constraint as above)."""
@@ -263,7 +295,7 @@ def _rewire(kern: CompiledKernels, tree: Tree, options: RrtOptions, k: int,
     if near.size == 0:
         return
     cost, pick, integral = _cheapest_branches(
-        kern, options, np.broadcast_to(new, (near.size, 2)).copy(), th, length, star_powers)
+        kern, options, np.broadcast_to(new, (near.size, 2)).copy(), th, length, star_powers, floor)
     through = tree.cost[k] + cost
     for j in np.flatnonzero(through < tree.cost[near] - 1e-12):
         m, c = int(near[j]), int(pick[j])

@@ -15,8 +15,9 @@ from numpy.typing import ArrayLike
 
 from convnav.discretization import Discretization
 from convnav.hill import Hill
-from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan
+from convnav.plan import Plan
 from convnav.planning import PlanningProblem
+from convnav.scale import default_goal_half_width
 from convnav.waypoints import segments_from_waypoints, straight_line_waypoints
 
 
@@ -26,11 +27,13 @@ def straight_line_plan(
     goal: ArrayLike,
     grid: Discretization | None = None,
     *,
-    goal_half_width: float = DEFAULT_GOAL_HALF_WIDTH,
+    goal_half_width: float | None = None,
 ) -> Plan:
-    """The straight line to the goal centre at constant velocity, p = 1, on ``grid``."""
+    """The straight line to the goal centre at constant velocity, p = 1, on ``grid``; the
+    goal half width defaults to ``default_goal_half_width``."""
     grid = grid or Discretization()
-    problem = PlanningProblem(hill, start, goal, goal_half_width)
+    eta = default_goal_half_width(hill) if goal_half_width is None else goal_half_width
+    problem = PlanningProblem(hill, start, goal, eta)
     pos, vel = straight_line_waypoints(problem.start, problem.goal, grid)
     segments = segments_from_waypoints(hill, pos, vel, np.ones(grid.n), grid.dt)
     return Plan(

@@ -115,7 +115,9 @@ class ToptOptions:
     square (it must be smaller than the problem's goal half width, checked at solve time).
     ``max_step`` [plan units]: bound on each component of a segment's displacement v dt,
     which keeps the RK4 shooting accurate (segments are ~0.05 long at the optimum).
-    ``max_iter`` and ``time_limit`` [s] bound the solver.
+    ``max_iter`` and ``time_limit`` [s] bound the solver. ``min_slope``: the smallest
+    |grad h| a waypoint or RK4 substep may reach (None: the hill's planning floor,
+    ``convnav.flat.planning_slope``; 0 on the paper hill, which has no flat ground).
     """
 
     mode: Mode = Mode.NONE
@@ -133,6 +135,7 @@ class ToptOptions:
     goal_tolerance: float = DEFAULT_GOAL_TOLERANCE
     max_iter: int = 1000
     time_limit: float = 60.0
+    min_slope: float | None = None
 
     def __post_init__(self) -> None:
         for name, enum in (("mode", Mode), ("objective", Objective),
@@ -153,6 +156,8 @@ class ToptOptions:
             raise InvalidParameterError(f"`max_step` must be > 0, got {self.max_step!r}")
         check_number("goal_tolerance", self.goal_tolerance, low=0.0)
         check_integer("max_iter", self.max_iter, low=1)
+        if self.min_slope is not None:
+            check_number("min_slope", self.min_slope, low=0.0)
         check_number("time_limit", self.time_limit)
         if self.time_limit <= 0:
             raise InvalidParameterError(f"`time_limit` must be > 0, got {self.time_limit!r}")
@@ -166,7 +171,7 @@ class ToptOptions:
     def shape_key(self) -> tuple[object, ...]:
         """What the compiled NLP depends on; start, goal, bounds and weights are inputs."""
         return (self.grid.n, self.grid.dt, self.mode, self.objective, self.transcription,
-                self.rk4_substeps, self.path_wise)
+                self.rk4_substeps, self.path_wise, self.min_slope)
 
     @property
     def path_wise(self) -> bool:
