@@ -129,11 +129,12 @@ class ToptNlp:
                 inner.append([])
         add("dynamics", ca.horzcat(*nxt), 0.0, 0.0)
         if options.min_slope:
-            # off flat ground (convnav.flat): |grad h|^2 >= min_slope^2 at every waypoint and
-            # RK4 substep state, scaled by 1 / min_slope^2 so that the rows are O(1)
+            # off flat ground (convnav.flat): |grad h| >= min_slope at every waypoint and RK4
+            # substep state, as log(|grad h|^2 / min_slope^2) >= 0 (rows of O(1) where the
+            # slope is far from the floor, as on the paper hill's grid, where it is inactive)
             pts_all = [q[:, i] for i in range(n)] + [z for st in inner for z in st]
             slopes = ca.vertcat(*[ca.sumsqr(hill_funs.grad(z)) for z in pts_all])
-            add("slope", slopes / options.min_slope**2 - 1.0, 0.0, np.inf)
+            add("slope", ca.log(slopes / options.min_slope**2), 0.0, np.inf)
 
         da_terms, e1, e2, m1, m2 = [], [], [], [], []
         for i in range(k):
