@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from collections.abc import Sequence
@@ -75,12 +76,18 @@ def build_parser() -> argparse.ArgumentParser:
                      help="skip the path-weight sweep (price-of-convergence figure) and the "
                           "extra B-RRT runs of Fig. 2")
     exp.add_argument("--no-figures", action="store_true", help="do not draw figures/")
+    exp.add_argument("--hill", default=None, metavar="SPEC.json",
+                     help="the hill: a JSON file holding a plan file's hill object, e.g. a "
+                          'DEM {"kind": "dem", ...} (default: the paper hill). Off the paper '
+                          "hill, pairs are drawn on usable ground, 0.3-0.8 of the map's "
+                          "smaller side apart (convnav.trials)")
     fig = sub.add_parser("figures", help="redraw DIR/figures/ from a stored experiment")
     fig.add_argument("dir", help="an experiment folder")
     return parser
 
 
 def _simulate(args: argparse.Namespace) -> int:
+    from convnav.flat import max_slope
     from convnav.metrics import acceleration_cost
     from convnav.planfile import read_plan
     from convnav.simulate import simulate
@@ -89,6 +96,9 @@ def _simulate(args: argparse.Namespace) -> int:
     hill = plan.build_hill()
     res = simulate(plan, hill, particles=args.particles, rtol=args.rtol)
     j_accel = acceleration_cost(plan, res.boundaries, hill)
+    ceiling = max_slope(hill)
+    limit = None if ceiling is None else math.degrees(math.atan(ceiling))
+    traversable = None if ceiling is None else bool(res.path_max_slope <= ceiling)
     if args.json:
         out: dict[str, Any] = {
             "E_a": json_number(res.E_a),
@@ -102,6 +112,10 @@ def _simulate(args: argparse.Namespace) -> int:
             "linearized": {"E_a": res.linearized.E_a, "E_m": res.linearized.E_m},
             "path_max_D_m": json_number(res.path_max_D_m),
             "path_contracting": res.path_contracting,
+            "path_max_slope_deg": json_number(res.path_max_slope_deg),
+            "traversable": traversable,
+            "stalled": [{"particle": st.particle, "t": st.time, "point": list(st.point),
+                         "reason": st.reason} for st in res.stalled],
         }
         print(json.dumps(out))
     else:
@@ -117,6 +131,13 @@ def _simulate(args: argparse.Namespace) -> int:
         print(f"path max D_m {res.path_max_D_m:.6g} 1/s   (contracting along the whole path: "
               f"{res.path_contracting})")
         print(f"end          [{res.end[0]:.6f}, {res.end[1]:.6f}]")
+        print(f"steepest     {res.path_max_slope_deg:.1f} deg on the path"
+              + ("" if limit is None else f" (the robot drives up to {limit:.1f} deg: "
+                 + ("traversable)" if traversable else "crosses steeper ground)")))
+        if res.stalled:
+            why = {r: sum(st.reason == r for st in res.stalled) for r in ("flat", "off_map")}
+            print(f"stopped      {len(res.stalled)} of {args.particles} particles "
+                  f"({why['flat']} on flat ground, {why['off_map']} at the map's edge)")
     return EXIT_OK
 
 
@@ -129,10 +150,13 @@ def _experiment(args: argparse.Namespace) -> int:
         progress_group,
         run_experiment,
     )
+    from convnav.plancmd import load_hill
 
     check_output_folder(args.out)
+    hill = None if args.hill is None else load_hill(args.hill).spec()
     config = ExperimentConfig(trials=args.trials, seed=args.seed,
-                              methods=parse_methods(args.methods), extras=not args.no_extras)
+                              methods=parse_methods(args.methods), extras=not args.no_extras,
+                              hill=hill)
     totals: dict[str, int] = {}
     for unit in experiment_units(config):
         totals[progress_group(unit)] = totals.get(progress_group(unit), 0) + 1

@@ -26,6 +26,7 @@ Spec fields (``hill_from_spec``; every name is checked and errors name ``hill.<f
 * ``plan_unit_m`` (1): metres per plan unit; ``origin`` ([0, 0]): the plan coordinates of
   the south-west node;
 * ``min_slope_deg`` (1): the slope below which ground counts as flat (``convnav.flat``);
+* ``max_slope_deg`` (20, the robot's measured limit): the steepest slope plans may cross;
 * ``degree`` (5): the spline degree, 3 or 5;
 * ``sha256``: the SHA-256 of the processed heights, checked when given, always written.
 
@@ -47,7 +48,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from convnav.errors import HillError
-from convnav.flat import DEFAULT_MIN_SLOPE_DEG
+from convnav.flat import DEFAULT_MIN_SLOPE_DEG, ROBOT_MAX_SLOPE_DEG
 from convnav.grid_hill import GridHill
 
 FloatArray = NDArray[np.float64]
@@ -56,8 +57,8 @@ MAX_DEM_FILE_BYTES = 2 * 2**30
 SAMPLES = ("jacksboro_fault_dem.npz",)
 SUFFIXES = (".npy", ".npz", ".tif", ".tiff")
 DEM_FIELDS = ("kind", "path", "sample", "array", "cell_m", "z_unit_m", "first_row", "crop",
-              "resample_m", "smooth_m", "plan_unit_m", "origin", "min_slope_deg", "degree",
-              "sha256")
+              "resample_m", "smooth_m", "plan_unit_m", "origin", "min_slope_deg",
+              "max_slope_deg", "degree", "sha256")
 
 
 def _number(spec: dict[str, Any], key: str, default: float | None, *, low: float = 0.0,
@@ -255,12 +256,13 @@ class DemHill(GridHill):
 
     def __init__(self, heights_plan: FloatArray, x_range: tuple[float, float],
                  y_range: tuple[float, float], *, degree: int, spec: dict[str, Any],
-                 cell_m: tuple[float, float], plan_unit_m: float, min_slope_deg: float
-                 ) -> None:
+                 cell_m: tuple[float, float], plan_unit_m: float, min_slope_deg: float,
+                 max_slope_deg: float = ROBOT_MAX_SLOPE_DEG) -> None:
         self._spec = spec
         self.cell_m = cell_m
         self.plan_unit_m = plan_unit_m
         self.min_slope = math.tan(math.radians(min_slope_deg))
+        self.max_slope = math.tan(math.radians(max_slope_deg))
         self.reach_fraction = 0.0  # no data beyond the edge: robots stop there
         super().__init__(heights_plan, x_range, y_range, degree=degree)
 
@@ -291,6 +293,7 @@ def dem_from_spec(spec: dict[str, Any], base_dir: str | Path | None = None) -> D
     resample = _number(spec, "resample_m", None)
     min_slope = _number(spec, "min_slope_deg", DEFAULT_MIN_SLOPE_DEG, strict=False,
                         high=45.0)
+    max_slope = _number(spec, "max_slope_deg", ROBOT_MAX_SLOPE_DEG, high=89.0)
     first = spec.get("first_row", "north")
     if first not in ("north", "south"):
         raise HillError(f"`hill.first_row` must be 'north' or 'south', got {first!r}")
@@ -303,6 +306,9 @@ def dem_from_spec(spec: dict[str, Any], base_dir: str | Path | None = None) -> D
         raise HillError(f"`hill.array` must be a string, got {array!r}")
     assert z_unit is not None and plan_unit is not None and smooth is not None
     assert min_slope is not None
+    if max_slope is not None and max_slope <= min_slope:
+        raise HillError(f"`hill.max_slope_deg` ({max_slope:g}) must exceed `hill.min_slope_deg` "
+                        f"({min_slope:g})")
     raw = _crop(read_raster(path, array), spec.get("crop"))
     z = np.asarray(raw, dtype=float) * z_unit
     if not np.all(np.isfinite(z)):
@@ -331,7 +337,8 @@ def dem_from_spec(spec: dict[str, Any], base_dir: str | Path | None = None) -> D
     try:
         return DemHill(z / plan_unit, (origin[0], origin[0] + (nx - 1) * dx),
                        (origin[1], origin[1] + (ny - 1) * dy), degree=degree, spec=out,
-                       cell_m=cell, plan_unit_m=plan_unit, min_slope_deg=min_slope)
+                       cell_m=cell, plan_unit_m=plan_unit, min_slope_deg=min_slope,
+                       max_slope_deg=float(max_slope or ROBOT_MAX_SLOPE_DEG))
     except HillError as exc:
         raise HillError(f"DEM {path}: {exc}") from None
 

@@ -1,4 +1,4 @@
-"""Flat ground: where the slope is too small to steer by.
+"""Flat and steep ground: where the slope is too small to steer by, or too steep to drive.
 
 The power controller (6) steers relative to grad h and divides by |grad h|^p; at a peak, a
 pit, a saddle or a flat valley floor grad h vanishes and the controller is undefined. A real
@@ -19,6 +19,18 @@ slope is at least 45 degrees everywhere, so it has no flat ground). What happens
   whose midpoint or end is below it, so that the uncertainty cloud around a plan keeps
   some room too; a start or goal on flat ground is refused;
 * a physics robot that senses a slope below the threshold stops its wheels.
+
+Steep ground. On a hill with physical units (a DEM, where slopes are the terrain's own),
+the robot of ``models/`` has a steepest slope it can climb, turn on and hold on:
+``ROBOT_MAX_SLOPE_DEG`` = 20 degrees, measured in MuJoCo by
+``benchmarks/traversability.py`` (at 20 degrees it climbs at 80% of its commanded speed,
+turns in place and holds with centimetres of creep; at 25 degrees turning in place slides
+it a metre downhill; at 30 degrees it slides and tips whatever it does). A DEM's
+``max_slope_deg`` (default that limit) is ``hill.max_slope``: T-OPT bounds |grad h| from
+above by it at every waypoint and RK4 substep, the RRTs drop actions whose midpoint or end
+is steeper, and the simulator reports the steepest slope the nominal path crosses
+(``path_max_slope_deg``). The paper hill and plain grid hills are abstract (their physical
+slope depends on the testbed's scale), so they have no such bound.
 """
 
 from __future__ import annotations
@@ -35,6 +47,13 @@ DEFAULT_MIN_SLOPE = math.tan(math.radians(DEFAULT_MIN_SLOPE_DEG))
 
 
 PLANNING_FACTOR = 3.0
+ROBOT_MAX_SLOPE_DEG = 20.0
+
+
+def max_slope(hill: Hill) -> float | None:
+    """tan of the steepest slope the robot may drive on this hill, or None (no bound)."""
+    value = getattr(hill, "max_slope", None)
+    return None if value is None else float(value)
 
 
 def planning_slope(hill: Hill) -> float:

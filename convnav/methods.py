@@ -88,24 +88,26 @@ def check_method(name: str) -> str:
 
 
 def plan_method(name: str, hill: Hill, start: ArrayLike, goal: ArrayLike, *, seed: int = 0,
-                topt: Any = None) -> MethodOutcome:
+                topt: Any = None, goal_half_width: float | None = None) -> MethodOutcome:
     """Plan from start to goal with method ``name``. ``seed`` drives the RRT planners;
-    ``topt`` may pass a :class:`convnav.topt.Topt` to reuse its compiled problems."""
+    ``topt`` may pass a :class:`convnav.topt.Topt` to reuse its compiled problems;
+    ``goal_half_width`` (plan units) defaults to the hill's (``convnav.scale``)."""
     check_method(name)
+    eta = goal_half_width
     if name == "straight":
         from convnav.planners.shortest import straight_line_plan
 
         t0 = time.perf_counter()
-        plan = straight_line_plan(hill, start, goal)
+        plan = straight_line_plan(hill, start, goal, goal_half_width=eta)
         return MethodOutcome(name, True, plan, "written", time.perf_counter() - t0)
     if name == "m3s":
-        return _smoothed_rrt(hill, start, goal, seed, topt)
+        return _smoothed_rrt(hill, start, goal, seed, topt, eta)
     if name in TOPT_PRESETS:
         from convnav.topt import Topt
 
         solver = topt if topt is not None else Topt(hill)
         res, fallback = solve_topt(solver, start, goal, TOPT_PRESETS[name], seed=seed,
-                                   method=name)
+                                   method=name, goal_half_width=eta)
         stats = {"iterations": res.iterations, "objective": res.objective,
                  "max_violation": res.max_violation, "solver_status": res.solver_status,
                  **fallback}
@@ -116,7 +118,8 @@ def plan_method(name: str, hill: Hill, start: ArrayLike, goal: ArrayLike, *, see
                                  "rrt_time_s", 0.0), stats)
     from convnav.planners.search import plan_rrt
 
-    rrt = plan_rrt(hill, start, goal, RRT_PRESETS[name], seed=seed, method=name)
+    rrt = plan_rrt(hill, start, goal, RRT_PRESETS[name], seed=seed, method=name,
+                   goal_half_width=eta)
     return MethodOutcome(name, rrt.found, rrt.plan if rrt.found else None,
                          "found" if rrt.found else rrt.reason, rrt.solve_time_s,
                          {"iterations": rrt.iterations, "tree_size": rrt.tree_size})
@@ -140,7 +143,8 @@ def solve_topt(solver: Any, start: ArrayLike, goal: ArrayLike, options: Any, *,
         return res, {}
     rrt_opts = replace(RRT_PRESETS["m6"], p_min=options.p_min, p_max=options.p_max,
                        p_fixed=options.p_fixed)
-    rrt = plan_rrt(solver.hill, start, goal, rrt_opts, seed=seed, method="m6")
+    rrt = plan_rrt(solver.hill, start, goal, rrt_opts, seed=seed, method="m6",
+                   goal_half_width=kwargs.get("goal_half_width"))
     info: dict[str, Any] = {"fallback": "cr-rrt", "rrt_time_s": rrt.solve_time_s,
                             "rrt_found": rrt.found, "first_status": res.status.value}
     if rrt.plan is None:
@@ -150,18 +154,20 @@ def solve_topt(solver: Any, start: ArrayLike, goal: ArrayLike, options: Any, *,
 
 
 def _smoothed_rrt(hill: Hill, start: ArrayLike, goal: ArrayLike, seed: int,
-                  topt: Any) -> MethodOutcome:
+                  topt: Any, eta: float | None) -> MethodOutcome:
     """m3s: B-RRT (m3, this seed), then T-OPT with the paper's cost (m2) from its plan. The
     time is both planners' together."""
     from convnav.planners.search import plan_rrt
     from convnav.topt import Topt
 
-    rrt = plan_rrt(hill, start, goal, RRT_PRESETS["m3"], seed=seed, method="m3")
+    rrt = plan_rrt(hill, start, goal, RRT_PRESETS["m3"], seed=seed, method="m3",
+                   goal_half_width=eta)
     if rrt.plan is None:
         return MethodOutcome("m3s", False, None, f"B-RRT found no path: {rrt.reason}",
                              rrt.solve_time_s, {"iterations": rrt.iterations})
     solver = topt if topt is not None else Topt(hill)
-    res = solver.solve(start, goal, TOPT_PRESETS["m2"], init=rrt.plan, method="m3s")
+    res = solver.solve(start, goal, TOPT_PRESETS["m2"], init=rrt.plan, method="m3s",
+                       goal_half_width=eta)
     stats = {"rrt_time_s": rrt.solve_time_s, "rrt_tree_size": rrt.tree_size,
              "iterations": res.iterations, "objective": res.objective,
              "max_violation": res.max_violation, "solver_status": res.solver_status}

@@ -48,8 +48,15 @@ def add_plan_parser(sub: Any) -> None:
     plan.add_argument("--method", required=True,
                       choices=["shortest", "topt", *RRT_PLANNERS, *order, "m3s"],
                       help="planner or paper preset")
-    plan.add_argument("--start", nargs=2, type=finite_number, required=True, metavar=("X", "Y"))
-    plan.add_argument("--goal", nargs=2, type=finite_number, required=True, metavar=("X", "Y"))
+    plan.add_argument("--start", nargs=2, type=finite_number, required=True, metavar=("X", "Y"),
+                      help="start point in plan units, inside the hill's map (the paper "
+                           "hill's is [-2, 2] x [0, 2.5]; a DEM's is in metres from its "
+                           "south-west node)")
+    plan.add_argument("--goal", nargs=2, type=finite_number, required=True, metavar=("X", "Y"),
+                      help="goal centre in plan units, inside the map")
+    plan.add_argument("--goal-half-width", type=finite_number, default=None, metavar="ETA",
+                      help="half width of the goal square, plan units (default 2%% of the "
+                           "map's smaller side: 0.05 on the paper hill)")
     plan.add_argument("--out", required=True, help="where to write the plan")
     plan.add_argument("--hill", default=None, metavar="SPEC.json",
                       help="the hill: a JSON file holding a plan file's hill object "
@@ -194,20 +201,26 @@ def rrt_options(args: argparse.Namespace) -> Any:
 
 
 def _hill(args: argparse.Namespace) -> Any:
+    from convnav.hill import PaperHill
+
+    return PaperHill() if args.hill is None else load_hill(args.hill)
+
+
+def load_hill(path: str) -> Any:
+    """The hill a ``--hill SPEC.json`` file describes (a relative file in it is taken
+    relative to SPEC's folder); UsageError naming the flag otherwise."""
     from convnav.errors import HillError
-    from convnav.hill import PaperHill, hill_from_spec
+    from convnav.hill import hill_from_spec
     from convnav.planfile import read_json_file
 
-    if args.hill is None:
-        return PaperHill()
-    spec = read_json_file(args.hill, "--hill")
+    spec = read_json_file(path, "--hill")
     if not isinstance(spec, dict):
-        raise UsageError(f"--hill {args.hill}: must hold a hill object, e.g. "
-                         '{"kind": "grid", ...}')
+        raise UsageError(f"--hill {path}: must hold a hill object, e.g. "
+                         '{"kind": "dem", ...}')
     try:
-        return hill_from_spec(spec, str(Path(args.hill).resolve().parent))
+        return hill_from_spec(spec, str(Path(path).resolve().parent))
     except HillError as exc:
-        raise UsageError(f"--hill {args.hill}: {exc}") from None
+        raise UsageError(f"--hill {path}: {exc}") from None
 
 
 def _metrics(plan: Any, hill: Any) -> dict[str, Any]:
@@ -255,7 +268,8 @@ def run_plan(args: argparse.Namespace) -> int:
     if family == "shortest":
         from convnav.planners.shortest import straight_line_plan
 
-        plan = straight_line_plan(hill, args.start, args.goal, _grid(args))
+        plan = straight_line_plan(hill, args.start, args.goal, _grid(args),
+                                  goal_half_width=args.goal_half_width)
         figs = _metrics(plan, hill)
         write_plan(plan, args.out)
         if args.json:
@@ -275,7 +289,8 @@ def run_plan(args: argparse.Namespace) -> int:
 def _plan_smoothed(args: argparse.Namespace, hill: Any) -> int:
     from convnav.methods import plan_method
 
-    res = plan_method("m3s", hill, args.start, args.goal, seed=args.seed or 0)
+    res = plan_method("m3s", hill, args.start, args.goal, seed=args.seed or 0,
+                      goal_half_width=args.goal_half_width)
     return _finish(args, hill, res.plan, {"status": res.status, "solve_time_s": res.time_s,
                                           **res.stats},
                    f"wrote {args.out}: m3s (B-RRT then T-OPT m2), status {res.status}, "
@@ -289,8 +304,12 @@ def _plan_topt(args: argparse.Namespace, hill: Any) -> int:
 
     options = topt_options(args)
     init = read_plan(args.init) if args.init is not None else None
+    if init is not None and init.hill != hill.spec():
+        raise UsageError(f"--init {args.init}: its plan is on another hill "
+                         f"({init.hill.get('kind')}) than --hill's; plan on the same hill")
     backend = args.backend or "ipopt"
     result, fallback = solve_topt(Topt(hill), args.start, args.goal, options, seed=0,
+                                  goal_half_width=args.goal_half_width,
                                   method=args.method, backend=backend, init=init)
     out = {"status": result.status.value, "objective": result.objective,
            "solve_time_s": result.solve_time_s + fallback.get("rrt_time_s", 0.0),
@@ -316,6 +335,7 @@ def _plan_rrt(args: argparse.Namespace, hill: Any) -> int:
 
     options = rrt_options(args)
     res = plan_rrt(hill, args.start, args.goal, options, seed=args.seed or 0,
+                   goal_half_width=args.goal_half_width,
                    method=args.method)
     out = {"found": res.found, "solve_time_s": res.solve_time_s,
            "iterations": res.iterations, "tree_size": res.tree_size, "reason": res.reason,

@@ -53,6 +53,7 @@ class ScaledHill:
         s = self.factor
         self._domain = Domain(d.x_min / s, d.x_max / s, d.y_min / s, d.y_max / s)
         self.min_slope = getattr(inner, "min_slope", None)
+        self.max_slope = getattr(inner, "max_slope", None)
         self.has_flat_ground = getattr(inner, "has_flat_ground", True)
         if hasattr(inner, "reach_fraction"):
             self.reach_fraction = inner.reach_fraction

@@ -103,6 +103,12 @@ class SimulationResult(ConvergenceLogs):
     trajectories: Trajectories | None = None
     path_max_D_m: float = math.nan
     stalled: tuple[Stall, ...] = ()
+    path_max_slope: float = math.nan
+
+    @property
+    def path_max_slope_deg(self) -> float:
+        """The steepest slope the nominal path crosses (at the integrator's steps) [deg]."""
+        return math.degrees(math.atan(self.path_max_slope))
 
     @property
     def path_contracting(self) -> bool:

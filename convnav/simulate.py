@@ -16,6 +16,8 @@ Figures (PLAN_FORMAT.md; the result types are ``convnav.simresult``'s):
   where and when (a terminal event of the integrator finds the moment); the nominal robot
   reaching flat ground is a SimulationError naming the point;
 * path_length: the nominal's arc length, integrated as one more state, int |f| dt;
+* path_max_slope: the largest |grad h| on the nominal path (at the integrator's steps), to
+  hold against a DEM's traversable limit (``convnav.flat``);
 * path_max_D_m: the largest D_m of the executed nominal path at the plan's own speed
   (each segment's theta, p, alpha), sampled at every accepted integrator step and at
   ``PATH_SAMPLES_PER_STEP - 1`` interior points of each step (cubic Hermite between the
@@ -38,12 +40,11 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.integrate import solve_ivp
 
-from convnav.controller import power_field
-from convnav.divergence import divergence_heading
 from convnav.errors import ConvnavError, InvalidParameterError
 from convnav.flat import min_slope
 from convnav.formulas import rotate
 from convnav.hill import Domain, Hill
+from convnav.pathcheck import segment_max_dm
 from convnav.plan import Plan
 from convnav.simresult import (
     ConvergenceLogs,
@@ -146,24 +147,6 @@ EVALUATION_BUDGET_PER_SEGMENT = 2_000
 
 
 REACH_FRACTION = 0.25
-PATH_SAMPLES_PER_STEP = 4  # D_m samples per accepted integrator step (its start included)
-
-
-def _segment_max_dm(hill: Hill, t: FloatArray, q: FloatArray, theta: float, p: float,
-                    alpha: float) -> float:
-    """The largest D_m of one segment's nominal, at its accepted steps t (T,), q (T, 2)
-    and PATH_SAMPLES_PER_STEP - 1 interior points of each step, placed on the cubic
-    Hermite interpolant of the step's end points and the controller's velocity there
-    (fourth-order accurate, like the integrator's own dense output)."""
-    f = power_field(hill, q, theta, p, alpha)
-    h = np.diff(t)[:, None]
-    s = np.arange(1, PATH_SAMPLES_PER_STEP) / PATH_SAMPLES_PER_STEP
-    h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
-    h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
-    mid = (h00[None, :, None] * q[:-1, None] + h10[None, :, None] * (h * f[:-1])[:, None]
-           + h01[None, :, None] * q[1:, None] + h11[None, :, None] * (h * f[1:])[:, None])
-    pts = np.concatenate([q, mid.reshape(-1, 2)])
-    return float(np.max(divergence_heading(hill, pts, theta, p, alpha).maximum))
 
 
 def reach(hill: Hill) -> Domain:
@@ -287,6 +270,7 @@ def simulate(
     nfev = 0
     t0 = 0.0
     path_dm = -math.inf
+    steepest = 0.0
     for k in range(len(seg)):
         theta, p, alpha = float(seg.theta[k]), float(seg.p[k]), float(seg.alpha[k])
         t1 = t0 + float(seg.duration[k])
@@ -322,8 +306,9 @@ def simulate(
         ts, ys = np.concatenate(ts_parts), np.concatenate(ys_parts, axis=1)
         boundaries.append(y[:2].copy())
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            seg_dm = _segment_max_dm(hill, ts, np.asarray(ys[:2].T), theta, p, alpha)
+            seg_dm = segment_max_dm(hill, ts, np.asarray(ys[:2].T), theta, p, alpha)
         path_dm = float(np.max([path_dm, seg_dm]))  # NaN (grad h = 0 on the way) stays NaN
+        steepest = max(steepest, float(np.max(np.linalg.norm(hill.gradient(ys[:2].T), axis=1))))
         if record:
             chunks.append((ts[1:], np.full(ts.size - 1, k, dtype=int), ys[:, 1:]))
             if observer is not None:
@@ -359,6 +344,7 @@ def simulate(
         trajectories=traj,
         path_max_D_m=path_dm,
         stalled=tuple(stalls),
+        path_max_slope=steepest,
     )
 
 

@@ -148,7 +148,7 @@ def test_compiled_kernels_match_numpy_references(kernels: CompiledKernels) -> No
     expect_path = np.linalg.norm(ends - 1.0, axis=1) * np.exp(1.5 * da)
     expect_path[ref_path >= 0] = np.inf
     np.testing.assert_allclose(score_path, expect_path, rtol=1e-12)
-    br_da, br_dm, br_path, br_int, br_slope = kernels.branches(
+    br_da, br_dm, br_path, br_int, br_slope, br_steep = kernels.branches(
         qs[:5].copy(), th[:5], np.full(5, 0.025), np.array([p[0], p[0], p[0]]))
     # the smallest |grad h|^2 on the way (midpoint and end), and the floor that uses it
     ref_slope = np.minimum(np.sum(PAPER.gradient(mid) ** 2, -1),
@@ -158,6 +158,13 @@ def test_compiled_kernels_match_numpy_references(kernels: CompiledKernels) -> No
     *_, score_floor = kernels.candidates(q, th, p, 0.025, np.array([1.0, 1.0]), 1.5,
                                          (-2, 2, 0, 2.5), 0.0, floor)
     np.testing.assert_array_equal(np.isinf(score_floor), ref_slope < floor**2)
+    ref_steep = np.maximum(np.sum(PAPER.gradient(mid) ** 2, -1),
+                           np.sum(PAPER.gradient(ref_end) ** 2, -1))
+    np.testing.assert_allclose(br_steep[:, 0], ref_steep[:5], rtol=1e-12)
+    ceiling = float(np.sqrt(np.median(ref_steep)))
+    *_, score_ceiling = kernels.candidates(q, th, p, 0.025, np.array([1.0, 1.0]), 1.5,
+                                           (-2, 2, 0, 2.5), 0.0, 0.0, ceiling)
+    np.testing.assert_array_equal(np.isinf(score_ceiling), ref_steep > ceiling**2)
     ref_p0 = np.max([unit_speed_divergence(PAPER, z[:5], th[:5], p[0])[1]
                      for z in (qs, mid, ref_end)], axis=0)
     np.testing.assert_allclose(br_path[:, 0], ref_p0, atol=1e-12)
@@ -228,7 +235,7 @@ def test_choose_parent_lets_the_nearest_node_compete_only_in_the_biased_extensio
     for extension, competes in ((StarExtension.BIASED, True), (StarExtension.NEAREST, False)):
         o = replace(rrt_preset("m4"), star_extension=extension)
         parent, edge = _best_parent(kernels, tree, o, 0, new, dear, powers,
-                                    tree.within(new, o.rewire_radius), 0.0)
+                                    tree.within(new, o.rewire_radius), (0.0, np.inf))
         assert parent == 0
         if competes:  # the root's exact branch to `new` replaces the dear edge
             assert edge.cost < dear.cost and edge.p in STAR_POWERS

@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import json
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, is_dataclass
 from typing import Any
 
 import numpy as np
 
-from convnav.errors import ConvnavError, InvalidParameterError, check_integer
-from convnav.hill import PaperHill
+from convnav.errors import ConvnavError, InvalidParameterError, check_integer, check_number
+from convnav.hill import Hill, PaperHill, hill_from_spec
 from convnav.methods import METHODS, check_method
 from convnav.planners.presets import RRT_PRESETS
+from convnav.scale import default_goal_half_width
 from convnav.simulate import MAX_PARTICLES
 from convnav.topt.presets import TOPT_PRESETS
 
@@ -75,8 +78,9 @@ class ExperimentConfig:
     seed: int = 0
     methods: tuple[str, ...] = METHODS
     particles: int = 40
-    radius: float = 0.05
+    radius: float | None = None  # None: the hill's default goal half width (0.05 on the paper's)
     extras: bool = True  # the Pareto sweep and Fig. 2's extra B-RRT runs
+    hill: Mapping[str, Any] | None = None  # a hill spec; None: the paper hill
 
     def __post_init__(self) -> None:
         check_integer("trials", self.trials, low=1, high=MAX_TRIALS)
@@ -88,16 +92,42 @@ class ExperimentConfig:
             check_method(m)
         if len(set(self.methods)) != len(self.methods):
             raise InvalidParameterError(f"methods: repeated in {','.join(self.methods)}")
+        spec = dict(self.hill) if self.hill is not None else PaperHill().spec()
+        object.__setattr__(self, "hill", spec)
+        if self.radius is None:
+            object.__setattr__(self, "radius", default_goal_half_width(self.build_hill()))
+        check_number("radius", self.radius, low=0.0, strict=True)
+
+    def build_hill(self) -> Hill:
+        """The experiment's hill (built once per process and spec)."""
+        return hill_for(self.hill_spec)
+
+    @property
+    def hill_spec(self) -> dict[str, Any]:
+        """The hill's spec (the paper hill's when none was given)."""
+        assert self.hill is not None
+        return dict(self.hill)
 
     def to_json(self) -> dict[str, Any]:
         """The config.json object that identifies this experiment in its folder."""
         return {"format": FORMAT, "trials": self.trials, "seed": self.seed,
                 "methods": list(self.methods), "particles": self.particles,
                 "radius": self.radius, "extras": self.extras,
-                "hill": PaperHill().spec(),
+                "hill": self.hill_spec,
                 "pareto_rho": list(PARETO_RHO) if self.extras else [],
                 "pareto_trials": PARETO_TRIALS, "figure_rrt_seeds": FIGURE_RRT_SEEDS,
                 "parameters": {m: preset_parameters(m) for m in self.methods}}
+
+
+_HILLS: dict[str, Hill] = {}
+
+
+def hill_for(spec: Mapping[str, Any]) -> Hill:
+    """The hill of a spec, built once per process (a DEM is read and fitted once)."""
+    key = json.dumps(dict(spec), sort_keys=True)
+    if key not in _HILLS:
+        _HILLS[key] = hill_from_spec(dict(spec))
+    return _HILLS[key]
 
 
 def parse_methods(text: str) -> tuple[str, ...]:

@@ -9,6 +9,7 @@ observer (the CLI draws it), so the library prints nothing.
 
 from __future__ import annotations
 
+import json
 import time
 import traceback
 from collections.abc import Callable
@@ -25,26 +26,26 @@ from convnav.experiment.config import (
     PARETO_RHO,
     PARETO_TRIALS,
     ExperimentConfig,
+    hill_for,
     unit_seed,
 )
 from convnav.experiment.store import ExperimentStore
-from convnav.hill import PaperHill
 from convnav.methods import SEED_OF, plan_method
 from convnav.metrics import acceleration_cost
 from convnav.planfile import plan_to_json
 from convnav.simulate import simulate
 from convnav.topt import Topt
 from convnav.topt.presets import TOPT_PRESETS
-from convnav.trials import random_pairs
+from convnav.trials import experiment_pairs
 
-# One Topt per process, so that each worker compiles the NLPs once.
+# One Topt per process and hill, so that each worker compiles the NLPs once.
 _TOPT: dict[str, Any] = {}
 
 
-def _topt() -> Any:
-    if "topt" not in _TOPT:
-        _TOPT["topt"] = Topt(PaperHill())
-    return _TOPT["topt"]
+def _topt(hill_key: str) -> Any:
+    if hill_key not in _TOPT:
+        _TOPT[hill_key] = Topt(hill_for(json.loads(hill_key)))
+    return _TOPT[hill_key]
 
 
 class UnitKind(StrEnum):
@@ -69,6 +70,7 @@ class Unit:
     particles: int
     radius: float
     rho: float | None = None
+    hill: str = '{"kind": "paper"}'  # the hill's spec, as sorted JSON
 
     @property
     def plan_name(self) -> str | None:
@@ -92,7 +94,7 @@ class Unit:
 def run_unit(unit: Unit) -> dict[str, Any]:
     """Plan and simulate one unit. Never raises for a planner failure: the row says why.
     Returns {"row": ..., "plan": plan JSON text or None}."""
-    hill = PaperHill()
+    hill = hill_for(json.loads(unit.hill))
     row: dict[str, Any] = {"method": unit.method, "trial": unit.trial,
                            "start_x": unit.start[0], "start_y": unit.start[1],
                            "goal_x": unit.goal[0], "goal_y": unit.goal[1], "success": False,
@@ -107,12 +109,14 @@ def run_unit(unit: Unit) -> dict[str, Any]:
             opts = TOPT_PRESETS["m2"]
             opts = replace(opts, weights=replace(opts.weights, rho=float(unit.rho or 0.0)))
             t0 = time.perf_counter()
-            res = _topt().solve(unit.start, unit.goal, opts, method=f"m2 rho={unit.rho:g}")
+            res = _topt(unit.hill).solve(unit.start, unit.goal, opts,
+                                         method=f"m2 rho={unit.rho:g}")
             plan = res.plan if res.feasible else None
             status, seconds = res.status.value, res.solve_time_s or time.perf_counter() - t0
         else:
             out = plan_method(unit.method, hill, unit.start, unit.goal, seed=unit.seed,
-                              topt=_topt() if unit.method in (*TOPT_PRESETS, "m3s") else None)
+                              topt=(_topt(unit.hill) if unit.method in (*TOPT_PRESETS, "m3s")
+                                    else None))
             plan, status, seconds = out.plan, out.status, out.time_s
         row["time_s"] = seconds
         if plan is None:
@@ -137,26 +141,30 @@ def run_unit(unit: Unit) -> dict[str, Any]:
 
 def experiment_units(c: ExperimentConfig) -> list[Unit]:
     """Every unit of the experiment, in order: the trials of each method, then the extras."""
-    pairs = random_pairs(PaperHill(), c.trials, c.seed)
+    pairs = experiment_pairs(c.build_hill(), c.trials, c.seed)
+    key = json.dumps(c.hill_spec, sort_keys=True)
+    radius = c.radius
+    assert radius is not None  # resolved by the config
     out = []
     for m in c.methods:
         for t in range(c.trials):
             s, g = pairs[t]
             out.append(Unit(UnitKind.TRIAL, m, t, (float(s[0]), float(s[1])),
                             (float(g[0]), float(g[1])),
-                            unit_seed(c.seed, t, SEED_OF.get(m, m)), c.particles, c.radius))
+                            unit_seed(c.seed, t, SEED_OF.get(m, m)), c.particles, radius,
+                            hill=key))
     if c.extras and "m3" in c.methods:
         s, g = pairs[0]
         for k in range(1, FIGURE_RRT_SEEDS + 1):
             out.append(Unit(UnitKind.FIGURE, "m3", 0, (float(s[0]), float(s[1])),
-                            (float(g[0]), float(g[1])), k, c.particles, c.radius))
+                            (float(g[0]), float(g[1])), k, c.particles, radius, hill=key))
     if c.extras:
         for rho in PARETO_RHO:
             for t in range(min(PARETO_TRIALS, c.trials)):
                 s, g = pairs[t]
                 out.append(Unit(UnitKind.PARETO, "m2", t, (float(s[0]), float(s[1])),
-                                (float(g[0]), float(g[1])), 0, c.particles, c.radius,
-                                rho))
+                                (float(g[0]), float(g[1])), 0, c.particles, radius,
+                                rho, hill=key))
     return out
 
 

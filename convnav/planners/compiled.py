@@ -146,8 +146,11 @@ class CompiledKernels:
         dm_path = ca.fmax(dm, ca.fmax(_unit_divergences(fun, mid, th, p)[1],
                                       _unit_divergences(fun, end, th, p)[1]))
         # the smallest |grad h|^2 on the way (midpoint and end; the start is a node)
-        slope2 = ca.fmin(ca.sumsqr(fun.grad(mid)), ca.sumsqr(fun.grad(end)))
-        one = ca.Function("cand", [q, th, p, a], [end, integral, da, dm, dm_path, slope2])
+        mid2, end2 = ca.sumsqr(fun.grad(mid)), ca.sumsqr(fun.grad(end))
+        slope2 = ca.fmin(mid2, end2)
+        steep2 = ca.fmax(mid2, end2)
+        one = ca.Function("cand", [q, th, p, a],
+                          [end, integral, da, dm, dm_path, slope2, steep2])
         self._one = one
         self._maps: dict[int, _Buffered] = {}
         # Steering: Newton on (theta, length) so that the flow from q ends at the target.
@@ -194,11 +197,13 @@ class CompiledKernels:
         self, q: NDArray[np.float64], theta: NDArray[np.float64], p: NDArray[np.float64],
         length: float, sample: NDArray[np.float64], bias: float,
         box: tuple[float, float, float, float], code: float, slope_floor: float = 0.0,
+        slope_ceiling: float = np.inf,
     ) -> tuple[NDArray[np.float64], ...]:
         """For candidates from one node q (2,): ends (C, 2), I (C,), D_a (C,), D_m (C,) and
         the selection score |end - sample| exp(bias D_a), +inf where the end leaves ``box``
         (x_min, x_max, y_min, y_max), the constraint of ``code`` (``kernel_code``) fails or
-        |grad h| falls below ``slope_floor`` on the way (flat ground, ``convnav.flat``)."""
+        |grad h| leaves [``slope_floor``, ``slope_ceiling``] on the way (flat or steep ground,
+        ``convnav.flat``)."""
         c = theta.size
         f = self._maps.get(c)
         if f is None:
@@ -213,17 +218,19 @@ class CompiledKernels:
         buf[6 + 2 * c:10 + 2 * c] = box
         buf[10 + 2 * c] = code
         buf[11 + 2 * c] = slope_floor * slope_floor
+        buf[12 + 2 * c] = min(slope_ceiling, 1e150) ** 2
         out = f.run()
         return (out[: 2 * c].reshape(c, 2), out[2 * c:3 * c], out[3 * c:4 * c],
                 out[4 * c:5 * c], out[5 * c:])
 
     def _flat(self, c: int) -> _Buffered:
         """All c candidates as one SX function of one flat input, common terms shared."""
-        x = ca.SX.sym("x", 3 + 2 * c + 9)
+        x = ca.SX.sym("x", 3 + 2 * c + 10)
         q, th, p, a = x[0:2], x[2:2 + c].T, x[2 + c:2 + 2 * c].T, x[2 + 2 * c]
         rest = x[3 + 2 * c:]
-        sample, bias, box, mode, floor2 = rest[0:2], rest[2], rest[3:7], rest[7], rest[8]
-        end, integral, da, dm, dm_path, slope2 = self._one.map(c)(q, th, p, a)
+        sample, bias, box, mode = rest[0:2], rest[2], rest[3:7], rest[7]
+        floor2, ceiling2 = rest[8], rest[9]
+        end, integral, da, dm, dm_path, slope2, steep2 = self._one.map(c)(q, th, p, a)
         dist = ca.sqrt((end[0, :] - sample[0]) ** 2 + (end[1, :] - sample[1]) ** 2)
         score = dist * ca.exp(bias * da)
         inside = (end[0, :] >= box[0]) * (end[0, :] <= box[1]) * (end[1, :] >= box[2]) \
@@ -231,7 +238,8 @@ class CompiledKernels:
         allowed = ca.if_else(mode == KERNEL_CODES[Constraint.DM], dm < 0,
                              ca.if_else(mode == KERNEL_CODES[Constraint.DA], da < 0,
                                         ca.if_else(mode == PATH_DM_CODE, dm_path < 0, 1)))
-        score = ca.if_else(inside * allowed * (slope2 >= floor2), score, np.inf)
+        score = ca.if_else(inside * allowed * (slope2 >= floor2) * (steep2 <= ceiling2), score,
+                           np.inf)
         out = ca.vertcat(ca.vec(end), integral.T, da.T, dm.T, score.T)
         return self._buffered(f"cand{c}", [x], ca.cse(out))
 
@@ -240,8 +248,8 @@ class CompiledKernels:
         length: NDArray[np.float64], powers: NDArray[np.float64],
     ) -> tuple[NDArray[np.float64], ...]:
         """For branches (B,) and each of the 3 powers: D_a, D_m at unit speed, the
-        path-wise D_m, I = int |g|^(p-1) ds and the smallest |grad h|^2 on the way (the
-        same at every power), each shape (B, 3)."""
+        path-wise D_m, I = int |g|^(p-1) ds, and the smallest and largest |grad h|^2 on
+        the way (the same at every power), each shape (B, 3)."""
         b = nodes.shape[0]
         size = next((n for n in STEER_SIZES if n >= b), None)
         if size is None:
@@ -256,16 +264,17 @@ class CompiledKernels:
             th, ln, pw = x[2 * size:3 * size].T, x[3 * size:4 * size].T, x[4 * size:]
             outs = []
             for k in range(3):
-                _, integral, da, dm, dm_path, slope2 = self._one.map(size)(qs, th, pw[k], ln)
-                outs += [da.T, dm.T, dm_path.T, integral.T, slope2.T]
+                _, integral, da, dm, dm_path, slope2, steep2 = self._one.map(size)(
+                    qs, th, pw[k], ln)
+                outs += [da.T, dm.T, dm_path.T, integral.T, slope2.T, steep2.T]
             f = self._branch_maps[size] = self._buffered(f"branch{size}", [x],
                                                          ca.cse(ca.vertcat(*outs)))
         at = _padded(f.x, 0, nodes, size, nodes[0])  # the padding repeats the first node
         at = _padded(f.x, at, theta, size, 0.0)
         at = _padded(f.x, at, length, size, 1e-3)
         f.x[at:] = powers
-        blocks = f.run().reshape(15, size)[:, :b]
-        return tuple(blocks[j::5].T.copy() for j in range(5))
+        blocks = f.run().reshape(18, size)[:, :b]
+        return tuple(blocks[j::6].T.copy() for j in range(6))
 
     def steer(self, nodes: NDArray[np.float64], target: NDArray[np.float64]) -> tuple[
             NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:

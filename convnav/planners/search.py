@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from convnav.contraction import certify, curvature_cells
 from convnav.errors import InvalidParameterError
-from convnav.flat import planning_slope
+from convnav.flat import max_slope, planning_slope
 from convnav.hill import Domain, Hill
 from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan, Segments
 from convnav.planners.compiled import CompiledKernels, kernel_code, kernels_for
@@ -139,7 +139,9 @@ def _search(
                              tree=tree if keep_tree else None, build_time_s=build,
                              certificate=cert)
     code = kernel_code(options.constraint, options.path_wise)
-    floor = planning_slope(hill)  # candidates and branches keep off flat ground
+    ceiling = max_slope(hill)
+    # candidates and branches keep off flat ground and, on a DEM, off ground too steep
+    floor = (planning_slope(hill), np.inf if ceiling is None else ceiling)
     # the 3 powers a branch kernel tries: {0, 1, 2} within the bounds, repeated to 3
     star_powers = np.resize([p for p in STAR_POWERS if lo <= p <= hi] or [lo], 3)
     # RRT* extends like KD-RRT (nearest end wins, its bias acts in the branch costs) unless
@@ -166,7 +168,7 @@ def _search(
         qi = tree.pos[i]
         ends, integral, da, _, score = kern.candidates(qi, theta, powers, options.action_size,
                                                        sample, extension_bias, box, code,
-                                                       floor)
+                                                       *floor)
         b = int(score.argmin())
         if not math.isfinite(score[b]):
             continue
@@ -227,15 +229,17 @@ def _neighbours(tree: Tree, options: RrtOptions, q: NDArray[np.float64],
 def _cheapest_branches(
     kern: CompiledKernels, options: RrtOptions, origins: NDArray[np.float64],
     th: NDArray[np.float64], length: NDArray[np.float64], branch_powers: NDArray[np.float64],
-    floor: float,
+    floor: tuple[float, float],
 ) -> tuple[NDArray[np.float64], NDArray[np.int_], NDArray[np.float64]]:
     """Each exact branch's cost at its cheapest allowed power (inf where none is allowed),
     that power's column and I at every power: branch cost = length exp(b D_a)."""
-    da, dm, dm_path, integral, slope2 = kern.branches(origins, th, length, branch_powers)
+    da, dm, dm_path, integral, slope2, steep2 = kern.branches(origins, th, length,
+                                                              branch_powers)
     cost = length[:, None] * np.exp(options.bias * da)
     cost[~constraint_allows(options.constraint, da,
                             dm_path if options.path_wise else dm)] = np.inf
-    cost[slope2 < floor * floor] = np.inf  # the branch crosses flat ground
+    cost[slope2 < floor[0] ** 2] = np.inf  # the branch crosses flat ground
+    cost[steep2 > floor[1] ** 2] = np.inf  # ... or steep ground
     pick = np.argmin(cost, axis=1)
     return cost[np.arange(pick.size), pick], pick, integral
 
@@ -243,7 +247,7 @@ def _cheapest_branches(
 def _best_parent(
     kern: CompiledKernels, tree: Tree, options: RrtOptions, nearest: int,
     new: NDArray[np.float64], edge: Edge, star_powers: NDArray[np.float64],
-    around: NDArray[np.int_], floor: float,
+    around: NDArray[np.int_], floor: tuple[float, float],
 ) -> tuple[int, Edge]:
     """RRT*'s choice of parent for the candidate: the cheapest exact branch from a node
     within r, or the candidate's own edge when none is cheaper. With the biased extension
@@ -278,7 +282,8 @@ def _best_parent(
 
 
 def _rewire(kern: CompiledKernels, tree: Tree, options: RrtOptions, k: int,
-            star_powers: NDArray[np.float64], around: NDArray[np.int_], floor: float) -> None:
+            star_powers: NDArray[np.float64], around: NDArray[np.int_],
+            floor: tuple[float, float]) -> None:
     """RRT*'s second half: near nodes (``around``, those within r of the new node k before
     it was added) that are cheaper to reach through k take an exact branch from it (same
     branch cost and constraint as above)."""

@@ -128,13 +128,19 @@ class ToptNlp:
                 nxt.append(q[:, i + 1] - q[:, i] - v[:, i] * dt)
                 inner.append([])
         add("dynamics", ca.horzcat(*nxt), 0.0, 0.0)
-        if options.min_slope:
+        ceiling = options.max_slope or 0.0
+        steep = 0.0 < ceiling < np.inf
+        if options.min_slope or steep:
             # off flat ground (convnav.flat): |grad h| >= min_slope at every waypoint and RK4
             # substep state, as log(|grad h|^2 / min_slope^2) >= 0 (rows of O(1) where the
-            # slope is far from the floor, as on the paper hill's grid, where it is inactive)
+            # slope is far from the floor, as on the paper hill's grid, where it is inactive);
+            # and off steep ground: log(max_slope^2 / |grad h|^2) >= 0
             pts_all = [q[:, i] for i in range(n)] + [z for st in inner for z in st]
             slopes = ca.vertcat(*[ca.sumsqr(hill_funs.grad(z)) for z in pts_all])
-            add("slope", ca.log(slopes / options.min_slope**2), 0.0, np.inf)
+            if options.min_slope:
+                add("slope", ca.log(slopes / options.min_slope**2), 0.0, np.inf)
+            if steep:
+                add("steep", ca.log(ceiling**2 / slopes), 0.0, np.inf)
 
         da_terms, e1, e2, m1, m2 = [], [], [], [], []
         for i in range(k):

@@ -31,6 +31,7 @@ robot executes; ``euler`` is the paper's (20), q_{i+1} = q_i + v_i dt.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any
@@ -117,7 +118,9 @@ class ToptOptions:
     which keeps the RK4 shooting accurate (segments are ~0.05 long at the optimum).
     ``max_iter`` and ``time_limit`` [s] bound the solver. ``min_slope``: the smallest
     |grad h| a waypoint or RK4 substep may reach (None: the hill's planning floor,
-    ``convnav.flat.planning_slope``; 0 on the paper hill, which has no flat ground).
+    ``convnav.flat.planning_slope``; 0 on the paper hill, which has no flat ground);
+    ``max_slope``: the largest (None: the hill's ``max_slope``, a DEM's traversable
+    limit; 0 or inf: no bound).
     """
 
     mode: Mode = Mode.NONE
@@ -136,6 +139,7 @@ class ToptOptions:
     max_iter: int = 1000
     time_limit: float = 60.0
     min_slope: float | None = None
+    max_slope: float | None = None
 
     def __post_init__(self) -> None:
         for name, enum in (("mode", Mode), ("objective", Objective),
@@ -158,6 +162,9 @@ class ToptOptions:
         check_integer("max_iter", self.max_iter, low=1)
         if self.min_slope is not None:
             check_number("min_slope", self.min_slope, low=0.0)
+        if self.max_slope is not None and not (self.max_slope == math.inf
+                                               or self.max_slope >= 0.0):
+            check_number("max_slope", self.max_slope, low=0.0)
         check_number("time_limit", self.time_limit)
         if self.time_limit <= 0:
             raise InvalidParameterError(f"`time_limit` must be > 0, got {self.time_limit!r}")
@@ -171,7 +178,7 @@ class ToptOptions:
     def shape_key(self) -> tuple[object, ...]:
         """What the compiled NLP depends on; start, goal, bounds and weights are inputs."""
         return (self.grid.n, self.grid.dt, self.mode, self.objective, self.transcription,
-                self.rk4_substeps, self.path_wise, self.min_slope)
+                self.rk4_substeps, self.path_wise, self.min_slope, self.max_slope)
 
     @property
     def path_wise(self) -> bool:

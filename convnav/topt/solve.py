@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from convnav.contraction import certify, curvature_cells
 from convnav.divergence import strict_contraction_possible
 from convnav.errors import InvalidParameterError
-from convnav.flat import planning_slope
+from convnav.flat import max_slope, planning_slope
 from convnav.hill import Hill
 from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan
 from convnav.planning import PlanningProblem
@@ -139,8 +139,10 @@ class Topt:
     ) -> ToptResult:
         """``solve`` in map units, on ``self.work``."""
         options = options or ToptOptions()
-        if options.min_slope is None:
-            options = replace(options, min_slope=planning_slope(self.work))
+        if options.min_slope is None or options.max_slope is None:
+            ceiling = max_slope(self.work) if options.max_slope is None else options.max_slope
+            floor = planning_slope(self.work) if options.min_slope is None else options.min_slope
+            options = replace(options, min_slope=floor, max_slope=ceiling or 0.0)
         if options.objective is Objective.ENDPOINT and init is None:
             return self._solve_endpoint(start, goal, options, backend, method,
                                         goal_half_width)
