@@ -76,7 +76,7 @@ def single_model_realtime(plan: Plan, hill: PaperHill, seconds: float,
     """Baseline: every robot in one model, mj_step, the same controller every 10 ms."""
     import mujoco
 
-    terrain = build_terrain(hill, o.scale)
+    terrain = build_terrain(hill, o.terrain)
     starts = swarm_starts(plan, o.particles)
     g0 = hill.gradient(np.asarray(plan.start))
     yaw0 = math.atan2(g0[1], g0[0]) + float(plan.segments.theta[0])
@@ -92,7 +92,7 @@ def single_model_realtime(plan: Plan, hill: PaperHill, seconds: float,
     act_r = np.array([model.actuator(f"{r}_wheel_r").id for r in names])
     sd = data.sensordata
     k = default_time_scale(plan, hill, o)
-    robot = OnboardController(o.gains, o.scale, o.timestep * o.control_every,
+    robot = OnboardController(o.gains, o.terrain, o.timestep * o.control_every,
                               sd[a_quat[:, None] + np.arange(4)],
                               sd[a_acc[:, None] + np.arange(3)], 0.5 * (sd[a_l] + sd[a_r]))
     seg = plan.segments
@@ -116,7 +116,7 @@ def speed(hill: PaperHill, options: SwarmOptions, lines: list[str]) -> None:
     plan = straight_line_plan(hill, (-1.5, 0.3), (-0.5, 1.0))
     o = replace(options, settle_s=0.5)
     k = default_time_scale(plan, hill, o)
-    terrain = build_terrain(hill, o.scale)
+    terrain = build_terrain(hill, o.terrain)
     batch_rt, raw_rt, base_rt, roll_us, raw_us = [], [], [], [], []
     for _ in range(3):
         res = rollout(plan, hill, o, terrain=terrain, time_scale=k)

@@ -37,11 +37,12 @@ import numpy as np
 
 from convnav.atomic import atomic_write_text
 from convnav.errors import check_integer, check_number
-from convnav.hill import PaperHill
+from convnav.hill import Hill, PaperHill
+from convnav.scale import default_goal_half_width
 from convnav.simulate import simulate
 from convnav.topt import Topt
 from convnav.topt.presets import topt_preset
-from convnav.trials import random_pairs
+from convnav.trials import experiment_pairs
 from validation.compare import compare
 from validation.swarm import SwarmOptions
 from validation.terrain import build_terrain
@@ -83,17 +84,21 @@ class CalibrationOptions:
 
 
 def calibrate(options: SwarmOptions, how: CalibrationOptions | None = None,
-              progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Measure the floor for ``options``; returns the calibration entry (not written).
-    Raises CalibrationError when fewer than ``min_plans`` saturated plans are found."""
+              progress: Callable[[str], None] | None = None,
+              hill: Hill | None = None) -> dict[str, Any]:
+    """Measure the floor for ``options`` on ``hill`` (the paper hill by default; pairs as
+    the experiment draws them, ``convnav.trials.experiment_pairs``, at the hill's default
+    radius); returns the calibration entry (not written). Raises CalibrationError when
+    fewer than ``min_plans`` saturated plans are found."""
     how = how or CalibrationOptions()
     say = progress or (lambda _line: None)
-    hill = PaperHill()
-    terrain = build_terrain(hill, options.scale)
+    hill = hill or PaperHill()
+    options = options.for_hill(hill)
+    terrain = build_terrain(hill, options.terrain)
     topt = Topt(hill)
     none = Resolution(None, None, "calibration run")
     rows: list[dict[str, Any]] = []
-    for i, (start, goal) in enumerate(random_pairs(hill, how.pairs, how.seed)):
+    for i, (start, goal) in enumerate(experiment_pairs(hill, how.pairs, how.seed)):
         if len(rows) >= how.max_plans:
             break
         for method in CALIBRATION_METHODS:
@@ -143,7 +148,8 @@ def calibrate(options: SwarmOptions, how: CalibrationOptions | None = None,
               f"{following} of {len(valid)} within {TOLERANCE} of their kinematic log E_a"
               + (" (most are not saturated: the floor is an upper bound)"
                  if 2 * following > len(valid) else ""))
-    return {"configuration": configuration(options), "log_E_a": round(floor, 4),
+    return {"configuration": configuration(options, hill, default_goal_half_width(hill)),
+            "log_E_a": round(floor, 4),
             "log_E_m": None, "source": source,
             "statistics": {"plans": len(valid), "median": float(np.median(phys)),
                            "min": float(phys.min()), "max": float(phys.max()),

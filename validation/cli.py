@@ -19,11 +19,12 @@ input (one line on stderr).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -173,8 +174,8 @@ def _compare(args: argparse.Namespace) -> int:
         from validation.record import check_record_path
 
         check_record_path(args.record)
-    options = _options(args)
-    resolution = _resolution(options, args.calibration)
+    options = _options(args).for_hill(hill)
+    resolution = _resolution(options, args.calibration, hill, plan.radius)
     cmp = compare(plan, hill, options, resolution=resolution)
     if args.record is not None:
         from validation.record import record_comparison
@@ -203,18 +204,32 @@ def _compare(args: argparse.Namespace) -> int:
     return EXIT_OK if cmp.physics.valid else EXIT_ROBOTS_INVALID
 
 
-def _resolution(options: Any, path: str | None) -> Any:
-    """The floor for these options; a missing calibration file is one warning line."""
+def _resolution(options: Any, path: str | None, hill: Any = None,
+                radius: float = 0.05) -> Any:
+    """The floor for these options, hill and radius; a missing calibration file is one
+    warning line."""
+    from validation.verdict import resolution_for
+
+    with _one_calibration_warning():
+        return resolution_for(options, path, hill=hill, radius=radius)
+
+
+@contextlib.contextmanager
+def _one_calibration_warning() -> Iterator[None]:
+    """CalibrationWarnings raised inside, printed as one line each on stderr, at most one
+    per distinct message."""
     import warnings
 
-    from validation.verdict import CalibrationWarning, resolution_for
+    from validation.verdict import CalibrationWarning
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", CalibrationWarning)
-        resolution = resolution_for(options, path)
-    for w in caught:
-        print(f"python -m validation: warning: {w.message}", file=sys.stderr)
-    return resolution
+        try:
+            yield
+        finally:
+            for text in dict.fromkeys(str(w.message) for w in caught
+                                      if issubclass(w.category, CalibrationWarning)):
+                print(f"python -m validation: warning: {text}", file=sys.stderr)
 
 
 def _verdict_line(cmp: Any) -> str:
@@ -253,23 +268,23 @@ def _experiment(args: argparse.Namespace) -> int:
     options = _timestep(SwarmOptions(particles=args.particles, threads=args.threads), args)
     if args.speed is not None:
         options = replace(options, target_speed_mps=args.speed)
-    resolution = _resolution(options, args.calibration)
     totals: dict[str, int] = {}
     for u in physics_units(Path(args.dir), methods, args.trials, options,
                            Resolution(None, None, "")):
         totals[u.method] = totals.get(u.method, 0) + 1
     bar = Progress(totals)
-    summary = run_physics_experiment(
-        args.dir, methods=methods, trials=args.trials, options=options, jobs=args.jobs,
-        executor=args.executor, scheduler=args.scheduler, calibration=args.calibration,
-        on_unit=lambda u, row, fresh: bar.update(u.method, row["verdict"] != "disagrees",
-                                                 fresh))
+    with _one_calibration_warning():
+        summary = run_physics_experiment(
+            args.dir, methods=methods, trials=args.trials, options=options, jobs=args.jobs,
+            executor=args.executor, scheduler=args.scheduler, calibration=args.calibration,
+            on_unit=lambda u, row, fresh: bar.update(u.method, row["verdict"] != "disagrees",
+                                                     fresh))
     bar.close()
     for m, r in summary["methods"].items():
         v = r["verdicts"]
         print(f"{m:4} {r['rollouts']:3} rollouts: agrees {v['agrees']}, below_resolution "
               f"{v['below_resolution']}, disagrees {v['disagrees']}")
-    floor = resolution.log_E_a
+    floor = summary["resolution"]["log_E_a"]
     print(f"wrote {args.dir}/physics/physics.csv, table.md, summary.json, figures/ (floor "
           f"{'none' if floor is None else f'{floor:+.2f}'}; "
           f"{summary['wall_s_last_run']:.0f} s)")

@@ -17,7 +17,7 @@ from convnav.errors import json_number
 from convnav.hill import Hill
 from convnav.plan import Plan
 from convnav.simulate import SimulationResult, simulate
-from validation.swarm import SwarmOptions, SwarmResult, rollout
+from validation.swarm import SwarmOptions, SwarmResult, default_time_scale, rollout
 from validation.terrain import Terrain, build_terrain
 from validation.verdict import Resolution, Verdict, judge, nominal_followed, resolution_for
 
@@ -94,11 +94,15 @@ def compare(plan: Plan, hill: Hill | None = None, options: SwarmOptions | None =
             resolution: Resolution | None = None) -> Comparison:
     """Simulate the plan kinematically and in physics with the same particles, and judge
     the comparison against ``resolution`` (default: the package's calibration for these
-    options, ``validation.verdict.resolution_for``)."""
-    o = options or SwarmOptions()
+    options, this hill and the plan's radius, ``validation.verdict.resolution_for``). The
+    hill, the terrain and the kinematic simulation are each built once: the rollout's time
+    scale comes from the kinematic segment starts."""
     hill = hill or plan.build_hill()
-    terrain = terrain or build_terrain(hill, o.scale)  # refuses what physics cannot build
-    floor = resolution if resolution is not None else resolution_for(o)
+    o = (options or SwarmOptions()).for_hill(hill)
+    terrain = terrain or build_terrain(hill, o.terrain)  # refuses what physics cannot build
+    floor = resolution if resolution is not None else resolution_for(
+        o, hill=hill, radius=plan.radius)
     kin = simulate(plan, hill, particles=o.particles, keep_trajectories=True)
-    phys = rollout(plan, hill, o, terrain=terrain)
+    k = default_time_scale(plan, hill, o, boundaries=kin.boundaries)
+    phys = rollout(plan, hill, o, terrain=terrain, time_scale=k)
     return Comparison(plan, kin, phys, o, floor)

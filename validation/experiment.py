@@ -36,7 +36,7 @@ from convnav.atomic import atomic_write_text, check_output_folder
 from convnav.errors import ConvnavError, check_integer, json_number
 from convnav.executors import EXECUTORS, map_units
 from convnav.experiment import read_trials_csv
-from convnav.planfile import read_plan
+from convnav.planfile import read_json_file, read_plan
 from validation.swarm import SwarmOptions
 from validation.verdict import Resolution, configuration, resolution_for
 
@@ -153,6 +153,22 @@ class PhysicsStore:
         atomic_write_text(self.dir / f"{key}.json", json.dumps(row, sort_keys=True) + "\n")
 
 
+def experiment_hill(exp_dir: Path) -> tuple[Any, float]:
+    """The hill and uncertainty radius of a ``convnav experiment`` folder's config.json."""
+    from convnav.experiment.config import hill_for
+
+    config = read_json_file(exp_dir / "config.json", "experiment config")
+    if not isinstance(config, dict):
+        raise PhysicsExperimentError(f"{exp_dir / 'config.json'} is not an experiment "
+                                     "configuration (a JSON object)")
+    spec = config.get("hill", {"kind": "paper"})
+    radius = config.get("radius", 0.05)
+    if not isinstance(spec, dict) or not isinstance(radius, int | float):
+        raise PhysicsExperimentError(f"{exp_dir / 'config.json'}: `hill` must be a hill "
+                                     "object and `radius` a number")
+    return hill_for(spec), float(radius)
+
+
 def physics_units(exp_dir: Path, methods: Sequence[str] | None, trials: int | None,
                   options: SwarmOptions, resolution: Resolution) -> list[PhysicsUnit]:
     """The successful (method, trial) cells of DIR's trials.csv, in method and trial order."""
@@ -200,8 +216,9 @@ def run_physics_experiment(exp_dir: str | Path, *, methods: Sequence[str] | None
         check_integer("trials", trials, low=1)
     if executor not in EXECUTORS:
         raise PhysicsExperimentError(f"executor: must be 'process' or 'dask', got {executor!r}")
-    o = options or SwarmOptions()
-    resolution = resolution_for(o, calibration)
+    hill, radius = experiment_hill(d)
+    o = (options or SwarmOptions()).for_hill(hill)
+    resolution = resolution_for(o, calibration, hill=hill, radius=radius)
     units = physics_units(d, methods, trials, o, resolution)
     store = PhysicsStore(d)
     stored = {u.key: store.row(u.key) for u in units}
@@ -211,7 +228,7 @@ def run_physics_experiment(exp_dir: str | Path, *, methods: Sequence[str] | None
             raise PhysicsExperimentError(
                 f"{u.plan_path} changed since its physics row {store.dir / u.key}.json was "
                 "written; move DIR/physics away to redo it (nothing was changed)")
-    store.prepare({"format": FORMAT, "configuration": configuration(o),
+    store.prepare({"format": FORMAT, "configuration": configuration(o, hill, radius),
                    "resolution": resolution.to_json()})
     todo = [u for u in units if stored[u.key] is None]
     if on_unit is not None:

@@ -295,7 +295,7 @@ def record(path: str | Path, plan: Plan, hill: Hill, kinematic: SimulationResult
 def record_comparison(cmp: Any, hill: Hill, path: str | Path, *,
                       curvature: bool = False) -> Path:
     """Record a :class:`validation.compare.Comparison`."""
-    scale = cmp.options.scale
+    scale = cmp.options.terrain
     return record(path, cmp.plan, hill, cmp.kinematic, cmp.physics, curvature=curvature,
                   vertical_m=scale.vertical_m, horizontal_m=scale.horizontal_m,
                   extra={"delta log E_a": f"{cmp.delta_log_E_a:+.4f}",

@@ -34,7 +34,7 @@ from convnav.plan import Plan
 from convnav.simulate import ConvergenceLogs, circle_particles, convergence_ratios
 from validation.robot import ControllerGains, OnboardController, up_from_quat
 from validation.scene import DROP_M, WHEEL_RADIUS_M, build_scene, robot_name
-from validation.terrain import Terrain, TerrainScale, build_terrain
+from validation.terrain import Terrain, TerrainScale, build_terrain, terrain_scale_for
 
 # Called after every control step with (time [s], positions (n, 2) in plan units).
 StepObserver = Callable[[float, NDArray[np.float64]], None]
@@ -42,6 +42,9 @@ StepObserver = Callable[[float, NDArray[np.float64]], None]
 
 MAX_ROBOTS = 1000  # robots besides the nominal; the default is 40
 SPEED_RANGE_MPS = (0.01, 2.0)  # the robot's top wheel speed is 1.6 m/s
+PAPER_SPEED_MPS = 0.15  # the plan's fastest segment on the paper terrain (agreement holds)
+# On a DEM the paths are kilometres: 1 m/s (the robot climbs the 20 degree limit at it)
+DEM_SPEED_MPS = 1.0
 MAX_SETTLE_S = 60.0
 # The onboard controller runs every 10 ms (100 Hz) whatever the physics time step;
 # ``at_timestep`` keeps it there. 50 Hz control measured worse agreement (README).
@@ -67,17 +70,20 @@ class SwarmOptions:
     ``sensing``: "onboard" (the robots estimate the slope from their own tilt, the only
     honest mode) or "exact", a diagnostic that gives every robot the analytic gradient at
     its true chassis position, so that a comparison can tell how much of a disagreement
-    comes from slope sensing on the heightfield and how much from locomotion."""
+    comes from slope sensing on the heightfield and how much from locomotion.
+    ``target_speed_mps`` and ``scale`` left None are chosen for the hill (``for_hill``):
+    0.15 m/s and the paper terrain's scale (10 m per plan unit across, 0.5 m up) on an
+    abstract hill; on a DEM, its own metres (slopes as they are) and 1 m/s."""
 
     particles: int = 40
     timestep: float = DEFAULT_TIMESTEP_S
     control_every: int = round(CONTROL_PERIOD_S / DEFAULT_TIMESTEP_S)
     settle_s: float = 1.0
-    target_speed_mps: float = 0.15
+    target_speed_mps: float | None = None
     threads: int = 2
     record_every: int = 5
     gains: ControllerGains = field(default_factory=ControllerGains)
-    scale: TerrainScale = field(default_factory=TerrainScale)
+    scale: TerrainScale | None = None
     sensing: Sensing = Sensing.ONBOARD
 
     def __post_init__(self) -> None:
@@ -95,9 +101,33 @@ class SwarmOptions:
             raise InvalidParameterError(f"`timestep` must be <= 0.05 s, got {self.timestep!r}")
         for name, low, high in (("target_speed_mps", *SPEED_RANGE_MPS),
                                 ("settle_s", 0.0, MAX_SETTLE_S)):
+            if getattr(self, name) is None:
+                continue
             v = check_number(name, getattr(self, name), low=low)
             if v > high or (name == "target_speed_mps" and v < low):
                 raise InvalidParameterError(f"`{name}` must be in [{low:g}, {high:g}], got {v!r}")
+        if self.scale is not None and not isinstance(self.scale, TerrainScale):
+            raise InvalidParameterError("`scale` must be a TerrainScale or None")
+
+    @property
+    def speed(self) -> float:
+        """The target speed [m/s] (the abstract hills' 0.15 when not chosen yet)."""
+        return PAPER_SPEED_MPS if self.target_speed_mps is None else self.target_speed_mps
+
+    @property
+    def terrain(self) -> TerrainScale:
+        """The terrain scale (the paper terrain's when not chosen yet)."""
+        return self.scale if self.scale is not None else TerrainScale()
+
+    def for_hill(self, hill: Hill) -> SwarmOptions:
+        """These options with the speed and scale left None chosen for ``hill``: its own
+        metres and DEM_SPEED_MPS on a DEM (``terrain_scale_for``), else the paper's."""
+        dem = getattr(hill, "plan_unit_m", None) is not None
+        speed = self.target_speed_mps
+        if speed is None:
+            speed = DEM_SPEED_MPS if dem else PAPER_SPEED_MPS
+        return replace(self, target_speed_mps=speed,
+                       scale=self.scale if self.scale is not None else terrain_scale_for(hill))
 
 
 def at_timestep(options: SwarmOptions, timestep: float) -> SwarmOptions:
@@ -147,15 +177,19 @@ class SwarmResult(ConvergenceLogs):
 
 
 
-def default_time_scale(plan: Plan, hill: Hill, options: SwarmOptions) -> float:
-    """The speed-up that puts the plan's fastest segment start at target_speed_mps."""
+def default_time_scale(plan: Plan, hill: Hill, options: SwarmOptions,
+                       boundaries: NDArray[np.float64] | None = None) -> float:
+    """The speed-up that puts the plan's fastest segment start at the target speed.
+    ``boundaries`` (K + 1, 2): the executed segment starts, when a simulation already has
+    them (else the plan is simulated with 3 particles here)."""
     from convnav.controller import speed
     from convnav.simulate import simulate
 
-    b = simulate(plan, hill, particles=3).boundaries[:-1]
+    b = (simulate(plan, hill, particles=3).boundaries if boundaries is None
+         else np.asarray(boundaries))[:-1]
     s = plan.segments
-    fastest = float(np.max(speed(hill, b, s.p, s.alpha))) * options.scale.horizontal_m
-    return options.target_speed_mps / fastest if fastest > 0 else 1.0
+    fastest = float(np.max(speed(hill, b, s.p, s.alpha))) * options.terrain.horizontal_m
+    return options.speed / fastest if fastest > 0 else 1.0
 
 
 def swarm_starts(plan: Plan, particles: int) -> NDArray[np.float64]:
@@ -203,10 +237,11 @@ def raw_stepping_realtime(plan: Plan, hill: Hill, options: SwarmOptions, seconds
     the target speed). Returns (real-time factor, microseconds per robot-step)."""
     import mujoco
 
-    terrain = terrain or build_terrain(hill, options.scale)
+    options = options.for_hill(hill)
+    terrain = terrain or build_terrain(hill, options.terrain)
     _, batch, starts = _swarm_batch(plan, hill, options, terrain)
     nstep = max(round(seconds / options.timestep), 1)
-    batch.bind("ctrl")[:] = options.target_speed_mps / WHEEL_RADIUS_M
+    batch.bind("ctrl")[:] = options.speed / WHEEL_RADIUS_M
     t = time.perf_counter()
     batch.step(nstep=nstep, stage=mujoco.mjtStage.mjSTAGE_VEL)
     wall = time.perf_counter() - t
@@ -220,9 +255,9 @@ def rollout(plan: Plan, hill: Hill | None = None, options: SwarmOptions | None =
     import mujoco
     import mujoco.batch
 
-    o = options or SwarmOptions()
     hill = hill or plan.build_hill()
-    terrain = terrain or build_terrain(hill, o.scale)
+    o = (options or SwarmOptions()).for_hill(hill)
+    terrain = terrain or build_terrain(hill, o.terrain)
     k = time_scale if time_scale is not None else default_time_scale(plan, hill, o)
     check_number("time_scale", k, low=0.0, strict=True)
     model, batch, starts = _swarm_batch(plan, hill, o, terrain)
@@ -233,7 +268,7 @@ def rollout(plan: Plan, hill: Hill | None = None, options: SwarmOptions | None =
     body = model.body(name).id
     ctrl, sensors = batch.bind("ctrl"), batch.bind("sensordata")
     xpos, xquat = batch.bind("xpos"), batch.bind("xquat")
-    L = o.scale.horizontal_m
+    L = o.terrain.horizontal_m
     dt_ctrl = o.timestep * o.control_every
     seg = plan.segments
     ends_real = np.cumsum(seg.duration) / k
@@ -248,7 +283,7 @@ def rollout(plan: Plan, hill: Hill | None = None, options: SwarmOptions | None =
         return (sensors[:, adr["quat"]:adr["quat"] + 4], sensors[:, adr["acc"]:adr["acc"] + 3],
                 0.5 * (sensors[:, adr["enc_l"]] + sensors[:, adr["enc_r"]]))
 
-    robot = OnboardController(o.gains, o.scale, dt_ctrl, *read())
+    robot = OnboardController(o.gains, o.terrain, dt_ctrl, *read())
     paths, quats, heights, times = [], [], [], []
 
     def sample(t: float) -> None:

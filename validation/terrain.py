@@ -29,6 +29,7 @@ from convnav.hill import Hill
 # see that file.
 CONTACT = 'solref="0.02 1" solimp="0.99 0.995 0.0001"'
 MAX_CELLS = 16_000_000  # 128 MB of float64 heights; MuJoCo stores them again as float32
+CHUNK_POINTS = 262_144
 
 
 @dataclass(frozen=True)
@@ -126,9 +127,27 @@ class Terrain:
         return asset, geom
 
 
+DEM_TERRAIN_CELLS = 4_000_000  # a DEM's heightfield: at most this many cells (~48 MB)
+
+
+def terrain_scale_for(hill: Hill) -> TerrainScale:
+    """How ``hill`` becomes terrain. An abstract hill (the paper's, a grid): the paper
+    terrain's TerrainScale() (10 m per plan unit across, 0.5 m up, 5 cm cells). A DEM
+    (``hill.plan_unit_m``): its own metres both ways, so slopes are the terrain's own,
+    cells of 5 cm or, where the map is large, as fine as DEM_TERRAIN_CELLS allows (2 m on
+    the shipped 3.7 x 4.6 km crop), and no margin: beyond its edge there is no data."""
+    unit = getattr(hill, "plan_unit_m", None)
+    if unit is None:
+        return TerrainScale()
+    d = hill.domain
+    area = (d.x_max - d.x_min) * (d.y_max - d.y_min) * unit * unit
+    cell = max(0.05, math.sqrt(area / DEM_TERRAIN_CELLS))
+    return TerrainScale(horizontal_m=unit, vertical_m=unit, cell_m=round(cell, 4), margin=0.0)
+
+
 def build_terrain(hill: Hill, scale: TerrainScale | None = None) -> Terrain:
     """Sample ``hill`` on a grid of ``cell_m`` metres over its domain plus the margin."""
-    scale = scale or TerrainScale()
+    scale = scale or terrain_scale_for(hill)
     d = hill.domain
     x0, x1 = d.x_min - scale.margin, d.x_max + scale.margin
     y0, y1 = d.y_min - scale.margin, d.y_max + scale.margin
@@ -140,8 +159,12 @@ def build_terrain(hill: Hill, scale: TerrainScale | None = None) -> Terrain:
             f"hill.domain: the terrain would need {nrow} x {ncol} heightfield samples at "
             f"{scale.cell_m} m (limit {MAX_CELLS}); use a smaller domain or a coarser cell_m")
     x1, y1 = x0 + (ncol - 1) * step, y0 + (nrow - 1) * step
-    xs, ys = np.meshgrid(np.linspace(x0, x1, ncol), np.linspace(y0, y1, nrow))
-    heights = scale.vertical_m * hill.height(np.stack([xs, ys], axis=-1))
+    xs, ys = np.linspace(x0, x1, ncol), np.linspace(y0, y1, nrow)
+    heights = np.empty((nrow, ncol))
+    rows = max(1, CHUNK_POINTS // ncol)  # a large heightfield is sampled a band at a time
+    for i in range(0, nrow, rows):
+        gx, gy = np.meshgrid(xs, ys[i:i + rows])
+        heights[i:i + rows] = scale.vertical_m * hill.height(np.stack([gx, gy], axis=-1))
     if not np.all(np.isfinite(heights)):
         raise InvalidParameterError("the hill gives non-finite heights on the terrain grid")
     return Terrain(hill, scale, (x0, x1), (y0, y1), heights)

@@ -27,7 +27,6 @@ A configuration without a calibration gets a floor of None, and then only ``agre
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import warnings
 from dataclasses import asdict, dataclass
@@ -36,6 +35,8 @@ from pathlib import Path
 from typing import Any
 
 from convnav.errors import ConvnavError
+from convnav.hill import Hill
+from convnav.plan import DEFAULT_GOAL_HALF_WIDTH
 from validation.scene import MODELS
 from validation.swarm import SwarmOptions
 from validation.terrain import CONTACT
@@ -111,20 +112,44 @@ def _model_digest() -> str:
     return h.hexdigest()[:16]
 
 
-def configuration(options: SwarmOptions) -> dict[str, Any]:
-    """What the floor depends on, as a JSON object: terrain scale and cells, the robot
-    model (a digest of models/*.xml and the contact parameters), time step, control rate,
-    speed, settle time, gains, sensing and robot count. Threads do not enter."""
-    s = options.scale
+def hill_identity(hill: Hill | None) -> dict[str, Any]:
+    """What identifies a hill's terrain, wherever its file lies: the paper hill by name, a
+    grid or DEM by the digest of its heights, its map and its spline degree."""
+    if hill is None or not getattr(hill, "has_flat_ground", True):
+        return {"kind": "paper"}
+    from convnav.dem import heights_digest
+
+    heights = getattr(hill, "heights", None)
+    d = hill.domain
+    out: dict[str, Any] = {"kind": hill.spec().get("kind", "custom"),
+                           "map": [d.x_min, d.x_max, d.y_min, d.y_max]}
+    if heights is not None:
+        out["sha256"] = heights_digest(heights)
+        out["degree"] = getattr(hill, "degree", None)
+    return out
+
+
+def configuration(options: SwarmOptions, hill: Hill | None = None,
+                  radius: float = DEFAULT_GOAL_HALF_WIDTH) -> dict[str, Any]:
+    """What the floor depends on, as a JSON object: the hill (``hill_identity``) and the
+    uncertainty radius, terrain scale and cells, the robot model (a digest of models/*.xml
+    and the contact parameters), the MuJoCo version, time step, control rate, speed, settle
+    time, gains, sensing and robot count. Threads do not enter. ``options`` are resolved
+    for the hill first (``SwarmOptions.for_hill``)."""
+    import mujoco
+
+    o = options.for_hill(hill) if hill is not None else options
+    s = o.terrain
     return {
+        "hill": hill_identity(hill), "radius": float(radius),
         "terrain": {"horizontal_m": s.horizontal_m, "vertical_m": s.vertical_m,
                     "cell_m": s.cell_m},
-        "model": _model_digest(),
-        "timestep": options.timestep, "control_every": options.control_every,
-        "target_speed_mps": options.target_speed_mps, "settle_s": options.settle_s,
+        "model": _model_digest(), "mujoco": mujoco.__version__,
+        "timestep": o.timestep, "control_every": o.control_every,
+        "target_speed_mps": o.speed, "settle_s": o.settle_s,
         "gains": {k: (v.value if isinstance(v, StrEnum) else v)
-                  for k, v in asdict(options.gains).items()},
-        "sensing": options.sensing.value, "robots": options.particles,
+                  for k, v in asdict(o.gains).items()},
+        "sensing": o.sensing.value, "robots": o.particles,
     }
 
 
@@ -139,14 +164,16 @@ def _entry_ok(entry: Any) -> bool:
 
 
 def read_calibrations(path: str | Path) -> list[dict[str, Any]]:
-    """The calibrations in a file, checked; CalibrationError names what is wrong."""
+    """The calibrations in a file (a regular file of bounded size, never a FIFO or device),
+    checked; CalibrationError names what is wrong."""
+    from convnav.errors import PlanFormatError
+    from convnav.planfile import read_json_file
+
     p = Path(path)
     try:
-        obj = json.loads(p.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CalibrationError(f"calibration {p}: cannot be read ({exc})") from None
-    except ValueError as exc:
-        raise CalibrationError(f"calibration {p}: not valid JSON ({exc})") from None
+        obj = read_json_file(p, "calibration")
+    except PlanFormatError as exc:
+        raise CalibrationError(str(exc)) from None
     if not isinstance(obj, dict) or obj.get("format") != CALIBRATION_FORMAT:
         raise CalibrationError(f"calibration {p}: `format` must be {CALIBRATION_FORMAT!r}")
     entries = obj.get("calibrations")
@@ -160,19 +187,24 @@ def read_calibrations(path: str | Path) -> list[dict[str, Any]]:
     return entries
 
 
-def resolution_for(options: SwarmOptions, path: str | Path | None = None) -> Resolution:
-    """The floor for this configuration from the calibration file (the package's own by
-    default). A missing file gives a null floor and a CalibrationWarning; a corrupt one
-    raises CalibrationError; a file without this configuration gives a null floor."""
+def resolution_for(options: SwarmOptions, path: str | Path | None = None,
+                   hill: Hill | None = None,
+                   radius: float = DEFAULT_GOAL_HALF_WIDTH) -> Resolution:
+    """The floor for this configuration (``configuration``: options, hill and radius) from
+    the calibration file (the package's own by default). A missing file gives a null floor
+    and a CalibrationWarning; a corrupt one raises CalibrationError; a file without this
+    configuration gives a null floor, and the source says so."""
     p = Path(path) if path is not None else DEFAULT_CALIBRATION
     if not p.exists():
         warnings.warn(f"no calibration file {p}: verdicts without a resolution floor",
                       CalibrationWarning, stacklevel=2)
         return Resolution(None, None, f"no calibration file {p}")
-    want = configuration(options)
+    want = configuration(options, hill, radius)
     for entry in read_calibrations(p):
         if entry["configuration"] == want:
             return Resolution(float(entry["log_E_a"]), entry.get("log_E_m"), entry["source"])
+    where = "the paper hill" if want["hill"]["kind"] == "paper" else f"this {want['hill']['kind']}"
     return Resolution(None, None, f"{p} holds no calibration for this configuration "
                                   f"({options.particles} robots, sensing "
-                                  f"{options.sensing.value})")
+                                  f"{options.sensing.value}, {where}, radius {radius:g}); "
+                                  "python -m validation calibrate measures one")
