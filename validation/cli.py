@@ -88,6 +88,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="saturated plans rolled out, at most (10)")
     cal.add_argument("--out", default=None, metavar="PATH",
                      help="calibration file (default: validation/calibration.json)")
+    cal.add_argument("--hill", default=None, metavar="SPEC.json",
+                     help="the hill to calibrate on: a JSON file holding a plan file's hill "
+                          "object, e.g. a DEM (default: the paper hill)")
     exp = sub.add_parser("experiment", help="re-test a convnav experiment folder in physics",
                          description="One swarm rollout per successful plan of DIR (written "
                                      "by convnav experiment); writes DIR/physics/ (physics.csv, "
@@ -299,7 +302,13 @@ def _calibrate(args: argparse.Namespace) -> int:
     changes = {k: v for k, v in (("threshold", args.threshold), ("max_plans", args.max_plans))
                if v is not None}
     how = CalibrationOptions(pairs=args.pairs, seed=args.seed, **changes)
-    entry = calibrate(options, how, progress=lambda line: print(line, flush=True))
+    from convnav.atomic import check_output_file
+    from convnav.plancmd import load_hill
+    from validation.verdict import DEFAULT_CALIBRATION
+
+    check_output_file(args.out or DEFAULT_CALIBRATION, "--out")  # before the work
+    hill = None if args.hill is None else load_hill(args.hill)
+    entry = calibrate(options, how, progress=lambda line: print(line, flush=True), hill=hill)
     path = store_calibration(entry, args.out)
     print(f"floor log E_a {entry['log_E_a']:+.3f} written to {path}: {entry['source']}")
     return EXIT_OK

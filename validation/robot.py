@@ -136,11 +136,13 @@ class OnboardController:
     scale), converted to speed along the surface with the sensed slope along the heading.
     The distance covered is integrated from the wheel encoders, projected to the horizontal
     with the same slope, and the lag behind the plan clock is fed back. No position is read.
+    A robot that senses a slope below ``flat_slope`` (``convnav.flat``) stops.
     """
 
     def __init__(self, gains: ControllerGains, scale: Any, dt: float, quat: ArrayLike,
-                 accel: ArrayLike, wheel_angle: ArrayLike) -> None:
+                 accel: ArrayLike, wheel_angle: ArrayLike, flat_slope: float = 0.0) -> None:
         self.g, self.scale, self.dt = gains, scale, dt
+        self.flat_slope = flat_slope  # |grad h| below which a robot stops (convnav.flat)
         self.beta = dt / (gains.filter_tau_s + dt)
         self.up = self._up(quat, accel)
         self.angle = np.array(wheel_angle, dtype=float)
@@ -190,6 +192,8 @@ class OnboardController:
         self.angle = angle
         lag = self.planned - self.travelled
         v = np.minimum(np.maximum(v_h * stretch + g.catch_up_gain * lag, 0.0), g.max_speed_mps)
+        if self.flat_slope > 0.0:  # on ground too flat to steer by, a robot stops
+            v = np.where(np.hypot(gx, gy) < self.flat_slope, 0.0, v)
         err = wrap_angle(heading - yaw)
         bound = g.max_turn_rate / max(g.heading_ki, 1e-9)
         self.integral = np.minimum(np.maximum(self.integral + err * self.dt, -bound), bound)

@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from convnav.errors import InvalidParameterError, check_integer, check_number
+from convnav.flat import min_slope
 from convnav.hill import Hill
 from convnav.plan import Plan
 from convnav.simulate import ConvergenceLogs, circle_particles, convergence_ratios
@@ -43,8 +44,10 @@ StepObserver = Callable[[float, NDArray[np.float64]], None]
 MAX_ROBOTS = 1000  # robots besides the nominal; the default is 40
 SPEED_RANGE_MPS = (0.01, 2.0)  # the robot's top wheel speed is 1.6 m/s
 PAPER_SPEED_MPS = 0.15  # the plan's fastest segment on the paper terrain (agreement holds)
-# On a DEM the paths are kilometres: 1 m/s (the robot climbs the 20 degree limit at it)
-DEM_SPEED_MPS = 1.0
+# On a DEM the paths are hundreds of metres to kilometres: 0.5 m/s, the fastest that leaves
+# the controller's 0.8 m/s limit room to catch up on a 20 degree climb (at 1 m/s the robot
+# falls behind its plan clock: measured 4.6 m short on an 18 m path)
+DEM_SPEED_MPS = 0.5
 MAX_SETTLE_S = 60.0
 # The onboard controller runs every 10 ms (100 Hz) whatever the physics time step;
 # ``at_timestep`` keeps it there. 50 Hz control measured worse agreement (README).
@@ -73,7 +76,7 @@ class SwarmOptions:
     comes from slope sensing on the heightfield and how much from locomotion.
     ``target_speed_mps`` and ``scale`` left None are chosen for the hill (``for_hill``):
     0.15 m/s and the paper terrain's scale (10 m per plan unit across, 0.5 m up) on an
-    abstract hill; on a DEM, its own metres (slopes as they are) and 1 m/s."""
+    abstract hill; on a DEM, its own metres (slopes as they are) and 0.5 m/s."""
 
     particles: int = 40
     timestep: float = DEFAULT_TIMESTEP_S
@@ -283,7 +286,9 @@ def rollout(plan: Plan, hill: Hill | None = None, options: SwarmOptions | None =
         return (sensors[:, adr["quat"]:adr["quat"] + 4], sensors[:, adr["acc"]:adr["acc"] + 3],
                 0.5 * (sensors[:, adr["enc_l"]] + sensors[:, adr["enc_r"]]))
 
-    robot = OnboardController(o.gains, o.terrain, dt_ctrl, *read())
+    robot = OnboardController(o.gains, o.terrain, dt_ctrl, *read(),
+                              flat_slope=min_slope(hill) if getattr(hill, "has_flat_ground",
+                                                                    True) else 0.0)
     paths, quats, heights, times = [], [], [], []
 
     def sample(t: float) -> None:
