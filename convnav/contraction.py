@@ -151,9 +151,14 @@ class CurvatureCells:
 _CACHE: dict[tuple[str, float], CurvatureCells] = {}
 
 
-def curvature_cells(hill: Hill, spacing: float = DEFAULT_SPACING) -> CurvatureCells:
+def curvature_cells(hill: Hill, spacing: float | None = None) -> CurvatureCells:
     """The curvature cells of ``hill`` on a lattice of ``spacing`` (built once per hill and
-    spacing in a process, ~0.1 s on the paper map at the default spacing)."""
+    spacing in a process, ~0.1 s on the paper map at the default spacing, 0.005 map units:
+    0.005 plan units on the paper's map, ``convnav.scale``)."""
+    if spacing is None:
+        from convnav.scale import plan_scale
+
+        spacing = DEFAULT_SPACING * plan_scale(hill)
     if not (isinstance(spacing, int | float) and math.isfinite(spacing) and spacing > 0):
         raise InvalidParameterError(f"`spacing` must be a finite number > 0, got {spacing!r}")
     key = (json.dumps(hill.spec(), sort_keys=True, default=str), float(spacing))

@@ -246,8 +246,9 @@ def _resample(z: FloatArray, cell: tuple[float, float], target: float
     sigma = [max(0.0, 0.5 * (target / c - 1.0)) for c in (cell[1], cell[0])]
     if any(s > 0 for s in sigma):
         z = ndimage.gaussian_filter(z, sigma, mode="nearest")
-    out = ndimage.zoom(z, ((new[0] - 1) / (ny - 1), (new[1] - 1) / (nx - 1)), order=3,
-                       mode="nearest", grid_mode=False)
+    # zoom's output shape is round(n * factor), and with grid_mode False its first and last
+    # samples fall on the first and last nodes
+    out = ndimage.zoom(z, (new[0] / ny, new[1] / nx), order=3, mode="nearest", grid_mode=False)
     return out, ((nx - 1) * cell[0] / (new[1] - 1), (ny - 1) * cell[1] / (new[0] - 1))
 
 

@@ -99,3 +99,27 @@ def example_plan_dict() -> dict[str, Any]:
         "method": "m2",
         "meta": {},
     }
+
+
+def small_dem_heights() -> np.ndarray:
+    """A small DEM (25 x 25 cells of 2 m, heights in metres, first row north): a plane
+    rising 10 deg to the east and 6 deg to the north, a saddle near (24, 36) m and a flat
+    floor (a level basin) around (8, 8) m."""
+    y, x = np.mgrid[0:25, 0:25] * 2.0
+    h = 0.18 * x + 0.10 * y + 0.004 * ((x - 24) ** 2 - (y - 36) ** 2) * np.exp(
+        -((x - 24) ** 2 + (y - 36) ** 2) / 200.0)
+    floor = np.exp(-((x - 8) ** 2 + (y - 8) ** 2) / 30.0)
+    h = h * (1 - floor) + (0.18 * 8 + 0.10 * 8) * floor
+    return np.round(h[::-1], 3)  # north first, as rasters are stored; centimetre steps
+
+
+def write_small_dem(folder: Any) -> Any:
+    """The small DEM as folder/dem.npy and its spec folder/hill.json; returns the spec's
+    path."""
+    import json
+    from pathlib import Path
+
+    d = Path(folder)
+    np.save(d / "dem.npy", small_dem_heights())
+    (d / "hill.json").write_text(json.dumps({"kind": "dem", "path": "dem.npy", "cell_m": 2.0}))
+    return d / "hill.json"

@@ -1,0 +1,189 @@
+"""DEMs as hills: reading and checking, flat ground, the planners, the simulator, the
+certificate and physics on a small DEM with a saddle and a flat floor (tests/problems.py)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from convnav.cli import main
+from convnav.contraction import curvature_cells
+from convnav.dem import MAX_DEM_CELLS, heights_digest, jacksboro_spec
+from convnav.errors import HillError
+from convnav.flat import min_slope, planning_slope
+from convnav.hill import hill_from_spec
+from convnav.methods import plan_method
+from convnav.plan import Plan, Segments
+from convnav.planfile import read_plan
+from convnav.scale import default_goal_half_width, plan_scale
+from convnav.simulate import SimulationError, simulate
+from tests.problems import small_dem_heights, write_small_dem
+
+
+@pytest.fixture(scope="module")
+def dem(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object]:
+    spec = write_small_dem(tmp_path_factory.mktemp("dem"))
+    return spec, hill_from_spec(json.loads(spec.read_text()), spec.parent)
+
+
+def test_a_dem_is_in_metres_with_its_own_slopes(dem: tuple[Path, object]) -> None:
+    _, hill = dem
+    d = hill.domain  # type: ignore[attr-defined]
+    assert (d.x_min, d.x_max, d.y_min, d.y_max) == (0.0, 48.0, 0.0, 48.0)
+    # first row north: the file's last row is the south edge, y = 0
+    z = small_dem_heights()
+    np.testing.assert_allclose(hill.height(np.array([[0.0, 0.0], [48.0, 48.0]])),  # type: ignore[attr-defined]
+                               [z[-1, 0], z[0, -1]], atol=1e-9)
+    # far from the saddle and the floor the slope is the plane's: atan(0.18) east
+    g = hill.gradient(np.array([40.0, 10.0]))  # type: ignore[attr-defined]
+    assert math.degrees(math.atan(g[0])) == pytest.approx(10.2, abs=0.3)
+    assert plan_scale(hill) == pytest.approx(48 / 2.5)  # type: ignore[arg-type]
+    assert default_goal_half_width(hill) == pytest.approx(0.96)  # type: ignore[arg-type]
+    spec = hill.spec()  # type: ignore[attr-defined]
+    assert spec["sha256"] == heights_digest(hill.heights) and Path(spec["path"]).is_absolute()  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize(
+    ("change", "needle"),
+    [
+        ({"cell_m": 0}, "hill.cell_m"),
+        ({"cell_m": [2, "x"]}, "hill.cell_m"),
+        ({"crop": [0, 30, 0, 10]}, "hill.crop"),
+        ({"crop": [5, 5, 0, 10]}, "hill.crop"),
+        ({"first_row": "west"}, "hill.first_row"),
+        ({"colour": 1}, "hill.colour"),
+        ({"z_unit_m": -1}, "hill.z_unit_m"),
+        ({"sha256": "0" * 64}, "hill.sha256"),
+        ({"max_slope_deg": 0.5}, "hill.max_slope_deg"),
+        ({"array": "elevation"}, "hill.array"),
+        ({"degree": 4}, "hill.degree"),
+    ],
+)
+def test_bad_dem_specs_name_the_field(dem: tuple[Path, object], change: dict,
+                                      needle: str) -> None:
+    spec_path, _ = dem
+    spec = {**json.loads(spec_path.read_text()), **change}
+    with pytest.raises(HillError, match=needle.replace(".", r"\.")):
+        hill_from_spec(spec, spec_path.parent)
+
+
+def test_a_huge_npy_header_is_refused_before_its_data_is_read(tmp_path: Path) -> None:
+    from numpy.lib import format as npformat
+
+    with open(tmp_path / "huge.npy", "wb") as fh:  # a header claiming 10^6 x 10^6, no data
+        npformat.write_array_header_1_0(fh, {"descr": "<f8", "fortran_order": False,
+                                             "shape": (10**6, 10**6)})
+    spec = {"kind": "dem", "path": str(tmp_path / "huge.npy"), "cell_m": 1}
+    with pytest.raises(HillError, match=f"more than the {MAX_DEM_CELLS}"):
+        hill_from_spec(spec)
+    with pytest.raises(HillError, match="more than the"):
+        hill_from_spec({"kind": "grid", "path": str(tmp_path / "huge.npy"), "x": [0, 1],
+                        "y": [0, 1]})
+    short = tmp_path / "short.npy"
+    short.write_bytes((tmp_path / "huge.npy").read_bytes()[:128])
+    np.save(tmp_path / "ok.npy", small_dem_heights())
+    (tmp_path / "short.npy").write_bytes((tmp_path / "ok.npy").read_bytes()[:-100])
+    with pytest.raises(HillError, match="truncated"):
+        hill_from_spec({"kind": "dem", "path": str(short), "cell_m": 2})
+
+
+def test_npz_geotiff_crop_resample_and_the_shipped_sample(tmp_path: Path) -> None:
+    z = small_dem_heights()
+    np.savez(tmp_path / "d.npz", elevation=z, other=z * 2)
+    a = hill_from_spec({"kind": "dem", "path": str(tmp_path / "d.npz"), "cell_m": 2})
+    b = hill_from_spec({"kind": "dem", "path": str(tmp_path / "d.npz"), "array": "other",
+                        "cell_m": 2})
+    q = np.array([[10.0, 30.0]])
+    assert b.height(q)[0] == pytest.approx(2 * a.height(q)[0])
+    tifffile = pytest.importorskip("tifffile")
+    tifffile.imwrite(tmp_path / "d.tif", z.astype(np.float32))
+    t = hill_from_spec({"kind": "dem", "path": str(tmp_path / "d.tif"), "cell_m": 2})
+    np.testing.assert_allclose(t.height(q), a.height(q), atol=1e-4)
+    crop = hill_from_spec({"kind": "dem", "path": str(tmp_path / "d.npz"), "cell_m": 2,
+                           "crop": [5, 25, 3, 20]})
+    # rows 5..24 as stored (north first): the crop's south-west node is stored row 24, col 3
+    assert crop.shape == (20, 17) and crop.height(np.zeros((1, 2)))[0] == pytest.approx(z[24, 3])
+    coarse = hill_from_spec({"kind": "dem", "path": str(tmp_path / "d.npz"), "cell_m": 2,
+                             "resample_m": 4})
+    assert coarse.shape == (13, 13) and coarse.domain.x_max == pytest.approx(48.0)
+    sample = hill_from_spec(jacksboro_spec([20, 71, 220, 271]))
+    assert sample.shape == (51, 51) and sample.domain.x_max == pytest.approx(50 * 74.48)
+
+
+def test_flat_ground_stops_particles_and_names_the_point_for_the_nominal(
+        dem: tuple[Path, object]) -> None:
+    _, hill = dem
+    floor = np.array([8.0, 8.0])
+    assert np.linalg.norm(hill.gradient(floor)) < min_slope(hill)  # type: ignore[attr-defined, arg-type]
+    # straight downhill (theta = pi, p = 1) from above the basin: the nominal robot reaches
+    # its floor, and the simulation ends with an error naming the point
+    into = Plan(hill=hill.spec(), start=(16.0, 12.0), goal=(8.0, 8.0),  # type: ignore[attr-defined]
+                segments=Segments(theta=[math.pi], p=[1.0], alpha=[0.01], duration=[3000.0]),
+                goal_half_width=1.0, base_dir=None)
+    with pytest.raises(SimulationError, match=r"nominal robot reaches flat ground at \("):
+        simulate(into, hill)  # type: ignore[arg-type]
+    # the same heading for 700 s from farther up: the nominal stops short of the floor, the
+    # particles on the south-west side of its circle (r = 4 m) reach it, stop and are listed
+    short = Plan(hill=hill.spec(), start=(16.0, 16.0), goal=(8.0, 8.0),  # type: ignore[attr-defined]
+                 segments=Segments(theta=[math.pi], p=[1.0], alpha=[0.01], duration=[700.0]),
+                 goal_half_width=4.0)
+    res = simulate(short, hill)  # type: ignore[arg-type]
+    assert sorted(s.particle for s in res.stalled) == [24, 25, 26, 27, 28]
+    for st in res.stalled:
+        assert st.reason == "flat" and 0 < st.time < 700
+        g = np.linalg.norm(hill.gradient(np.array(st.point)))  # type: ignore[attr-defined]
+        assert g == pytest.approx(min_slope(hill), rel=1e-3)  # type: ignore[arg-type]
+        # a stopped particle stays where it stopped
+        np.testing.assert_allclose(res.particle_ends[st.particle - 1], st.point, atol=1e-9)
+
+
+def test_planners_keep_off_flat_ground_and_reach_the_goal(dem: tuple[Path, object]) -> None:
+    _, hill = dem
+    start, goal = (40.0, 6.0), (30.0, 40.0)
+    for name in ("m3", "shortest"):
+        out = plan_method("straight" if name == "shortest" else name, hill, start, goal,
+                          seed=1)  # type: ignore[arg-type]
+        assert out.success and out.plan is not None, out.status
+        res = simulate(out.plan, hill)  # type: ignore[arg-type]
+        assert res.goal_reached
+        wp = out.plan.waypoints
+        assert wp is not None
+        if name == "m3":  # every tree node keeps 3x off the flat threshold
+            g = np.linalg.norm(hill.gradient(wp), axis=-1)  # type: ignore[attr-defined]
+            assert g.min() >= planning_slope(hill) * 0.999  # type: ignore[arg-type]
+    # the m5 certificate on the DEM: the saddle region (K < 0) against the plane (K ~ 0)
+    cells = curvature_cells(hill)  # type: ignore[arg-type]
+    assert cells.n_cells >= 2
+
+
+def test_the_dem_through_the_command_line_and_a_short_rollout(
+        dem: tuple[Path, object], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from tests.problems import FAST_FLAGS
+
+    spec, _ = dem
+    out = tmp_path / "p.json"
+    argv = ["plan", "--method", "shortest", "--hill", str(spec), "--start", "20", "14",
+            "--goal", "36", "22", "--out", str(out)]
+    assert main(argv) == 0
+    capsys.readouterr()
+    plan = read_plan(out)
+    assert plan.hill["kind"] == "dem" and plan.goal_half_width == pytest.approx(0.96)
+    moved = tmp_path / "elsewhere"
+    moved.mkdir()
+    (moved / "p.json").write_text(out.read_text())  # the plan stays valid wherever it goes
+    assert main(["simulate", str(moved / "p.json"), "--json"]) == 0
+    sim = json.loads(capsys.readouterr().out)
+    assert sim["goal_reached"] and sim["traversable"] and sim["path_max_slope_deg"] < 20
+    from validation.cli import main as vmain
+
+    assert vmain(["compare", str(out), "--particles", "4", *FAST_FLAGS, "--json"]) == 0
+    cmp = json.loads(capsys.readouterr().out)
+    # physics follows: the nominal ends within 2% of the 17.9 m path of the kinematic end
+    assert cmp["nominal_followed"] and cmp["nominal_end_difference"] < 0.36
+    assert abs(cmp["delta_log_E_a"]) < 0.15 and cmp["verdict"] in ("agrees", "disagrees")
+    assert cmp["resolution"]["log_E_a"] is None  # no floor calibrated for this DEM
+    assert "no calibration for this configuration" in cmp["resolution"]["source"]
