@@ -112,6 +112,8 @@ def _simulate(args: argparse.Namespace) -> int:
             "linearized": {"E_a": res.linearized.E_a, "E_m": res.linearized.E_m},
             "path_max_D_m": json_number(res.path_max_D_m),
             "path_contracting": res.path_contracting,
+            "path_contraction": res.path_contraction,
+            "path_D_m_bound": json_number(res.path_D_m_bound),
             "path_max_slope_deg": json_number(res.path_max_slope_deg),
             "traversable": traversable,
             "stalled": [{"particle": st.particle, "t": st.time, "point": list(st.point),
@@ -128,8 +130,10 @@ def _simulate(args: argparse.Namespace) -> int:
         print(f"J_accel      {j_accel:.6g}")
         print(f"path length  {res.path_length:.6g}")
         print(f"goal_reached {res.goal_reached}")
-        print(f"path max D_m {res.path_max_D_m:.6g} 1/s   (contracting along the whole path: "
-              f"{res.path_contracting})")
+        print(f"path max D_m {res.path_max_D_m:.6g} 1/s sampled; D_m < 0 along the whole "
+              f"path: {res.path_contraction.replace('_', ' ')}"
+              + (f" (bound {res.path_D_m_bound:.3g} 1/s between samples)"
+                 if res.path_contracting else ""))
         print(f"end          [{res.end[0]:.6f}, {res.end[1]:.6f}]")
         print(f"steepest     {res.path_max_slope_deg:.1f} deg on the path"
               + ("" if limit is None else f" (the robot drives up to {limit:.1f} deg: "

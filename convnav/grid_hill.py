@@ -164,6 +164,12 @@ class GridHill:
         return (np.stack([t[..., 0, 1], t[..., 1, 0]], axis=-1),
                 sym2(t[..., 0, 2], t[..., 1, 1], t[..., 2, 0]))
 
+    def derivative_bounds(self, lo: ArrayLike, hi: ArrayLike
+                          ) -> tuple[FloatArray, FloatArray]:
+        """Bounds on ||H|| and ||dH/dq_k|| over a box (``UniformSpline.derivative_bounds``),
+        for the path-wise D_m proof (``convnav.pathcheck``)."""
+        return self.spline.derivative_bounds(lo, hi)
+
     def third_derivatives(self, q: ArrayLike) -> FloatArray:
         """The spline's third derivatives at q, shape (..., 2, 2, 2)."""
         t = self.spline.table(as_points(q), 3)

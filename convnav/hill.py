@@ -178,9 +178,38 @@ class PaperHill:
             -c * x**3,
         )
 
+    def derivative_bounds(self, lo: ArrayLike, hi: ArrayLike
+                          ) -> tuple[FloatArray, FloatArray]:
+        """Bounds over boxes [lo, hi] (..., 2) on ||H|| (...) and on ||dH/dx||, ||dH/dy||
+        (..., 2) (Frobenius), in closed form: every entry of H and T is sin u or cos u,
+        u = x (1 + y), times a polynomial in x and 1 + y, bounded by the sup of |sin| and
+        |cos| on the box's range of u and the polynomials' sup on the box
+        (``convnav.pathcheck``)."""
+        lo_, hi_ = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+        x_max = np.maximum(np.abs(lo_[..., 0]), np.abs(hi_[..., 0]))
+        y_max = np.maximum(np.abs(1.0 + lo_[..., 1]), np.abs(1.0 + hi_[..., 1]))
+        u = np.stack([a * (1.0 + b) for a in (lo_[..., 0], hi_[..., 0])
+                      for b in (lo_[..., 1], hi_[..., 1])])
+        u0, u1 = u.min(axis=0), u.max(axis=0)
+        s, c = _sup_abs(np.sin, u0, u1, 0.5 * math.pi), _sup_abs(np.cos, u0, u1, 0.0)
+        hxx, hxy, hyy = s * y_max**2, s * x_max * y_max + c, s * x_max**2
+        txxx, txxy = c * y_max**3, c * x_max * y_max**2 + 2 * s * y_max
+        txyy, tyyy = c * x_max**2 * y_max + 2 * s * x_max, c * x_max**3
+        return (np.sqrt(hxx**2 + 2 * hxy**2 + hyy**2),
+                np.stack([np.sqrt(txxx**2 + 2 * txxy**2 + txyy**2),
+                          np.sqrt(txxy**2 + 2 * txyy**2 + tyyy**2)], axis=-1))
+
     def spec(self) -> dict[str, Any]:
         """The plan file's hill object: {"kind": "paper"}."""
         return {"kind": "paper"}
+
+
+def _sup_abs(f: Any, a: FloatArray, b: FloatArray, peak: float) -> FloatArray:
+    """sup |f| on [a, b] (elementwise) for f = sin (peak pi / 2) or cos (peak 0): 1 where a
+    peak (peak + k pi) lies inside, else the larger end."""
+    k = np.ceil((a - peak) / math.pi)
+    inside = peak + k * math.pi <= b
+    return np.where(inside, 1.0, np.maximum(np.abs(f(a)), np.abs(f(b))))
 
 
 def gaussian_curvature(hill: Hill, q: ArrayLike) -> FloatArray:

@@ -40,6 +40,7 @@ from convnav.errors import InvalidParameterError
 from convnav.hill import Hill
 from convnav.plan import Plan
 from convnav.planners.presets import RRT_DESCRIPTIONS, RRT_PRESETS
+from convnav.planners.rrt import Constraint
 from convnav.topt.presets import TOPT_DESCRIPTIONS, TOPT_PRESETS
 
 METHODS: tuple[str, ...] = tuple(f"m{i}" for i in range(1, 12))
@@ -113,16 +114,44 @@ def plan_method(name: str, hill: Hill, start: ArrayLike, goal: ArrayLike, *, see
                  **fallback}
         if res.certificate is not None:
             stats["certificate"] = res.certificate.to_json()
-        return MethodOutcome(name, res.feasible, res.plan if res.feasible else None,
-                             res.status.value, res.solve_time_s + fallback.get(
-                                 "rrt_time_s", 0.0), stats)
+        out = MethodOutcome(name, res.feasible, res.plan if res.feasible else None,
+                            res.status.value, res.solve_time_s + fallback.get(
+                                "rrt_time_s", 0.0), stats)
+        preset = TOPT_PRESETS[name]
+        if out.plan is not None and preset.mode.value == "dm" and not preset.path_wise:
+            return _with_proof(out, hill, required=False)  # the waypoint rule: proof attached
+        return out
     from convnav.planners.search import plan_rrt
 
-    rrt = plan_rrt(hill, start, goal, RRT_PRESETS[name], seed=seed, method=name,
-                   goal_half_width=eta)
-    return MethodOutcome(name, rrt.found, rrt.plan if rrt.found else None,
-                         "found" if rrt.found else rrt.reason, rrt.solve_time_s,
-                         {"iterations": rrt.iterations, "tree_size": rrt.tree_size})
+    options = RRT_PRESETS[name]
+    rrt = plan_rrt(hill, start, goal, options, seed=seed, method=name, goal_half_width=eta)
+    out = MethodOutcome(name, rrt.found, rrt.plan if rrt.found else None,
+                        "found" if rrt.found else rrt.reason, rrt.solve_time_s,
+                        {"iterations": rrt.iterations, "tree_size": rrt.tree_size})
+    if out.plan is None or options.constraint is not Constraint.DM:
+        return out
+    return _with_proof(out, hill, required=options.path_wise)
+
+
+def _with_proof(out: MethodOutcome, hill: Hill, *, required: bool) -> MethodOutcome:
+    """A D_m < 0 plan with the proof that D_m < 0 along its whole path in its meta
+    (``convnav.pathcheck``); under the path-wise rule (``required``) a plan without one is
+    a failure that says why. The proof's time counts as planning time."""
+    from dataclasses import replace
+
+    from convnav.pathcheck import proof_meta
+    from convnav.simulate import simulate
+
+    assert out.plan is not None
+    t0 = time.perf_counter()
+    sim = simulate(out.plan, hill, particles=3)
+    plan = replace(out.plan, meta={**out.plan.meta, "path_contraction": proof_meta(sim)})
+    spent = out.time_s + time.perf_counter() - t0
+    if sim.path_contracting or not required:
+        return replace(out, plan=plan, time_s=spent)
+    return MethodOutcome(out.method, False, None, f"found a plan, but D_m < 0 along it is "
+                         f"{sim.path_contraction.replace('_', ' ')} (convnav.pathcheck)",
+                         spent, {**out.stats, "path_max_D_m": sim.path_max_D_m})
 
 
 def solve_topt(solver: Any, start: ArrayLike, goal: ArrayLike, options: Any, *,

@@ -90,6 +90,18 @@ class ScaledHill:
         g, h = both(qs)
         return g, h * self.factor
 
+    def derivative_bounds(self, lo: ArrayLike, hi: ArrayLike
+                          ) -> tuple[FloatArray, FloatArray]:
+        """The inner hill's bounds on the boxes times s: ||H'|| <= s ||H||,
+        ||T'|| <= s^2 ||T|| (inf where the inner hill has none)."""
+        inner = getattr(self.inner, "derivative_bounds", None)
+        lo_ = np.atleast_2d(np.asarray(lo, dtype=float))
+        if inner is None:
+            n = lo_.shape[0]
+            return np.full(n, np.inf), np.full((n, 2), np.inf)
+        h, t = inner(lo_ * self.factor, np.asarray(hi, dtype=float) * self.factor)
+        return h * self.factor, t * self.factor**2
+
     def casadi_height(self, q: Any) -> Any:
         """h'(q) as a CasADi expression, from the inner hill's."""
         from convnav.symbolic import symbolic_height

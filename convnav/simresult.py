@@ -104,6 +104,8 @@ class SimulationResult(ConvergenceLogs):
     path_max_D_m: float = math.nan
     stalled: tuple[Stall, ...] = ()
     path_max_slope: float = math.nan
+    path_contraction: str = "refuted"
+    path_D_m_bound: float = math.nan
 
     @property
     def path_max_slope_deg(self) -> float:
@@ -112,8 +114,9 @@ class SimulationResult(ConvergenceLogs):
 
     @property
     def path_contracting(self) -> bool:
-        """D_m < 0 at every sampled point of the executed nominal path."""
-        return bool(self.path_max_D_m < 0.0)
+        """D_m < 0 along the whole executed nominal path, proven between its samples
+        (``convnav.pathcheck``): ``path_contraction`` is "proven"."""
+        return self.path_contraction == "proven"
 
 
 def circle_particles(center: NDArray[np.float64], radius: float, n: int) -> FloatArray:

@@ -20,9 +20,11 @@ Figures (PLAN_FORMAT.md; the result types are ``convnav.simresult``'s):
   hold against a DEM's traversable limit (``convnav.flat``);
 * path_max_D_m: the largest D_m of the executed nominal path at the plan's own speed
   (each segment's theta, p, alpha), sampled at every accepted integrator step and at
-  ``PATH_SAMPLES_PER_STEP - 1`` interior points of each step (cubic Hermite between the
-  step's ends); ``path_contracting`` is path_max_D_m < 0 (D_m < 0 along the whole path, not
-  only at the waypoints).
+  ``PATH_SAMPLES_PER_STEP - 1`` interior points of each step (``convnav.pathcheck``);
+* path_contraction: "proven" when D_m < 0 is proven along the whole path, between the
+  samples too (``convnav.pathcheck``: a Lipschitz bound, refined until it is negative),
+  "refuted" when a sample is >= 0, "not_proven" when the refinement budget ran out;
+  ``path_contracting`` is true only when proven.
 
 Linearized prediction: the state transition matrix Phi of the variational equation
 dPhi/dt = (df/dq)(q_nominal(t)) Phi, Phi(0) = I, is integrated alongside. To first order
@@ -44,7 +46,7 @@ from convnav.errors import ConvnavError, InvalidParameterError
 from convnav.flat import min_slope
 from convnav.formulas import rotate
 from convnav.hill import Domain, Hill
-from convnav.pathcheck import segment_max_dm
+from convnav.pathcheck import PROVEN, REFUTED, prove_segment, segment_max_dm
 from convnav.plan import Plan
 from convnav.simresult import (
     ConvergenceLogs,
@@ -213,13 +215,16 @@ def simulate(
     atol: float = 1e-10,
     keep_trajectories: bool = False,
     observer: SegmentObserver | None = None,
+    prove: bool = True,
 ) -> SimulationResult:
     """Run the nominal robot and ``particles`` perturbed copies through the plan.
 
     ``hill`` defaults to the plan's own (``plan.build_hill()``); ``radius`` to the plan's
     uncertainty radius. ``rtol``/``atol`` are the Dormand-Prince tolerances. ``observer``,
     if given, is called after each segment k with (k, t (T,), nominal (T, 2),
-    particles (T, n, 2), phi (T, 2, 2)) at that segment's accepted steps.
+    particles (T, n, 2), phi (T, 2, 2)) at that segment's accepted steps. ``prove``: prove
+    D_m < 0 between the nominal's samples where every sample is negative
+    (``convnav.pathcheck``; ``path_contraction`` "unchecked" when off).
     """
     if isinstance(particles, bool) or not isinstance(particles, int) or particles < 3:
         raise InvalidParameterError(f"`particles` must be an integer >= 3, got {particles!r}")
@@ -271,6 +276,7 @@ def simulate(
     t0 = 0.0
     path_dm = -math.inf
     steepest = 0.0
+    status, bound = PROVEN, -math.inf
     for k in range(len(seg)):
         theta, p, alpha = float(seg.theta[k]), float(seg.p[k]), float(seg.alpha[k])
         t1 = t0 + float(seg.duration[k])
@@ -308,6 +314,12 @@ def simulate(
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             seg_dm = segment_max_dm(hill, ts, np.asarray(ys[:2].T), theta, p, alpha)
         path_dm = float(np.max([path_dm, seg_dm]))  # NaN (grad h = 0 on the way) stays NaN
+        if prove and path_dm < 0.0:  # every sample so far negative: prove it between them
+            proof = prove_segment(hill, ts, np.asarray(ys[:2].T), theta, p, alpha)
+            status = proof.status if status == PROVEN else status
+            bound = max(bound, proof.max_bound)
+        elif not path_dm < 0.0:
+            status = REFUTED
         steepest = max(steepest, float(np.max(np.linalg.norm(hill.gradient(ys[:2].T), axis=1))))
         if record:
             chunks.append((ts[1:], np.full(ts.size - 1, k, dtype=int), ys[:, 1:]))
@@ -345,6 +357,8 @@ def simulate(
         path_max_D_m=path_dm,
         stalled=tuple(stalls),
         path_max_slope=steepest,
+        path_contraction=status if prove else "unchecked",
+        path_D_m_bound=bound if status == PROVEN and prove else math.nan,
     )
 
 

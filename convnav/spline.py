@@ -135,6 +135,7 @@ class UniformSpline:
         self._m_high = np.array([z.shape[1], z.shape[0]]) - 2
         oy, ox = np.mgrid[0:4, 0:4]
         self._scale = 1.0 / (self.dx**ox * self.dy**oy)
+        self._maxima: dict[tuple[int, int], FloatArray] | None = None
 
     # -- numpy -----------------------------------------------------------------------------
     def table(self, q: ArrayLike, max_order: int = 2) -> FloatArray:
@@ -163,6 +164,55 @@ class UniformSpline:
         (<= 3) at points q (..., 2): {(a, b): array (...)}."""
         t = self.table(q, max_order)
         return {(ox, oy): t[..., oy, ox] for ox, oy in ORDERS if ox + oy <= max_order}
+
+    def _cell_maxima(self) -> dict[tuple[int, int], FloatArray]:
+        """Per knot interval (my, mx) and derivative order (a, b) of total order 2 or 3: the
+        largest |coefficient| of the derivative's spline active on it, scaled to plan units
+        (the convex hull property bounds the derivative there by it). Built on first use."""
+        if self._maxima is None:
+            from numpy.lib.stride_tricks import sliding_window_view
+
+            k = self.degree
+            out = {}
+            for a, b in ((2, 0), (1, 1), (0, 2), (3, 0), (2, 1), (1, 2), (0, 3)):
+                d = np.abs(np.diff(np.diff(self.coef, n=a, axis=1), n=b, axis=0))
+                # interval m's active differenced coefficients are m .. m + k - a (one
+                # window per knot interval: (ny - 1, nx - 1) of them)
+                win = sliding_window_view(d, (k + 1 - b, k + 1 - a)).max(axis=(-2, -1))
+                out[(a, b)] = win / (self.dx**a * self.dy**b)
+            self._maxima = out
+        return self._maxima
+
+    def derivative_bounds(self, lo: ArrayLike, hi: ArrayLike
+                          ) -> tuple[FloatArray, FloatArray]:
+        """Bounds over boxes [lo, hi] (n, 2) on ||H|| (n,) and on ||dH/dx||, ||dH/dy||
+        (n, 2) (Frobenius), from the B-spline convex hull property: a derivative of the
+        surface is a spline whose coefficients are differences of the surface's, and on each
+        knot interval it lies between the smallest and largest of its active ones
+        (``_cell_maxima``). A box must lie on the grid's nodes and span at most two knot
+        intervals per axis; for any other the bounds are inf (the proof then splits it)."""
+        lo_, hi_ = np.atleast_2d(lo).astype(float), np.atleast_2d(hi).astype(float)
+        ny, nx = self.shape
+        u0 = (lo_ - self._origin) / self._step
+        u1 = (hi_ - self._origin) / self._step
+        size = np.array([nx, ny])
+        ok = np.all((u0 >= 0) & (u1 <= size - 1), axis=1)
+        m0 = np.clip(np.floor(u0), 0, size - 2).astype(np.intp)
+        m1 = np.clip(np.floor(u1), 0, size - 2).astype(np.intp)
+        ok &= np.all(m1 - m0 <= 1, axis=1)
+        mx = self._cell_maxima()
+
+        def top(a: int, b: int) -> FloatArray:
+            t = mx[(a, b)]
+            return np.maximum.reduce([t[m0[:, 1], m0[:, 0]], t[m0[:, 1], m1[:, 0]],
+                                      t[m1[:, 1], m0[:, 0]], t[m1[:, 1], m1[:, 0]]])
+
+        hxx, hxy, hyy = top(2, 0), top(1, 1), top(0, 2)
+        txxx, txxy, txyy, tyyy = top(3, 0), top(2, 1), top(1, 2), top(0, 3)
+        h = np.sqrt(hxx**2 + 2 * hxy**2 + hyy**2)
+        t = np.stack([np.sqrt(txxx**2 + 2 * txxy**2 + txyy**2),
+                      np.sqrt(txxy**2 + 2 * txyy**2 + tyyy**2)], axis=-1)
+        return np.where(ok, h, np.inf), np.where(ok[:, None], t, np.inf)
 
     # -- CasADi ----------------------------------------------------------------------------
     def knots(self) -> tuple[list[float], list[float]]:

@@ -283,7 +283,7 @@ def test_a_cell_that_enters_the_goal_square_in_a_sliver_is_not_certified() -> No
     det = hill.hessian(q)
     dets = det[:, 0, 0] * det[:, 1, 1] - det[:, 0, 1] ** 2
     assert dets[0] > 0 and dets[1] > 0 and dets[2] < 0  # the band, its notch, outside
-    cells = curvature_cells(hill)
+    cells = curvature_cells(hill, 0.005)  # nodes at multiples of 0.005: none in the notch
     start, goal = (0.5, 0.32), (-0.048, 0.3)
     assert certify(hill, start, goal, 0.05, (0.0, 2.0), cells) is None
     # the lattice's nodes (and the square's corners, edge midpoints and centre) alone

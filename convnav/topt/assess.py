@@ -9,15 +9,17 @@ Success means three things together:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from convnav.divergence import divergence_velocity
 from convnav.hill import Hill
+from convnav.pathcheck import proof_meta
 from convnav.simulate import SimulationResult, simulate
-from convnav.topt.problem import Mode
-from convnav.topt.result import ToptResult
+from convnav.topt.problem import Mode, ToptOptions
+from convnav.topt.result import Status, ToptResult
 
 
 @dataclass(frozen=True)
@@ -51,3 +53,27 @@ def assess(result: ToptResult, hill: Hill, mode: Mode) -> Assessment:
         feasible=result.feasible, constraints_hold=held, goal_reached=sim.goal_reached,
         drift=drift, simulation=sim,
     )
+
+
+def proven_path(result: ToptResult, options: ToptOptions, hill: Hill) -> ToptResult:
+    """Under the path-wise D_m rule, a feasible result is a success only when D_m < 0 is
+    proven along its whole executed path (``convnav.pathcheck``); otherwise it is
+    reported as failed, with the figures. The proof is in the plan's meta
+    (``path_contraction``) and counts as solve time."""
+    if not (options.path_wise and result.feasible):
+        return result
+    t = time.perf_counter()
+    sim = simulate(result.plan, hill, particles=3)
+    proof = proof_meta(sim)
+    stats = {**result.stats, "path_max_D_m": sim.path_max_D_m}
+    plan = replace(result.plan, meta={**result.plan.meta, "path_contraction": proof})
+    result = replace(result, solve_time_s=result.solve_time_s + time.perf_counter() - t,
+                     plan=plan)
+    if sim.path_contracting:
+        return replace(result, stats=stats)
+    why = (f"the dense path check finds D_m = {sim.path_max_D_m:.3g} >= 0 between "
+           "waypoints" if sim.path_contraction == "refuted" else
+           "D_m < 0 between the path's samples is not proven within the refinement "
+           "budget")
+    return replace(result, status=Status.FAILED, stats=stats,
+                   solver_status=f"{result.solver_status}; {why}")

@@ -26,8 +26,8 @@ from convnav.hill import Hill
 from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan
 from convnav.planning import PlanningProblem
 from convnav.scale import default_goal_half_width, working_hill
-from convnav.simulate import simulate
 from convnav.symbolic import HillFunctions
+from convnav.topt.assess import proven_path
 from convnav.topt.backend import Backend, BackendOutput
 from convnav.topt.backends import REGISTRY
 from convnav.topt.codegen import codegen_dir
@@ -196,7 +196,8 @@ class Topt:
             res = self._solve_once(problem, options, backend, guess, method)
             if res.status is Status.INFEASIBLE and res.max_violation <= FEASIBILITY_TOL:
                 res = self._from_feasible_point(problem, options, backend, res, method)
-        return self._checked(replace(res, solve_time_s=res.solve_time_s + before), options)
+        return proven_path(replace(res, solve_time_s=res.solve_time_s + before), options,
+                           self.work)
 
     def _from_feasible_point(self, problem: PlanningProblem, options: ToptOptions,
                              backend: str, claimed: ToptResult,
@@ -247,22 +248,6 @@ class Topt:
                           init=straight_line_guess(problem, options),
                          goal_half_width=goal_half_width)
         return with_effort(res, before)
-
-    def _checked(self, result: ToptResult, options: ToptOptions) -> ToptResult:
-        """Under the path-wise D_m rule, a feasible result whose executed path is not
-        contracting everywhere (the simulator's dense check, ``path_max_D_m``) is reported
-        as failed, with the figure. The check counts as solve time."""
-        if not (options.path_wise and result.feasible):
-            return result
-        t = time.perf_counter()
-        sim = simulate(result.plan, self.work, particles=3)
-        stats = {**result.stats, "path_max_D_m": sim.path_max_D_m}
-        result = replace(result, solve_time_s=result.solve_time_s + time.perf_counter() - t)
-        if sim.path_contracting:
-            return replace(result, stats=stats)
-        return replace(result, status=Status.FAILED, stats=stats,
-                       solver_status=f"{result.solver_status}; the dense path check finds "
-                                     f"D_m = {sim.path_max_D_m:.3g} >= 0 between waypoints")
 
     def _impossible(self, q0: NDArray[np.float64], options: ToptOptions) -> str | None:
         """A proof of infeasibility that needs no solve, or None.
