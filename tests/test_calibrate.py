@@ -59,7 +59,8 @@ def fake(monkeypatch: pytest.MonkeyPatch) -> list[tuple[int, int]]:
 
 
 def test_the_floor_is_the_quantile_of_the_saturated_plans(fake: list[tuple[int, int]]) -> None:
-    how = CalibrationOptions(pairs=len(KIN), threshold=-8.0, max_plans=6, min_plans=3)
+    how = CalibrationOptions(pairs=len(KIN), threshold=-8.0, max_plans=6, min_plans=3,
+                             target_half_width=1e-9)  # never narrow enough: all 6
     entry = calibrate(SwarmOptions(particles=5), how)
     saturated = [(i, j) for i in range(len(KIN)) for j in range(3) if KIN[i][j] <= -8.0][:6]
     assert sorted(set(fake)) == saturated and len(fake) == 12  # two rollouts each
@@ -78,7 +79,8 @@ def test_a_floor_the_plans_do_not_reach_is_called_an_upper_bound(
     # physics follows every plan: none saturates, so the quantile only bounds the floor
     monkeypatch.setattr(f"{__name__}.PHYS", [tuple(k + 0.05 for k in row) for row in KIN])
     entry = calibrate(SwarmOptions(particles=5),
-                      CalibrationOptions(pairs=len(KIN), max_plans=4, min_plans=2))
+                      CalibrationOptions(pairs=len(KIN), max_plans=4, min_plans=2,
+                                         target_half_width=1e-9))
     assert entry["statistics"]["following_kinematic"] == 4
     assert "4 of 4 within 0.15" in entry["source"] and "upper bound" in entry["source"]
 
@@ -87,3 +89,32 @@ def test_too_few_saturated_plans_is_an_error(fake: list[tuple[int, int]]) -> Non
     with pytest.raises(CalibrationError, match="only 2 saturated plans"):
         calibrate(SwarmOptions(particles=5),
                   CalibrationOptions(pairs=1, threshold=-8.0, min_plans=3, max_plans=5))
+
+
+def test_plans_are_added_until_the_floor_interval_is_narrow_enough(
+        fake: list[tuple[int, int]], monkeypatch: pytest.MonkeyPatch) -> None:
+    # every saturated plan lands at the same physics figure: the interval is a point, so
+    # the calibration stops at min_plans; the stored interval is [floor, floor]
+    monkeypatch.setattr(f"{__name__}.PHYS", [(-7.5, -7.5, -7.5)] * len(KIN))
+    entry = calibrate(SwarmOptions(particles=5),
+                      CalibrationOptions(pairs=len(KIN), min_plans=3, max_plans=6))
+    assert entry["statistics"]["plans"] == 3 and entry["interval"] == [-7.5, -7.5]
+    assert "half-width 0.00" in entry["source"]
+
+
+def test_the_floor_interval_is_a_bootstrap_over_plans() -> None:
+    from validation.verdict import floor_interval
+
+    rng = np.random.default_rng(1)
+    few = rng.normal(-7.8, 0.4, 10)
+    many = rng.normal(-7.8, 0.4, 80)
+    f10, lo10, hi10 = floor_interval(few, 0.9)
+    f80, lo80, hi80 = floor_interval(many, 0.9)
+    assert f10 == pytest.approx(np.quantile(few, 0.9)) and lo10 <= f10 <= hi10
+    assert lo80 <= f80 <= hi80 and (hi80 - lo80) < 0.8 * (hi10 - lo10)  # narrower with n
+    assert floor_interval(few, 0.9) == (f10, lo10, hi10)  # seeded: reproducible
+    # the interval covers the population quantile -7.8 + 1.2816 * 0.4 in most draws
+    truth = -7.8 + 1.2816 * 0.4
+    hits = sum(lo <= truth <= hi for lo, hi in (
+        floor_interval(rng.normal(-7.8, 0.4, 40), 0.9, resamples=500)[1:] for _ in range(60)))
+    assert hits >= 45

@@ -101,7 +101,8 @@ def test_compare_cli_prints_the_documented_json(capsys: pytest.CaptureFixture[st
         assert len(out[side]["end"]) == 2
     assert out["invalid_robots"] == [] and out["realtime_factor"] > 0
     assert out["verdict"] == "agrees"
-    assert set(out["resolution"]) == {"log_E_a", "log_E_m", "source"}
+    assert set(out["resolution"]) == {"log_E_a", "log_E_m", "source", "interval", "half_width"}
+    assert out["near_floor"] is False and out["nominal_followed"] is True
     rc = main(["rollout", str(DATA / "straight_p2.json"), "--particles", "4", "--json",
                *FAST_FLAGS])
     assert rc == 0 and json.loads(capsys.readouterr().out)["invalid_robots"] == []

@@ -6,6 +6,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from validation.swarm import SwarmOptions
@@ -106,3 +107,26 @@ def test_the_package_calibration_covers_the_default_configuration() -> None:
     r = resolution_for(SwarmOptions())
     assert r.log_E_a is not None and r.log_E_a < -4.0
     assert "python -m validation calibrate" in r.source
+
+
+def test_a_comparison_on_the_floors_edge_says_so() -> None:
+    """near_floor: the verdict would change with the floor somewhere in its interval."""
+    from types import SimpleNamespace
+
+    from validation.compare import Comparison
+    from validation.verdict import Resolution
+
+    def cmp(phys: float, interval: tuple[float, float] | None) -> Comparison:
+        kin = SimpleNamespace(log_E_a=-9.0, log_E_m=0.0, end=np.zeros(2), path_length=2.0)
+        ph = SimpleNamespace(log_E_a=phys, log_E_m=0.0, end=np.zeros(2))
+        plan = SimpleNamespace(goal_half_width=0.05)
+        return Comparison(plan, kin, ph, SwarmOptions(),  # type: ignore[arg-type]
+                          Resolution(-7.0, None, "test", interval))
+
+    # physics -6.9 lies within floor + 0.15 = -6.85: below_resolution; a floor of -7.1 (in
+    # the interval) gives -6.95 < -6.9: disagrees, so the verdict is on the edge
+    assert cmp(-6.9, (-7.1, -6.9)).verdict is B and cmp(-6.9, (-7.1, -6.9)).near_floor
+    assert not cmp(-7.5, (-7.1, -6.9)).near_floor  # far inside either way
+    assert not cmp(-6.9, None).near_floor  # no interval: nothing to say
+    r = Resolution(-7.0, None, "s", (-7.2, -6.8))
+    assert r.half_width == pytest.approx(0.2) and r.text() == "floor log E_a -7.00 ± 0.20"

@@ -7,7 +7,7 @@ log E_a levels off: that level is the floor. The calibration
 1. plans T-OPT m2, m8 and m9 (the smooth, strongly convergent methods) on up to ``pairs``
    (200) seeded start/goal pairs (``random_pairs(hill, pairs, seed)``; seed 11 by default,
    so that the calibration plans are not the physics benchmark's, which uses seed 7);
-2. keeps the first ``max_plans`` (10) plans whose kinematic log E_a is at or below
+2. keeps adding the plans whose kinematic log E_a is at or below
    ``threshold`` (-8: about a unit below where physics levels off with the 1.25 ms step,
    ~-7; -6.5 served the 5 ms step, which levels off near -5.5), which are saturated (about
    one T-OPT plan in fifty on the paper hill; the calibration reports how many physics
@@ -17,7 +17,11 @@ log E_a levels off: that level is the floor. The calibration
    with the settle time changed by ``rerun_settle_s`` (the run-to-run spread);
 4. takes the floor as the ``quantile`` (0.9) of the first runs' physics log E_a: nine in
    ten saturated plans reach it, so a plan whose physics does not (by more than the
-   verdict's 0.15) disagrees with its kinematic prediction beyond the testbed's limit.
+   verdict's 0.15) disagrees with its kinematic prediction beyond the testbed's limit;
+5. stops adding plans once there are ``min_plans`` (10) and the floor's 95% bootstrap
+   interval (the plans resampled, ``validation.verdict.floor_interval``) has a half-width
+   of at most ``target_half_width`` (0.15), or at ``max_plans`` (60); the interval is
+   stored with the floor.
 
 The floor is for the robot count it was measured with (the hull of more robots samples
 more of their scatter and comes out larger); a count without a calibration gets no floor.
@@ -47,12 +51,15 @@ from validation.compare import compare
 from validation.swarm import SwarmOptions
 from validation.terrain import build_terrain
 from validation.verdict import (
+    BOOTSTRAP_LEVEL,
+    BOOTSTRAP_RESAMPLES,
     CALIBRATION_FORMAT,
     DEFAULT_CALIBRATION,
     TOLERANCE,
     CalibrationError,
     Resolution,
     configuration,
+    floor_interval,
     read_calibrations,
 )
 
@@ -63,13 +70,14 @@ CALIBRATION_METHODS = ("m2", "m8", "m9")
 class CalibrationOptions:
     """How the floor is measured (see the module docstring)."""
 
-    pairs: int = 200
+    pairs: int = 400
     seed: int = 11
     threshold: float = -8.0
     quantile: float = 0.9
     rerun_settle_s: float = 0.37
-    min_plans: int = 5
-    max_plans: int = 10
+    min_plans: int = 10
+    max_plans: int = 60
+    target_half_width: float = 0.15
 
     def __post_init__(self) -> None:
         check_integer("pairs", self.pairs, low=1)
@@ -81,6 +89,17 @@ class CalibrationOptions:
         if self.quantile > 1.0:
             raise CalibrationError(f"`quantile` must be in [0, 1], got {self.quantile!r}")
         check_number("rerun_settle_s", self.rerun_settle_s, low=0.0)
+        check_number("target_half_width", self.target_half_width, low=0.0, strict=True)
+
+    def enough(self, phys: list[float]) -> bool:
+        """Enough saturated plans: at least min_plans, and the floor's bootstrap interval
+        no wider than 2 target_half_width (or max_plans reached)."""
+        if len(phys) >= self.max_plans:
+            return True
+        if len(phys) < self.min_plans:
+            return False
+        _, lo, hi = floor_interval(phys, self.quantile)
+        return 0.5 * (hi - lo) <= self.target_half_width
 
 
 def calibrate(options: SwarmOptions, how: CalibrationOptions | None = None,
@@ -98,11 +117,15 @@ def calibrate(options: SwarmOptions, how: CalibrationOptions | None = None,
     topt = Topt(hill)
     none = Resolution(None, None, "calibration run")
     rows: list[dict[str, Any]] = []
+    def done() -> bool:
+        return how.enough([r["phys_log_Ea"] for r in rows if r["invalid"] == 0
+                           and math.isfinite(r["phys_log_Ea"])])
+
     for i, (start, goal) in enumerate(experiment_pairs(hill, how.pairs, how.seed)):
-        if len(rows) >= how.max_plans:
+        if done():
             break
         for method in CALIBRATION_METHODS:
-            if len(rows) >= how.max_plans:
+            if done():
                 break
             res = topt.solve(start, goal, topt_preset(method), method=method)
             if not res.feasible:
@@ -132,7 +155,7 @@ def calibrate(options: SwarmOptions, how: CalibrationOptions | None = None,
     phys = np.array([r["phys_log_Ea"] for r in valid])
     rerun = np.array([r["phys_log_Ea_rerun"] for r in valid])
     spread = np.abs(phys - rerun)
-    floor = float(np.quantile(phys, how.quantile))
+    floor, lo, hi = floor_interval(phys, how.quantile)
     em = np.abs([r["d_log_Em"] for r in valid])
     # A plan that physics follows within the verdict's tolerance is not saturated; when most
     # are, the quantile above is only an upper bound of the floor (lower the threshold).
@@ -147,9 +170,11 @@ def calibrate(options: SwarmOptions, how: CalibrationOptions | None = None,
               f"{float(np.median(spread)):.3f}, max {float(spread.max()):.3f}; "
               f"{following} of {len(valid)} within {TOLERANCE} of their kinematic log E_a"
               + (" (most are not saturated: the floor is an upper bound)"
-                 if 2 * following > len(valid) else ""))
+                 if 2 * following > len(valid) else "")
+              + f"; {BOOTSTRAP_LEVEL:.0%} bootstrap interval [{lo:+.2f}, {hi:+.2f}] "
+              f"(half-width {0.5 * (hi - lo):.2f})")
     return {"configuration": configuration(options, hill, default_goal_half_width(hill)),
-            "log_E_a": round(floor, 4),
+            "log_E_a": round(floor, 4), "interval": [round(lo, 4), round(hi, 4)],
             "log_E_m": None, "source": source,
             "statistics": {"plans": len(valid), "median": float(np.median(phys)),
                            "min": float(phys.min()), "max": float(phys.max()),
@@ -157,7 +182,9 @@ def calibrate(options: SwarmOptions, how: CalibrationOptions | None = None,
                            "run_to_run_max": float(spread.max()),
                            "abs_d_log_Em_max": float(em.max()),
                            "following_kinematic": following,
-                           "quantile": how.quantile, "threshold": how.threshold},
+                           "quantile": how.quantile, "threshold": how.threshold,
+                           "bootstrap": {"resamples": BOOTSTRAP_RESAMPLES,
+                                         "level": BOOTSTRAP_LEVEL, "seed": 0}},
             "plans": rows}
 
 

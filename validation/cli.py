@@ -239,8 +239,7 @@ def _verdict_line(cmp: Any) -> str:
     """The human-readable verdict with the numbers behind it."""
     from validation.verdict import TOLERANCE, Verdict
 
-    floor = cmp.resolution.log_E_a
-    floor_text = "no resolution floor" if floor is None else f"floor log E_a {floor:+.2f}"
+    floor_text = cmp.resolution.text()
     why = {
         Verdict.AGREES: f"|d log E_a| {abs(cmp.delta_log_E_a):.3f} and |d log E_m| "
                         f"{abs(cmp.delta_log_E_m):.3f} are within {TOLERANCE}",
@@ -254,7 +253,13 @@ def _verdict_line(cmp: Any) -> str:
                            f"{_fmt(cmp.kinematic.log_E_a)}, physics "
                            f"{_fmt(cmp.physics.log_E_a)}",
     }[cmp.verdict]
-    return f"verdict    {cmp.verdict.value}: {why} ({floor_text}; {cmp.resolution.source})"
+    near = ("; near the floor: the verdict would change with the floor inside its "
+            "interval" if cmp.near_floor else "")
+    follow = ("" if cmp.nominal_followed else "; the nominal robot did not follow its plan "
+              f"(it ended {cmp.nominal_end_difference:.4g} from the kinematic end, more than "
+              "the goal half width and 2% of the path)")
+    return (f"verdict    {cmp.verdict.value}: {why}{follow}{near} ({floor_text}; "
+            f"{cmp.resolution.source})")
 
 
 def _experiment(args: argparse.Namespace) -> int:

@@ -42,6 +42,17 @@ class Comparison:
                      followed=self.nominal_followed)
 
     @property
+    def near_floor(self) -> bool:
+        """The verdict would differ with the floor anywhere in its confidence interval
+        (``Resolution.interval``): the comparison sits on the floor's edge."""
+        iv = self.resolution.interval
+        if iv is None or self.resolution.log_E_a is None:
+            return False
+        return any(judge(self.kinematic.log_E_a, self.physics.log_E_a, self.kinematic.log_E_m,
+                         self.physics.log_E_m, f, followed=self.nominal_followed)
+                   is not self.verdict for f in iv)
+
+    @property
     def nominal_followed(self) -> bool:
         """The nominal robot ended within the goal half width or 2% of the path length of
         the kinematic end (``validation.verdict.nominal_followed``): it followed its plan."""
@@ -85,7 +96,7 @@ class Comparison:
                 "end_differences": self.end_differences.tolist(),
                 "time_scale": self.physics.time_scale,
                 "sensing": self.options.sensing,
-                "verdict": self.verdict.value,
+                "verdict": self.verdict.value, "near_floor": self.near_floor,
                 "resolution": self.resolution.to_json()}
 
 

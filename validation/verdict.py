@@ -66,15 +66,51 @@ class Verdict(StrEnum):
 @dataclass(frozen=True)
 class Resolution:
     """The floor a verdict is judged against: log E_a (None: not calibrated), log E_m
-    (None: E_m is resolved everywhere measured), and where it comes from."""
+    (None: E_m is resolved everywhere measured), where it comes from, and its bootstrap
+    confidence interval (``floor_interval``; None for a calibration without one)."""
 
     log_E_a: float | None
     log_E_m: float | None
     source: str
+    interval: tuple[float, float] | None = None
+
+    @property
+    def half_width(self) -> float | None:
+        """Half the confidence interval's width (None without one)."""
+        return None if self.interval is None else 0.5 * (self.interval[1] - self.interval[0])
+
+    def text(self) -> str:
+        """The floor as value +- half-width, for a line of output."""
+        if self.log_E_a is None:
+            return "no resolution floor"
+        hw = self.half_width
+        return f"floor log E_a {self.log_E_a:+.2f}" + ("" if hw is None else f" ± {hw:.2f}")
 
     def to_json(self) -> dict[str, Any]:
         """The ``"resolution"`` object of ``python -m validation compare --json``."""
-        return {"log_E_a": self.log_E_a, "log_E_m": self.log_E_m, "source": self.source}
+        return {"log_E_a": self.log_E_a, "log_E_m": self.log_E_m, "source": self.source,
+                "interval": None if self.interval is None else list(self.interval),
+                "half_width": self.half_width}
+
+
+BOOTSTRAP_RESAMPLES = 4000
+BOOTSTRAP_LEVEL = 0.95
+
+
+def floor_interval(values: Any, quantile: float, *, resamples: int = BOOTSTRAP_RESAMPLES,
+                   level: float = BOOTSTRAP_LEVEL, seed: int = 0
+                   ) -> tuple[float, float, float]:
+    """(floor, low, high): the ``quantile`` of the physics log E_a ``values`` of the
+    saturated plans, and its bootstrap percentile interval at ``level`` (the plans
+    resampled with replacement ``resamples`` times, from a fixed seed)."""
+    import numpy as np
+
+    v = np.asarray(values, dtype=float)
+    rng = np.random.default_rng(seed)
+    boot = np.quantile(v[rng.integers(0, v.size, (resamples, v.size))], quantile, axis=1)
+    tail = 0.5 * (1.0 - level)
+    lo, hi = np.quantile(boot, [tail, 1.0 - tail])
+    return float(np.quantile(v, quantile)), float(lo), float(hi)
 
 
 def judge(kin_log_E_a: float, phys_log_E_a: float, kin_log_E_m: float, phys_log_E_m: float,
@@ -158,9 +194,14 @@ def _entry_ok(entry: Any) -> bool:
         return False
     floor = entry.get("log_E_a")
     em = entry.get("log_E_m")
-    return (isinstance(floor, int | float) and math.isfinite(floor)
+    iv = entry.get("interval")
+    interval_ok = iv is None or (isinstance(iv, list) and len(iv) == 2 and all(
+        isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+        for x in iv) and iv[0] <= iv[1])
+    return (isinstance(floor, int | float) and not isinstance(floor, bool)
+            and math.isfinite(floor)
             and (em is None or (isinstance(em, int | float) and math.isfinite(em)))
-            and isinstance(entry.get("source"), str))
+            and isinstance(entry.get("source"), str) and interval_ok)
 
 
 def read_calibrations(path: str | Path) -> list[dict[str, Any]]:
@@ -183,7 +224,8 @@ def read_calibrations(path: str | Path) -> list[dict[str, Any]]:
         if not _entry_ok(entry):
             raise CalibrationError(
                 f"calibration {p}: `calibrations[{i}]` needs a `configuration` object, a "
-                "finite `log_E_a`, `log_E_m` (finite or null) and a `source` string")
+                "finite `log_E_a`, `log_E_m` (finite or null), a `source` string and an "
+                "`interval` [low, high] or none")
     return entries
 
 
@@ -202,7 +244,9 @@ def resolution_for(options: SwarmOptions, path: str | Path | None = None,
     want = configuration(options, hill, radius)
     for entry in read_calibrations(p):
         if entry["configuration"] == want:
-            return Resolution(float(entry["log_E_a"]), entry.get("log_E_m"), entry["source"])
+            iv = entry.get("interval")
+            return Resolution(float(entry["log_E_a"]), entry.get("log_E_m"), entry["source"],
+                              None if iv is None else (float(iv[0]), float(iv[1])))
     where = "the paper hill" if want["hill"]["kind"] == "paper" else f"this {want['hill']['kind']}"
     return Resolution(None, None, f"{p} holds no calibration for this configuration "
                                   f"({options.particles} robots, sensing "
