@@ -15,6 +15,7 @@ import os
 import stat
 import tempfile
 from pathlib import Path
+from typing import Any
 
 from convnav.errors import ConvnavError
 
@@ -103,6 +104,12 @@ def _new_file_mode() -> int:
 
 def atomic_write_text(path: str | Path, text: str) -> Path:
     """Write UTF-8 text atomically (see the module docstring); OutputError on failure."""
+    return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    """Write bytes atomically (see the module docstring; figures and recordings go through
+    it too); OutputError on failure."""
     p = check_output_file(path, "output", probe=False)
     mode = stat.S_IMODE(os.stat(p).st_mode) if p.exists() else _new_file_mode()
     try:
@@ -111,8 +118,8 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
     except OSError as exc:
         raise OutputError(f"cannot write {p}: {exc.strerror or exc}") from None
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
             fh.flush()
             os.fchmod(fh.fileno(), mode)
             os.fsync(fh.fileno())
@@ -124,3 +131,13 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return p
+
+
+def save_figure(fig: Any, path: str | Path, dpi: int = 130) -> Path:
+    """A matplotlib figure as PNG through ``atomic_write_bytes``: never through a symbolic
+    link, never half a file."""
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    return atomic_write_bytes(path, buf.getvalue())

@@ -16,17 +16,16 @@ experiment stored: its rows, plans and Pareto sweep. Plans are re-simulated (det
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from convnav.atomic import check_output_folder
+from convnav.atomic import check_output_folder, save_figure
 from convnav.errors import InvalidParameterError, PlanFormatError
 from convnav.hill import PaperHill
 from convnav.plan import Plan
-from convnav.planfile import read_plan
+from convnav.planfile import read_json_file, read_plan
 from convnav.simulate import simulate
 
 
@@ -45,7 +44,7 @@ def _load(dir_: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     from convnav.experiment import read_trials_csv
 
     try:
-        summary = json.loads((dir_ / "summary.json").read_text(encoding="utf-8"))
+        summary = read_json_file(dir_ / "summary.json", "experiment summary")
         rows = read_trials_csv(dir_ / "trials.csv")
     except (OSError, ValueError, KeyError) as exc:
         raise InvalidParameterError(
@@ -106,17 +105,17 @@ def _cloud(ax: Any, plan: Plan, hill: PaperHill, color: str, label: str) -> Any:
 def draw_all(dir_: str | Path) -> list[Path]:
     """Draw every figure into DIR/figures/; returns the files written."""
     d = Path(dir_)
+    out = check_output_folder(d / "figures", "figures")  # before anything is read or drawn
     summary, rows = _load(d)
     plt = _plt()
     hill = PaperHill()
-    out = check_output_folder(d / "figures", "figures")
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
 
     def save(fig: Any, name: str) -> None:
         fig.tight_layout()
         path = out / name
-        fig.savefig(path, dpi=130)
+        save_figure(fig, path, dpi=130)
         plt.close(fig)
         written.append(path)
 

@@ -278,15 +278,15 @@ def test_validation_bounds_and_recording_paths(tmp_path: Path,
     from validation.cli import main as vmain
 
     plan = str(DATA / "straight_p2.json")
-    _refused(["rollout", plan, "--particles", "100000"], capsys, "`particles` must be",
+    # messages name the flags, never the library's fields
+    _refused(["rollout", plan, "--particles", "100000"], capsys, "--particles must be",
              vmain)
-    _refused(["rollout", plan, "--settle", "1e9"], capsys, "`settle_s` must be", vmain)
-    _refused(["rollout", plan, "--speed", "1e-9"], capsys, "`target_speed_mps` must be",
-             vmain)
+    _refused(["rollout", plan, "--settle", "1e9"], capsys, "--settle must be", vmain)
+    _refused(["rollout", plan, "--speed", "1e-9"], capsys, "--speed must be", vmain)
     _refused(["compare", plan, "--timestep", "0.003"], capsys,
-             "`timestep` must divide the control period", vmain)
-    _refused(["calibrate", "--timestep", "-1"], capsys, "`timestep` must be", vmain)
-    _refused(["calibrate", "--max-plans", "1"], capsys, "`max_plans` must be", vmain)
+             "--timestep must divide the control period", vmain)
+    _refused(["calibrate", "--timestep", "-1"], capsys, "--timestep must be", vmain)
+    _refused(["calibrate", "--max-plans", "1"], capsys, "--max-plans must be", vmain)
     _refused(["calibrate", "--threshold", "nan"], capsys, "--threshold: must be finite", vmain)
     _refused(["record", plan, "--out", "/proc/convnav.rrd"], capsys, "cannot create files",
              vmain)

@@ -43,6 +43,20 @@ TIMESTEP_HELP = ("physics time step [s], dividing the 10 ms control period (0.00
                  "runs ~3x faster and resolves less)")
 
 
+# Option fields as the command line spells them, for messages raised by the library.
+FLAGS = {"target_speed_mps": "--speed", "settle_s": "--settle", "particles": "--particles",
+         "threads": "--threads", "timestep": "--timestep", "max_plans": "--max-plans",
+         "pairs": "--pairs", "threshold": "--threshold", "seed": "--seed", "jobs": "--jobs",
+         "trials": "--trials"}
+
+
+def _flag_names(message: str) -> str:
+    """A library message with the option fields it names spelled as their flags."""
+    for field, flag in FLAGS.items():
+        message = message.replace(f"`{field}`", flag)
+    return message
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``python -m validation`` argument parser (compare, rollout, record)."""
     parser = Parser(prog="python -m validation",
@@ -338,6 +352,7 @@ def _record(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status."""
     parser = build_parser()
+    args: argparse.Namespace | None = None
     try:
         args = parser.parse_args(argv)
         from convnav.ccache import check_cache_environment
@@ -347,13 +362,18 @@ def main(argv: Sequence[str] | None = None) -> int:
                    "calibrate": _calibrate, "experiment": _experiment}[args.command]
         return handler(args)
     except ConvnavError as exc:
-        print(f"python -m validation: error: {exc}", file=sys.stderr)
+        print(f"python -m validation: error: {_flag_names(str(exc))}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except BrokenPipeError:  # the reader went away (e.g. `| head`): nothing left to say
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
     except KeyboardInterrupt:
-        print("python -m validation: interrupted; nothing was written", file=sys.stderr)
+        kept = getattr(args, "command", None) in ("experiment", "calibrate")
+        print("python -m validation: interrupted; " + (
+            "finished rollouts are kept (run again to resume)"
+            if getattr(args, "command", None) == "experiment" else
+            "nothing was written (the calibration stores its floor at the end)" if kept
+            else "nothing was written"), file=sys.stderr)
         return EXIT_INTERRUPTED
 
 

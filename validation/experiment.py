@@ -22,25 +22,28 @@ physics.csv that is not this tool's are refused with one line, and nothing is wr
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import io
 import json
+import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from convnav.atomic import atomic_write_text, check_output_folder
-from convnav.errors import ConvnavError, check_integer, json_number
+from convnav.errors import ConvnavError, PlanFormatError, check_integer, json_number
 from convnav.executors import EXECUTORS, map_units
 from convnav.experiment import read_trials_csv
-from convnav.planfile import read_json_file, read_plan
+from convnav.planfile import read_json_file, read_plan, read_text_file
 from validation.swarm import SwarmOptions
 from validation.verdict import Resolution, configuration, resolution_for
 
 FORMAT = "convnav-physics-experiment/1"
+VERDICTS = ("agrees", "below_resolution", "disagrees")
 PHYSICS_COLUMNS = ["method", "trial", "kin_log_Ea", "kin_log_Em", "phys_log_Ea",
                    "phys_log_Em", "phys_goal_reached", "verdict", "invalid", "wall_s",
                    "realtime_factor"]
@@ -114,12 +117,11 @@ class PhysicsStore:
         """Create DIR/physics, or check that it holds this physics experiment and that its
         physics.csv is this tool's."""
         cfg = self.dir / "config.json"
-        if cfg.exists():
+        if os.path.lexists(cfg):
             try:
-                have = json.loads(cfg.read_text(encoding="utf-8"))
-            except (OSError, ValueError) as exc:
-                raise PhysicsExperimentError(f"{cfg} is unreadable ({exc}); nothing was "
-                                             "changed") from None
+                have = read_json_file(cfg, "physics config")
+            except PlanFormatError as exc:
+                raise PhysicsExperimentError(f"{exc}; nothing was changed") from None
             if have != want:
                 keys = [k for k in want if not isinstance(have, dict) or have.get(k) != want[k]]
                 raise PhysicsExperimentError(
@@ -127,10 +129,11 @@ class PhysicsStore:
                     f"{', '.join(keys) or 'settings'}; use the --particles, --timestep and "
                     "calibration it was run with, or move it away (nothing was changed)")
         csv_path = self.dir / "physics.csv"
-        if csv_path.exists():
+        if os.path.lexists(csv_path):
             try:
-                header = next(csv.reader(io.StringIO(csv_path.read_text(encoding="utf-8"))))
-            except (OSError, ValueError, StopIteration):
+                text = read_text_file(csv_path, "physics.csv")
+                header = next(csv.reader(io.StringIO(text)))
+            except (PlanFormatError, csv.Error, StopIteration):
                 header = []
             if header != PHYSICS_COLUMNS:
                 raise PhysicsExperimentError(
@@ -140,13 +143,57 @@ class PhysicsStore:
             atomic_write_text(cfg, json.dumps(want, indent=2, sort_keys=True) + "\n")
 
     def row(self, key: str) -> dict[str, Any] | None:
-        """A stored row, or None when missing or damaged (then it is run again)."""
-        try:
-            row = json.loads((self.dir / f"{key}.json").read_text(encoding="utf-8"))
-        except (OSError, ValueError):
+        """A stored row, or None when missing or damaged (then it is run again): not a
+        bounded regular file of JSON, without every column, figures that are not numbers,
+        or a method and trial other than its file's."""
+        path = self.dir / f"{key}.json"
+        if not os.path.lexists(path):
             return None
-        ok = isinstance(row, dict) and all(c in row for c in PHYSICS_COLUMNS)
-        return row if ok else None
+        try:
+            row = read_json_file(path, "physics row")
+        except PlanFormatError:
+            return None
+        if not isinstance(row, dict) or not all(c in row for c in PHYSICS_COLUMNS):
+            return None
+        _, method, trial = key.split("/")
+        if row["method"] != method or row["trial"] != int(trial):
+            return None
+        numbers = ("kin_log_Ea", "kin_log_Em", "phys_log_Ea", "phys_log_Em", "wall_s",
+                   "realtime_factor")
+        if any(row[c] is not None and (isinstance(row[c], bool)
+                                       or not isinstance(row[c], int | float))
+               for c in numbers) or row["verdict"] not in VERDICTS:
+            return None
+        return row
+
+    def all_rows(self, units: Sequence[PhysicsUnit]) -> list[dict[str, Any]]:
+        """Every intact row of the folder for these units (the folder's whole table, so
+        that a run on fewer methods or trials never shrinks it)."""
+        return [r for u in units if (r := self.row(u.key)) is not None]
+
+    @contextlib.contextmanager
+    def lock(self) -> Iterator[None]:
+        """Hold DIR/physics/.lock for the run: a second run on the same folder is refused
+        with one line instead of doing the same work."""
+        import fcntl
+
+        self.dir.mkdir(parents=True, exist_ok=True)
+        path = self.dir / ".lock"
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+        except OSError as exc:
+            raise PhysicsExperimentError(f"{path}: cannot be opened as a lock "
+                                         f"({exc.strerror or exc})") from None
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise PhysicsExperimentError(
+                    f"{self.dir} is in use by another python -m validation experiment; wait "
+                    "for it to end (it resumes from what the other wrote)") from None
+            yield
+        finally:
+            os.close(fd)
 
     def store(self, key: str, row: dict[str, Any]) -> None:
         """Keep one finished rollout, atomically."""
@@ -169,11 +216,33 @@ def experiment_hill(exp_dir: Path) -> tuple[Any, float]:
     return hill_for(spec), float(radius)
 
 
+def check_experiment_folder(d: Path) -> None:
+    """A folder written by ``convnav experiment``, or PhysicsExperimentError saying why."""
+    if not d.is_dir():
+        raise PhysicsExperimentError(f"{d} is not a folder (give a folder written by "
+                                     "convnav experiment)")
+    if not os.path.lexists(d / "config.json") or not os.path.lexists(d / "trials.csv"):
+        raise PhysicsExperimentError(f"{d} is not a convnav experiment folder (no config.json "
+                                     "and trials.csv)")
+
+
 def physics_units(exp_dir: Path, methods: Sequence[str] | None, trials: int | None,
                   options: SwarmOptions, resolution: Resolution) -> list[PhysicsUnit]:
-    """The successful (method, trial) cells of DIR's trials.csv, in method and trial order."""
-    config = json.loads((exp_dir / "config.json").read_text(encoding="utf-8"))
+    """The successful (method, trial) cells of DIR's trials.csv, in method and trial order.
+    Method names read from DIR become path components, so each must be a known method
+    name; every plan path is checked to lie inside DIR."""
+    from convnav.methods import DESCRIPTIONS
+
+    check_experiment_folder(exp_dir)
+    config = read_json_file(exp_dir / "config.json", "experiment config")
+    if not isinstance(config, dict) or not isinstance(config.get("methods", []), list):
+        raise PhysicsExperimentError(f"{exp_dir / 'config.json'} is not an experiment "
+                                     "configuration (a JSON object with a `methods` list)")
     known = list(config.get("methods", []))
+    for m in known:
+        if not isinstance(m, str) or m not in DESCRIPTIONS:
+            raise PhysicsExperimentError(f"{exp_dir / 'config.json'}: `methods` holds "
+                                         f"{m!r}, which is not a method name")
     chosen = known if methods is None else list(methods)
     for m in chosen:
         if m not in known:
@@ -187,6 +256,8 @@ def physics_units(exp_dir: Path, methods: Sequence[str] | None, trials: int | No
                                                         and r["trial"] >= trials):
                 continue
             plan = exp_dir / "plans" / f"{m}_{r['trial']:04d}.json"
+            if exp_dir.resolve() not in plan.resolve().parents:
+                raise PhysicsExperimentError(f"{plan} lies outside {exp_dir}; refused")
             if not plan.is_file():
                 raise PhysicsExperimentError(f"{plan}: the plan of a successful row is "
                                              "missing; rerun convnav experiment on DIR")
@@ -204,13 +275,11 @@ def run_physics_experiment(exp_dir: str | Path, *, methods: Sequence[str] | None
                            scheduler: str | None = None, calibration: str | Path | None = None,
                            on_unit: Observer | None = None) -> dict[str, Any]:
     """Run (or resume) the physics experiment on DIR; returns the summary."""
-    from validation.physics_tables import write_physics_tables
-
     d = Path(exp_dir)
-    if not (d / "config.json").is_file() or not (d / "trials.csv").is_file():
-        raise PhysicsExperimentError(f"{d} is not a convnav experiment folder (no config.json "
-                                     "and trials.csv)")
+    check_experiment_folder(d)
     check_output_folder(d / "physics", "physics")
+    for sub in ("rows", "figures"):  # before any rollout: what the run will write into
+        check_output_folder(d / "physics" / sub, f"physics/{sub}")
     check_integer("jobs", jobs, low=1, high=256)
     if trials is not None:
         check_integer("trials", trials, low=1)
@@ -220,7 +289,20 @@ def run_physics_experiment(exp_dir: str | Path, *, methods: Sequence[str] | None
     o = (options or SwarmOptions()).for_hill(hill)
     resolution = resolution_for(o, calibration, hill=hill, radius=radius)
     units = physics_units(d, methods, trials, o, resolution)
+    every = physics_units(d, None, None, o, resolution)  # the folder's whole table
     store = PhysicsStore(d)
+    with store.lock():
+        return _run_locked(store, d, units, every, o, resolution, jobs, executor, scheduler,
+                           on_unit)
+
+
+def _run_locked(store: PhysicsStore, d: Path, units: list[PhysicsUnit],
+                every: list[PhysicsUnit], o: SwarmOptions, resolution: Resolution, jobs: int,
+                executor: str, scheduler: str | None, on_unit: Observer | None
+                ) -> dict[str, Any]:
+    from validation.physics_tables import write_physics_tables
+
+    hill, radius = experiment_hill(d)
     stored = {u.key: store.row(u.key) for u in units}
     for u in units:  # a changed plan is refused before anything runs or is written
         row = stored[u.key]
@@ -243,6 +325,6 @@ def run_physics_experiment(exp_dir: str | Path, *, methods: Sequence[str] | None
         stored[unit.key] = row
         if on_unit is not None:
             on_unit(unit, row, True)
-    rows = [r for u in units if (r := stored[u.key]) is not None]
+    rows = store.all_rows(every)
     atomic_write_text(store.dir / "physics.csv", physics_csv(rows))
     return write_physics_tables(store.dir, rows, resolution, time.perf_counter() - t0)

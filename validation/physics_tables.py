@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from convnav.atomic import atomic_write_text
+from convnav.atomic import atomic_write_text, save_figure
 from validation.verdict import Resolution, Verdict
 
 # (a, b, claim): the paper's convergence claims that physics can re-test, and the
@@ -187,7 +187,7 @@ def draw_physics_figures(out: Path, rows: Sequence[dict[str, Any]],
             ax.legend(fontsize=7)
         fig.tight_layout()
         path = out / f"kinematic_vs_physics_{key}.png"
-        fig.savefig(path, dpi=120)
+        save_figure(fig, path, dpi=120)
         plt.close(fig)
         written.append(path)
     return written

@@ -167,7 +167,23 @@ def build_terrain(hill: Hill, scale: TerrainScale | None = None) -> Terrain:
         heights[i:i + rows] = scale.vertical_m * hill.height(np.stack([gx, gy], axis=-1))
     if not np.all(np.isfinite(heights)):
         raise InvalidParameterError("the hill gives non-finite heights on the terrain grid")
+    steepest = _steepest_deg(heights, scale.cell_m)
+    if steepest > MAX_TERRAIN_SLOPE_DEG:
+        raise InvalidParameterError(
+            f"hill: the terrain's steepest slope is {steepest:.1f} deg, more than the "
+            f"{MAX_TERRAIN_SLOPE_DEG:g} deg beyond which no robot of models/ drives (it slides "
+            "and tips above 30): a cliff for the testbed, not terrain")
     return Terrain(hill, scale, (x0, x1), (y0, y1), heights)
+
+
+MAX_TERRAIN_SLOPE_DEG = 45.0
+
+
+def _steepest_deg(heights: NDArray[np.float64], cell_m: float) -> float:
+    """The steepest slope between neighbouring heightfield samples [deg]."""
+    dz = max(float(np.max(np.abs(np.diff(heights, axis=0)), initial=0.0)),
+             float(np.max(np.abs(np.diff(heights, axis=1)), initial=0.0)))
+    return math.degrees(math.atan(dz / cell_m))
 
 
 def terrain_model(terrain: Terrain, extra_assets: str = "", extra_bodies: str = "",

@@ -31,7 +31,7 @@ from convnav.experiment.config import (
     ExperimentError,
 )
 from convnav.experiment.tables import significance_md, summarize, table1_md, table2_md
-from convnav.planfile import read_plan
+from convnav.planfile import read_json_file, read_plan, read_text_file
 
 
 class ExperimentStore:
@@ -47,10 +47,9 @@ class ExperimentStore:
         cfg = self.dir / "config.json"
         if cfg.exists():
             try:
-                have = json.loads(cfg.read_text(encoding="utf-8"))
-            except (OSError, ValueError) as exc:
-                raise ExperimentError(f"out: {cfg} is unreadable ({exc}); nothing was "
-                                      "changed") from None
+                have = read_json_file(cfg, "experiment config")
+            except PlanFormatError as exc:
+                raise ExperimentError(f"out: {exc}; nothing was changed") from None
             if not isinstance(have, dict):
                 raise ExperimentError(f"out: {cfg} is not an experiment configuration (a "
                                       "JSON object); nothing was changed")
@@ -69,7 +68,7 @@ class ExperimentStore:
         """True when the unit with this key has an intact row in DIR and, if it succeeded
         and keeps a plan (``plan_name``), an intact plan. A damaged row or plan (truncated,
         empty, ``{}``) counts as not done, so the unit is run again and both rewritten."""
-        row = _load_row(self.dir / f"{key}.json")
+        row = _load_row(self.dir / f"{key}.json", *_cell(key))
         if row is None:
             return False
         if row["success"] and plan_name is not None:
@@ -100,7 +99,7 @@ class ExperimentStore:
         out = []
         for m in self.config.methods:
             for t in range(self.config.trials):
-                row = _load_row(self.dir / "rows" / m / f"{t:04d}.json")
+                row = _load_row(self.dir / "rows" / m / f"{t:04d}.json", m, t)
                 if row is not None:
                     out.append(row)
         return out
@@ -126,10 +125,10 @@ class ExperimentStore:
             summary["wall_s_last_run"] = wall_s
             before = 0.0
             try:  # derived: a damaged summary.json is rebuilt, its total restarted
-                old = json.loads(prev.read_text(encoding="utf-8"))
+                old = read_json_file(prev, "summary") if prev.is_file() else {}
                 total = old.get("wall_s_total", 0.0) if isinstance(old, dict) else 0.0
                 before = float(total) if isinstance(total, int | float) else 0.0
-            except (OSError, ValueError):
+            except PlanFormatError:
                 pass
             summary["wall_s_total"] = before + wall_s
         atomic_write_text(self.dir / "table1.md", table1_md(summary))
@@ -142,15 +141,35 @@ class ExperimentStore:
 ROW_KEYS = ("method", "trial", "success", "reason")
 
 
-def _load_row(path: Path) -> dict[str, Any] | None:
-    """A stored row, or None when it is missing or damaged (not JSON, not an object, or
-    without its method, trial, success and reason)."""
+def _cell(key: str) -> tuple[str | None, int | None]:
+    """The (method, trial) a ``rows/<method>/<trial>`` key names; (None, None) else."""
+    parts = key.split("/")
+    if len(parts) == 3 and parts[0] == "rows" and parts[2].isdigit():
+        return parts[1], int(parts[2])
+    return None, None
+
+
+def _load_row(path: Path, method: str | None = None,
+              trial: int | None = None) -> dict[str, Any] | None:
+    """A stored row, or None when it is missing or damaged: not a regular file of bounded
+    size, not JSON, not an object, without its method, trial, success and reason, with
+    figures that are not numbers, or claiming another method or trial than its file."""
+    if not path.exists() and not path.is_symlink():
+        return None
     try:
-        row = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        row = read_json_file(path, "row")
+    except PlanFormatError:
         return None
     if not isinstance(row, dict) or any(k not in row for k in ROW_KEYS) \
             or not isinstance(row["success"], bool):
+        return None
+    if (method is not None and row["method"] != method) or (
+            trial is not None and row["trial"] != trial):
+        return None
+    numeric = ("log_Ea", "log_Em", "J_accel", "time_s", "path_length", "path_max_D_m")
+    if any(row.get(k) is not None and (isinstance(row[k], bool)
+                                       or not isinstance(row[k], int | float))
+           for k in numeric):
         return None
     return row
 
@@ -176,21 +195,37 @@ def trials_csv(rows: Sequence[dict[str, Any]]) -> str:
 
 
 def read_trials_csv(path: str | Path) -> list[dict[str, Any]]:
-    """trials.csv back into rows (numbers as floats, flags as bools, blanks as None)."""
+    """trials.csv back into rows (numbers as floats, flags as bools, blanks as None), read
+    as a bounded regular file; ExperimentError naming the file, line and column for one
+    that is truncated or malformed."""
+    text = read_text_file(path, "trials.csv")
+    reader = csv.DictReader(io.StringIO(text, newline=""))
+    header = reader.fieldnames or []
+    missing = [c for c in ("method", "trial", "success") if c not in header]
+    if missing:
+        raise ExperimentError(f"{path}: not a trials table (no `{missing[0]}` column)")
     out = []
-    with open(path, encoding="utf-8", newline="") as f:
-        for rec in csv.DictReader(f):
-            row: dict[str, Any] = {}
-            for k, v in rec.items():
+    for line, rec in enumerate(reader, start=2):
+        row: dict[str, Any] = {}
+        for k, v in rec.items():
+            if k is None or v is None:
+                raise ExperimentError(f"{path}, line {line}: {len(header)} columns expected "
+                                      "(the file is truncated or malformed)")
+            try:
                 if k in ("method", "reason"):
                     row[k] = v
                 elif k == "trial":
                     row[k] = int(v)
                 elif k in ("success", "goal_reached", "path_contracting"):
+                    if v not in ("", "0", "1"):
+                        raise ValueError(v)
                     row[k] = None if v == "" else v == "1"
                 else:
                     row[k] = float(v) if v != "" else None
-            out.append(row)
+            except ValueError:
+                raise ExperimentError(f"{path}, line {line}: `{k}` is {v!r}, not a value of "
+                                      "its column") from None
+        out.append(row)
     return out
 
 
