@@ -3,15 +3,18 @@
 Median solve times and their ratios (m2e / m2, m8e / m8, m4 / m3, m11 / m10, m4b / m3,
 m11b / m10), and for the end-point objective the paired log E_m comparison with the RRTs
 (share of jointly successful trials with the smaller value, Wilcoxon p), log E_a against
-the paper-cost method, the path-length ratio and the successes. Methods missing from the
-folder are skipped.
+the paper-cost method, the path-length ratio and the successes. Methods missing from a
+folder are skipped. Several folders are read one after the other, for example the seed-0
+trials beside the held-out ones (seed 1) on which m2e's weight was never tuned:
 
-    .venv/bin/python benchmarks/experiment_targets.py benchmarks/experiment_results
+    .venv/bin/python benchmarks/experiment_targets.py benchmarks/experiment_results \
+        benchmarks/experiment_results_seed1
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 from pathlib import Path
 
@@ -27,9 +30,15 @@ ENDPOINT = (("m2e", "m3", "m2"), ("m8e", "m10", "m8"))
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("folder", type=Path)
-    args = ap.parse_args()
-    rows = read_trials_csv(args.folder / "trials.csv")
+    ap.add_argument("folders", type=Path, nargs="+")
+    for folder in ap.parse_args().folders:
+        report(folder)
+
+
+def report(folder: Path) -> None:
+    """Print the targets of one experiment folder."""
+    rows = read_trials_csv(folder / "trials.csv")
+    seed = json.loads((folder / "config.json").read_text(encoding="utf-8")).get("seed")
     by: dict[str, dict[int, dict]] = {}
     for r in rows:
         by.setdefault(r["method"], {})[r["trial"]] = r
@@ -37,7 +46,7 @@ def main() -> None:
     def ok(m: str, key: str) -> dict[int, float]:
         return {t: r[key] for t, r in by[m].items() if r["success"]}
 
-    print(f"{args.folder}: {len(rows)} rows")
+    print(f"{folder} (seed {seed}): {len(rows)} rows")
     for a, b in TIME_RATIOS:
         if a in by and b in by:
             ta = statistics.median(r["time_s"] for r in by[a].values())

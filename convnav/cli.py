@@ -33,9 +33,12 @@ from convnav.console import (
     EXIT_BAD_INPUT,
     EXIT_INTERRUPTED,
     EXIT_OK,
+    PLAN_EXITS,
     Parser,
     Progress,
     UsageError,
+    flag_names,
+    subparsers,
 )
 from convnav.console import finite_number as _finite
 from convnav.errors import ConvnavError, json_number
@@ -46,15 +49,24 @@ from convnav.simulate import MAX_PARTICLES
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``convnav`` argument parser (subcommands simulate, plan, experiment, figures)."""
+    from convnav import __version__
+
     parser = Parser(prog="convnav", description="Optimally convergent trajectories for a "
-                    "slope-sensing robot: plan, simulate, run the paper's experiment.")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+                    "slope-sensing robot: plan, simulate, run the paper's experiment.",
+                    exits=PLAN_EXITS)
+    parser.add_argument("--version", action="version", version=f"convnav {__version__}")
+    sub = subparsers(parser, dest="command", required=True)
+    sub.add_parser("methods", help="list every method (m1-m11 and the extensions)",
+                   description="Every method name --method and --methods accept, with its "
+                               "planner, constraint and power bounds; 'all' means the "
+                               "paper's m1-m11.")
 
     sim = sub.add_parser("simulate", help="kinematic particle simulation of a plan")
     sim.add_argument("plan", help="a convnav-plan/1 file")
     sim.add_argument("--particles", type=int, default=40,
                      help=f"particles on the circle (40; at most {MAX_PARTICLES})")
-    sim.add_argument("--rtol", type=_finite, default=1e-8, help="integrator rtol (1e-8)")
+    sim.add_argument("--rtol", type=_finite, default=1e-8,
+                     help="integrator relative tolerance (1e-8; in (0, 1e-2])")
     sim.add_argument("--json", action="store_true", help="print one JSON object")
 
     add_plan_parser(sub)
@@ -66,12 +78,17 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--trials", type=int, default=200,
                      help=f"random trials (200; at most {MAX_TRIALS})")
     exp.add_argument("--seed", type=int, default=0, help="seed of the trial pairs (0)")
-    exp.add_argument("--methods", default="all", help="m1,m2,... or all (default)")
+    exp.add_argument("--methods", default="all",
+                     help="comma-separated names (convnav methods lists them); all (the "
+                          "default) is the paper's m1-m11, and all,m2e,... adds extensions")
     exp.add_argument("--jobs", type=int, default=1,
                      help=f"worker processes (1; at most {MAX_JOBS})")
     exp.add_argument("--out", required=True, help="output folder DIR")
-    exp.add_argument("--executor", choices=["process", "dask"], default="process")
-    exp.add_argument("--scheduler", default=None, help="dask scheduler address")
+    exp.add_argument("--executor", choices=["process", "dask"], default="process",
+                     help="process: local worker processes (default); dask: a Dask cluster")
+    exp.add_argument("--scheduler", default=None,
+                     help="dask scheduler address, e.g. tcp://host:8786 (default: a local "
+                          "cluster of --jobs workers)")
     exp.add_argument("--no-extras", action="store_true",
                      help="skip the path-weight sweep (price-of-convergence figure) and the "
                           "extra B-RRT runs of Fig. 2")
@@ -184,6 +201,18 @@ def _experiment(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _methods(args: argparse.Namespace) -> int:
+    from convnav.methods import EXTRA_METHODS, METHODS, describe_method
+
+    print("the paper's methods (--methods all):")
+    for name in METHODS:
+        print(f"  {name:9} {describe_method(name)}")
+    print("beyond the paper (name them to run them):")
+    for name in (*EXTRA_METHODS, "straight"):
+        print(f"  {name:9} {describe_method(name)}")
+    return EXIT_OK
+
+
 def _figures_cmd(args: argparse.Namespace) -> int:
     from convnav.figures import draw_all
 
@@ -201,12 +230,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         from convnav.ccache import check_cache_environment
 
         check_cache_environment()  # before any work: no code from a cache others can write
-        handler = {"simulate": _simulate, "plan": run_plan, "experiment": _experiment,
-                   "figures": _figures_cmd}[args.command]
+        handler = {"methods": _methods, "simulate": _simulate, "plan": run_plan,
+                   "experiment": _experiment, "figures": _figures_cmd}[args.command]
         return handler(args)
     except ConvnavError as exc:
         prog = exc.prog if isinstance(exc, UsageError) and exc.prog else "convnav"
-        print(f"{prog}: error: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {flag_names(str(exc), parser)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except BrokenPipeError:  # the reader went away (e.g. `| head`): nothing left to say
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

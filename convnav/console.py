@@ -25,6 +25,27 @@ EXIT_ROBOTS_INVALID = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 
+PLAN_EXITS = ("exit status: 0 success; 1 a planner ended without a feasible plan (its status "
+              "is printed, nothing is written); 2 bad input (one line on stderr, nothing "
+              "written); 130 interrupted (finished work is kept)")
+PHYSICS_EXITS = ("exit status: 0 every robot stayed valid; 1 some robots tipped, left the "
+                 "terrain or went NaN (they are named); 2 bad input (one line on stderr, "
+                 "nothing written); 130 interrupted (finished work is kept)")
+
+
+def subparsers(parser: Parser, **kwargs: Any) -> Any:
+    """``parser.add_subparsers`` whose subcommands are Parsers with the parent's exit-status
+    epilog."""
+    sub = parser.add_subparsers(parser_class=Parser, **kwargs)
+    add = sub.add_parser
+
+    def add_parser(name: str, **kw: Any) -> Parser:
+        kw.setdefault("exits", parser.exits)
+        return add(name, **kw)
+
+    setattr(sub, "add_parser", add_parser)  # noqa: B010
+    return sub
+
 
 class UsageError(ConvnavError):
     """Bad command-line usage; ``prog`` is the (sub)command that saw it, if known."""
@@ -38,13 +59,40 @@ class Parser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are one line, raised as UsageError, not printed, and
     that reads ``-2e-1`` as a number rather than as a flag."""
 
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, exits: str = "", **kwargs: Any) -> None:
+        if exits and "epilog" not in kwargs:
+            kwargs["epilog"] = exits
         super().__init__(*args, **kwargs)
+        self.exits = exits
         self._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
 
     def error(self, message: str) -> NoReturn:
         """Raise UsageError(message) for ``prog`` instead of printing usage and exiting."""
         raise UsageError(message, self.prog)
+
+
+def flag_names(message: str, parser: argparse.ArgumentParser,
+               aliases: dict[str, str] | None = None) -> str:
+    """A library message with the option fields it names (```p_max```) spelled as the
+    command line's flags (``--p-max``) wherever the parser, or any of its subcommands, has
+    such a flag; ``aliases`` maps fields whose flag is named otherwise."""
+    flags: set[str] = set()
+    stack = [parser]
+    while stack:
+        p = stack.pop()
+        for action in p._actions:
+            flags.update(o for o in action.option_strings if o.startswith("--"))
+            if isinstance(action, argparse._SubParsersAction):
+                stack.extend(action.choices.values())
+
+    def spell(m: re.Match[str]) -> str:
+        field = m.group(1)
+        if aliases and field in aliases:
+            return aliases[field]
+        flag = "--" + field.replace("_", "-")
+        return flag if flag in flags else m.group(0)
+
+    return re.sub(r"`([a-z][a-z0-9_]*)`", spell, message)
 
 
 def finite_number(text: str) -> float:

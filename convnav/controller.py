@@ -109,14 +109,26 @@ def velocity_from_action(
     return power_field(hill, q, theta, p, alpha)
 
 
+MAX_POWER = 10.0  # |grad h|^-p beyond this spans more than 1e10 on a 10 % slope
+
+
+def _check_power(name: str, p: float) -> None:
+    if abs(p) > MAX_POWER:
+        raise InvalidParameterError(
+            f"`{name}` must be in [-{MAX_POWER:g}, {MAX_POWER:g}], got {p:g}")
+
+
 def power_bounds(p_min: float, p_max: float, p_fixed: float | None) -> tuple[float, float]:
     """The bounds (lower, upper) on p that a planner's options ``p_min``, ``p_max`` and
     ``p_fixed`` stand for: (p_fixed, p_fixed) when p is fixed, else (p_min, p_max).
     Raises InvalidParameterError naming the field for a non-finite value or p_min > p_max."""
     if p_fixed is not None:
         v = check_number("p_fixed", p_fixed)
+        _check_power("p_fixed", v)
         return (v, v)
     lo, hi = check_number("p_min", p_min), check_number("p_max", p_max)
+    _check_power("p_min", lo)
+    _check_power("p_max", hi)
     if lo > hi:
         raise InvalidParameterError(
             f"`p_min` must be <= `p_max`, got p_min = {p_min}, p_max = {p_max}")

@@ -17,7 +17,7 @@
 | m3s | (sec. 4's conjecture) | B-RRT smoothed: m3's plan (same seed) as T-OPT m2's guess |
 | m5w, m6w, m7w | 5, 6, 7 as the paper checked them | D_m < 0 at waypoints / nodes only |
 | m2e, m8e | (beyond the paper) | T-OPT m2 / m8 with the end-point spread objective |
-| m4b, m7b, m11b | 4, 7, 11 as sec. 2.5 describes them | RRT*, biased extension, no rewiring |
+| m4b, m7b, m11b | 4, 7, 11 as we read sec. 2.5 | RRT*, biased extension, no rewiring |
 
 m5, m6 and m7 require D_m < 0 along the whole executed path, and stop at once with a
 curvature certificate when the goal lies in another curvature cell (``convnav.contraction``).
@@ -77,6 +77,20 @@ class MethodOutcome:
     status: str
     time_s: float
     stats: dict[str, Any] = field(default_factory=dict)
+
+
+KINDS = {"m1": "paper", "m2": "paper", "m3": "paper", "m4": "paper", "m5": "paper",
+         "m6": "paper", "m7": "paper", "m8": "paper", "m9": "paper", "m10": "paper",
+         "m11": "paper", "m5w": "paper's check", "m6w": "paper's check",
+         "m7w": "paper's check", "m4b": "reading of the paper", "m7b": "reading of the paper",
+         "m11b": "reading of the paper"}
+
+
+def describe_method(name: str) -> str:
+    """One line on method ``name``: what it plans with and where it comes from (the paper,
+    the paper's own check, a reading of its text, or an extension of convnav's)."""
+    check_method(name)
+    return f"{DESCRIPTIONS[name]} [{KINDS.get(name, 'extension')}]"
 
 
 def check_method(name: str) -> str:

@@ -47,7 +47,7 @@ def add_plan_parser(sub: Any) -> None:
                     "with a curvature certificate when it is impossible.")
     plan.add_argument("--method", required=True,
                       choices=["shortest", "topt", *RRT_PLANNERS, *order, "m3s"],
-                      help="planner or paper preset")
+                      help="planner or method preset (convnav methods lists them)")
     plan.add_argument("--start", nargs=2, type=finite_number, required=True, metavar=("X", "Y"),
                       help="start point in plan units, inside the hill's map (the paper "
                            "hill's is [-2, 2] x [0, 2.5]; a DEM's is in metres from its "
@@ -57,15 +57,20 @@ def add_plan_parser(sub: Any) -> None:
     plan.add_argument("--goal-half-width", type=finite_number, default=None, metavar="ETA",
                       help="half width of the goal square, plan units (default 2%% of the "
                            "map's smaller side: 0.05 on the paper hill)")
-    plan.add_argument("--out", required=True, help="where to write the plan")
+    plan.add_argument("--out", required=True,
+                      help="where to write the plan (a new or regular file; written atomically)")
     plan.add_argument("--hill", default=None, metavar="SPEC.json",
                       help="the hill: a JSON file holding a plan file's hill object "
                            '(default {"kind": "paper"})')
-    plan.add_argument("--n", type=int, default=None, help="waypoints N (50)")
-    plan.add_argument("--dt", type=finite_number, default=None, help="time step dt [s] (50)")
-    plan.add_argument("--p-min", type=finite_number, default=None, help="lower bound on p (0)")
-    plan.add_argument("--p-max", type=finite_number, default=None, help="upper bound on p (2)")
-    plan.add_argument("--p-fixed", type=finite_number, default=None, help="fix p (e.g. 1)")
+    plan.add_argument("--n", type=int, default=None, help="T-OPT waypoints N (50; 2 to 2000)")
+    plan.add_argument("--dt", type=finite_number, default=None,
+                      help="T-OPT time step dt [s] between waypoints (50; in (0, 1e6])")
+    plan.add_argument("--p-min", type=finite_number, default=None,
+                      help="lower bound on the power p (0; in [-10, p-max])")
+    plan.add_argument("--p-max", type=finite_number, default=None,
+                      help="upper bound on the power p (2; in [p-min, 10])")
+    plan.add_argument("--p-fixed", type=finite_number, default=None,
+                      help="fix the power p (e.g. 1, the constant-speed controller (5))")
     plan.add_argument("--contraction", choices=["path", "waypoints"], default=None,
                       help="with D_m < 0: along the whole path (default) or at the waypoints / "
                            "tree nodes only (the paper's check)")
@@ -76,7 +81,9 @@ def add_plan_parser(sub: Any) -> None:
                       help="ipopt (default), scp or slsqp")
     topt.add_argument("--transcription", choices=["exact", "euler"], default=None,
                       help="exact (default) or euler")
-    topt.add_argument("--init", default=None, help="initial guess: a plan file")
+    topt.add_argument("--init", default=None,
+                      help="initial guess: a plan file on the same hill (default: the straight "
+                           "line)")
     topt.add_argument("--objective", choices=["paper", "endpoint"], default=None,
                       help="paper: cost (19) (default); endpoint: its divergence terms "
                            "replaced by log sigma_max and log det of the plan's transition "
@@ -84,17 +91,19 @@ def add_plan_parser(sub: Any) -> None:
     rrt = plan.add_argument_group("RRT family")
     rrt.add_argument("--constraint", choices=["dm", "da"], default=None,
                      help="CR-RRT constraint: D_m < 0 (22) or D_a < 0 (23)")
-    rrt.add_argument("--bias", type=finite_number, default=None, help="bias b (1.5)")
-    rrt.add_argument("--action-size", type=finite_number, default=None, help="action size a")
+    rrt.add_argument("--bias", type=finite_number, default=None, help="B-RRT bias b (1.5; >= 0)")
+    rrt.add_argument("--action-size", type=finite_number, default=None,
+                     help="action size a in map units, plan units on the paper hill "
+                          "(convnav.scale) (0.025 RRT, 0.005 RRT*)")
     rrt.add_argument("--rewire-radius", type=finite_number, default=None,
-                     help="rewire radius r")
+                     help="RRT* rewire radius r in map units (0.025)")
     rrt.add_argument("--candidates", type=int, default=None,
                      help=f"actions per extension (16; at most {MAX_CANDIDATES})")
-    rrt.add_argument("--seed", type=int, default=None, help="random seed (0)")
+    rrt.add_argument("--seed", type=int, default=None, help="random seed, an integer >= 0 (0)")
     rrt.add_argument("--max-iter", type=int, default=None,
-                     help=f"iteration budget (at most {MAX_ITERATIONS})")
+                     help=f"iteration budget (200000 RRT, 60000 RRT*; at most {MAX_ITERATIONS})")
     rrt.add_argument("--time-limit", type=finite_number, default=None,
-                     help=f"time budget [s] (at most {MAX_TIME_LIMIT_S:g})")
+                     help=f"time budget [s] (30 RRT, 10 RRT*; at most {MAX_TIME_LIMIT_S:g})")
     rrt.add_argument("--star-extension", choices=["nearest", "biased"], default=None,
                      help="RRT*: extend to the candidate nearest the sample (default) or with "
                           "B-RRT's biased selection (the paper's reading)")

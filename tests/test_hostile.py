@@ -138,8 +138,8 @@ def test_an_existing_plan_keeps_its_mode_and_a_new_one_follows_the_umask(
 @pytest.mark.parametrize(
     ("argv", "needle"),
     [
-        (["plan", "--method", "shortest", *START_GOAL, "--dt", "1e300"], "`dt` must be"),
-        (["plan", "--method", "shortest", *START_GOAL, "--n", "1000000"], "`n` (waypoints)"),
+        (["plan", "--method", "shortest", *START_GOAL, "--dt", "1e300"], "--dt must be"),
+        (["plan", "--method", "shortest", *START_GOAL, "--n", "1000000"], "--n (waypoints)"),
         (["plan", "--method", "b-rrt", *START_GOAL, "--seed", "-5"], "--seed must be"),
         (["plan", "--method", "b-rrt", *START_GOAL, "--candidates", "1000000"],
          "--candidates must be"),
@@ -264,7 +264,7 @@ def test_experiment_and_figures_outputs_are_checked_first(
              "is not a folder")
     assert _fingerprint(afile) == before
     _refused(["experiment", "--trials", "1000000", "--methods", "m1", "--out",
-              str(tmp_path / "e")], capsys, "`trials` must be")
+              str(tmp_path / "e")], capsys, "--trials must be")
     d = tmp_path / "exp"
     d.mkdir()
     (d / "summary.json").write_text("{}")

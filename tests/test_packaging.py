@@ -44,7 +44,8 @@ def test_dependencies_run_one_way() -> None:
 def test_no_private_name_is_taken_across_modules() -> None:
     bad = [f"{p.relative_to(ROOT)}: from {m} import {n}"
            for p, m, names in _imports("convnav") + _imports("validation")
-           for n in names if n.startswith("_") and m.split(".")[0] in ("convnav", "validation")]
+           for n in names if n.startswith("_") and not n.endswith("__")
+           and m.split(".")[0] in ("convnav", "validation")]
     assert not bad, "\n".join(bad)
 
 
@@ -61,6 +62,29 @@ def test_import_convnav_does_not_import_mujoco_or_rerun() -> None:
         "bad = [m for m in ('mujoco', 'rerun', 'validation') if m in sys.modules];"
         "print(','.join(bad)); sys.exit(1 if bad else 0)"
     )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=False, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_the_wheel_lists_every_package_and_ships_the_models() -> None:
+    import tomllib
+
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["tool"]
+    listed = set(cfg["setuptools"]["packages"])
+    tree = {str(p.parent.relative_to(ROOT)).replace("/", ".")
+            for pkg in ("convnav", "validation") for p in (ROOT / pkg).rglob("__init__.py")}
+    assert listed == tree | {"validation.models"}
+    assert cfg["setuptools"]["package-dir"]["validation.models"] == "models"
+    assert sorted(p.name for p in (ROOT / "models").glob("*.xml")) == ["robot_body.xml",
+                                                                        "robot_io.xml"]
+    assert (ROOT / "LICENSE").is_file()
+    assert all((ROOT / pkg / "py.typed").is_file() for pkg in ("convnav", "validation"))
+
+
+def test_planning_does_not_import_cvxpy() -> None:
+    code = ("import sys, convnav.cli, convnav.topt, convnav.topt.backends, convnav.methods;"
+            "sys.exit(1 if 'cvxpy' in sys.modules else 0)")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=False, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr

@@ -34,44 +34,48 @@ from convnav.console import (
     EXIT_INTERRUPTED,
     EXIT_OK,
     EXIT_ROBOTS_INVALID,
+    PHYSICS_EXITS,
     Parser,
     finite_number,
+    flag_names,
+    subparsers,
 )
 from convnav.errors import ConvnavError
 
+PARTICLES_HELP = "robots besides the nominal (40; 3 to 1000)"
+THREADS_HELP = "MuJoCo stepping threads (2; at most 256)"
+SPEED_HELP = ("speed of the plan's fastest segment [m/s] (0.15 on the paper hill, 0.5 on a "
+              "DEM; in [0.01, 2])")
 TIMESTEP_HELP = ("physics time step [s], dividing the 10 ms control period (0.00125; 0.005 "
                  "runs ~3x faster and resolves less)")
 
 
-# Option fields as the command line spells them, for messages raised by the library.
-FLAGS = {"target_speed_mps": "--speed", "settle_s": "--settle", "particles": "--particles",
-         "threads": "--threads", "timestep": "--timestep", "max_plans": "--max-plans",
-         "pairs": "--pairs", "threshold": "--threshold", "seed": "--seed", "jobs": "--jobs",
-         "trials": "--trials"}
-
-
-def _flag_names(message: str) -> str:
-    """A library message with the option fields it names spelled as their flags."""
-    for field, flag in FLAGS.items():
-        message = message.replace(f"`{field}`", flag)
-    return message
+# Option fields whose flag is spelled otherwise (the rest become --field-name).
+ALIASES = {"target_speed_mps": "--speed", "settle_s": "--settle"}
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``python -m validation`` argument parser (compare, rollout, record)."""
+    import mujoco
+
+    from convnav import __version__
+
     parser = Parser(prog="python -m validation",
-                    description="MuJoCo physics validation of convnav plans")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+                    description="MuJoCo physics validation of convnav plans",
+                    exits=PHYSICS_EXITS)
+    parser.add_argument("--version", action="version",
+                        version=f"validation (convnav {__version__}, mujoco {mujoco.__version__})")
+    sub = subparsers(parser, dest="command", required=True)
     for name, text in (("compare", "kinematic and physics figures side by side"),
                        ("rollout", "the physics swarm alone")):
         p = sub.add_parser(name, help=text)
         p.add_argument("plan", help="a convnav-plan/1 file")
-        p.add_argument("--particles", type=int, default=40, help="robots besides the nominal")
+        p.add_argument("--particles", type=int, default=40, help=PARTICLES_HELP)
         p.add_argument("--settle", type=finite_number, default=None,
-                       help="settle time [s] (1.0; at most 60)")
-        p.add_argument("--speed", type=finite_number, default=None,
-                       help="speed of the plan's fastest segment [m/s] (0.15)")
-        p.add_argument("--threads", type=int, default=2, help="stepping threads (2)")
+                       help="time the robots rest, wheels held, before the plan [s] (1.0; "
+                            "in [0, 60])")
+        p.add_argument("--speed", type=finite_number, default=None, help=SPEED_HELP)
+        p.add_argument("--threads", type=int, default=2, help=THREADS_HELP)
         p.add_argument("--timestep", type=finite_number, default=None,
                        help=TIMESTEP_HELP)
         p.add_argument("--sensing", choices=("onboard", "exact"), default="onboard",
@@ -88,18 +92,20 @@ def build_parser() -> argparse.ArgumentParser:
                          description="Measure the physics resolution floor for the default "
                                      "(or given) configuration and store it in the "
                                      "calibration file (see validation/calibrate.py).")
-    cal.add_argument("--particles", type=int, default=40, help="robots besides the nominal")
-    cal.add_argument("--threads", type=int, default=2, help="stepping threads (2)")
+    cal.add_argument("--particles", type=int, default=40, help=PARTICLES_HELP)
+    cal.add_argument("--threads", type=int, default=2, help=THREADS_HELP)
     cal.add_argument("--timestep", type=finite_number, default=None,
                      help=TIMESTEP_HELP)
     cal.add_argument("--pairs", type=int, default=200,
-                     help="seeded start/goal pairs, at most (200)")
+                     help="seeded start/goal pairs searched for saturated plans, at most "
+                          "(200)")
     cal.add_argument("--seed", type=int, default=11, help="seed of the pairs (11)")
     cal.add_argument("--threshold", type=finite_number, default=None,
                      help="kinematic log E_a at or below which a plan counts as saturated "
                           "(-8)")
     cal.add_argument("--max-plans", type=int, default=None,
-                     help="saturated plans rolled out, at most (10)")
+                     help="saturated plans rolled out, at most (60; it stops earlier once "
+                          "the floor's 95%% interval is +-0.15)")
     cal.add_argument("--out", default=None, metavar="PATH",
                      help="calibration file (default: validation/calibration.json)")
     cal.add_argument("--hill", default=None, metavar="SPEC.json",
@@ -110,24 +116,30 @@ def build_parser() -> argparse.ArgumentParser:
                                      "by convnav experiment); writes DIR/physics/ (physics.csv, "
                                      "table.md, summary.json, figures/). Resumable.")
     exp.add_argument("dir", help="a folder written by convnav experiment")
-    exp.add_argument("--methods", default="all", help="m1,m2,... or all (default: DIR's)")
-    exp.add_argument("--trials", type=int, default=None, help="the first K trials (all)")
-    exp.add_argument("--particles", type=int, default=40, help="robots besides the nominal")
-    exp.add_argument("--jobs", type=int, default=1, help="worker processes (1)")
-    exp.add_argument("--threads", type=int, default=2, help="stepping threads per rollout (2)")
+    exp.add_argument("--methods", default="all",
+                     help="comma-separated method names, or all (default: every method of "
+                          "DIR)")
+    exp.add_argument("--trials", type=int, default=None,
+                     help="the first K trials (default: all of DIR's)")
+    exp.add_argument("--particles", type=int, default=40, help=PARTICLES_HELP)
+    exp.add_argument("--jobs", type=int, default=1, help="worker processes (1; at most 256)")
+    exp.add_argument("--threads", type=int, default=2, help=THREADS_HELP)
     exp.add_argument("--timestep", type=finite_number, default=None,
                      help=TIMESTEP_HELP)
-    exp.add_argument("--speed", type=finite_number, default=None,
-                     help="speed of a plan's fastest segment [m/s] (0.15)")
-    exp.add_argument("--executor", choices=["process", "dask"], default="process")
-    exp.add_argument("--scheduler", default=None, help="dask scheduler address")
+    exp.add_argument("--speed", type=finite_number, default=None, help=SPEED_HELP)
+    exp.add_argument("--executor", choices=["process", "dask"], default="process",
+                     help="process: local worker processes (default); dask: a Dask cluster")
+    exp.add_argument("--scheduler", default=None,
+                     help="dask scheduler address, e.g. tcp://host:8786")
     exp.add_argument("--calibration", default=None, metavar="PATH",
                      help="resolution floors (default: validation/calibration.json)")
     rec = sub.add_parser("record", help="a rerun recording of the kinematic simulation")
     rec.add_argument("plan", help="a convnav-plan/1 file")
     rec.add_argument("--out", required=True, metavar="PATH", help="the recording (.rrd)")
-    rec.add_argument("--particles", type=int, default=40, help="particles on the circle (40)")
-    rec.add_argument("--rtol", type=finite_number, default=1e-8, help="integrator rtol (1e-8)")
+    rec.add_argument("--particles", type=int, default=40,
+                     help="particles on the uncertainty circle (40; at most 10000)")
+    rec.add_argument("--rtol", type=finite_number, default=1e-8,
+                     help="integrator relative tolerance (1e-8)")
     return parser
 
 
@@ -362,7 +374,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                    "calibrate": _calibrate, "experiment": _experiment}[args.command]
         return handler(args)
     except ConvnavError as exc:
-        print(f"python -m validation: error: {_flag_names(str(exc))}", file=sys.stderr)
+        print(f"python -m validation: error: {flag_names(str(exc), parser, ALIASES)}",
+              file=sys.stderr)
         return EXIT_BAD_INPUT
     except BrokenPipeError:  # the reader went away (e.g. `| head`): nothing left to say
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

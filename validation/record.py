@@ -70,7 +70,8 @@ def _rerun() -> Any:
         import rerun
     except ImportError:
         raise InvalidParameterError(
-            "--record: rerun-sdk is not installed (pip install rerun-sdk==0.41.0)") from None
+            "--record: rerun-sdk is not installed (pip install 'rerun-sdk>=0.41,<0.42')"
+        ) from None
     return rerun
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import re
+from importlib import resources
 from pathlib import Path
 from string import Template
 from typing import Any
@@ -18,7 +19,18 @@ from numpy.typing import ArrayLike
 from convnav.errors import InvalidParameterError
 from validation.terrain import CONTACT, Terrain
 
-MODELS = Path(__file__).resolve().parent.parent / "models"
+
+def _models_dir() -> Path:
+    """The MJCF models: ``validation/models/`` inside an installed wheel (the build maps the
+    repository's ``models/`` there), else ``models/`` beside the source tree (a checkout or
+    an editable install)."""
+    packaged = Path(str(resources.files("validation") / "models"))
+    if (packaged / "robot_body.xml").is_file():
+        return packaged
+    return Path(__file__).resolve().parent.parent / "models"
+
+
+MODELS = _models_dir()
 WHEEL_RADIUS_M = 0.04
 DROP_M = 0.01  # placed this far above the surface, then settles
 

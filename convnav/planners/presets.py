@@ -9,11 +9,11 @@
 | m10 | CR-RRT | D_a < 0 | 0.025 | - |
 | m11 | CR-RRT* | D_a < 0 | 0.005 | 0.025 |
 | m6w, m7w | m6, m7 with the paper's waypoint-only D_m check | D_m < 0 at nodes | | |
-| m4b, m7b, m11b | m4, m7, m11 as sec. 2.5 describes them | as m4, m7, m11 | 0.005 | 0.025 |
+| m4b, m7b, m11b | m4, m7, m11 as we read sec. 2.5 | as m4, m7, m11 | 0.005 | 0.025 |
 
 m6 and m7 require D_m < 0 along every action (``contraction="path"``); m6w and m7w are the
 paper's reading, D_m < 0 at the tree nodes only, kept for the comparison with its numbers.
-m4b, m7b and m11b are B-RRT* and CR-RRT* as sec. 2.5 describes them: they extend with
+m4b, m7b and m11b are one reading of sec. 2.5's B-RRT* and CR-RRT*: they extend with
 B-RRT's biased (and CR-RRT's constrained) selection, and their "rewiring step" is the
 choice of parent alone (``rewire=False``), with a budget nearer the paper's times: 60 s and
 200000 iterations (the paper's mean m4 time is 181 s).
@@ -61,9 +61,9 @@ RRT_DESCRIPTIONS = {
     "m11": "CR-RRT* with D_a < 0",
     "m6w": "CR-RRT with D_m < 0 at the nodes only (the paper's check)",
     "m7w": "CR-RRT* with D_m < 0 at the nodes only (the paper's check)",
-    "m4b": "B-RRT*, biased extension, choice of parent only (the paper's sec. 2.5)",
-    "m7b": "CR-RRT* with D_m < 0, biased extension, choice of parent only (sec. 2.5)",
-    "m11b": "CR-RRT* with D_a < 0, biased extension, choice of parent only (sec. 2.5)",
+    "m4b": "B-RRT*, biased extension, choice of parent only (one reading of sec. 2.5)",
+    "m7b": "CR-RRT* with D_m < 0, biased extension, parent only (a reading of sec. 2.5)",
+    "m11b": "CR-RRT* with D_a < 0, biased extension, parent only (a reading of sec. 2.5)",
 }
 
 # The planner names of the CLI, each a base configuration that flags then adjust.
