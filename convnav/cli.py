@@ -152,9 +152,13 @@ def _simulate(args: argparse.Namespace) -> int:
               + (f" (bound {res.path_D_m_bound:.3g} 1/s between samples)"
                  if res.path_contracting else ""))
         print(f"end          [{res.end[0]:.6f}, {res.end[1]:.6f}]")
-        print(f"steepest     {res.path_max_slope_deg:.1f} deg on the path"
-              + ("" if limit is None else f" (the robot drives up to {limit:.1f} deg: "
-                 + ("traversable)" if traversable else "crosses steeper ground)")))
+        if limit is None:  # an abstract hill: its slope has no physical angle
+            print(f"steepest     |grad h| {res.path_max_slope:.3g} on the path (an abstract "
+                  "hill: no slope limit)")
+        else:
+            print(f"steepest     {res.path_max_slope_deg:.1f} deg on the path (the robot "
+                  f"drives up to {limit:.1f} deg: "
+                  + ("traversable)" if traversable else "crosses steeper ground)"))
         if res.stalled:
             why = {r: sum(st.reason == r for st in res.stalled) for r in ("flat", "off_map")}
             print(f"stopped      {len(res.stalled)} of {args.particles} particles "

@@ -2,7 +2,7 @@
 
 N waypoints q_0 .. q_{N-1} at a fixed time step dt [s] give N - 1 segments of duration dt.
 The paper states neither N nor dt; the defaults here are convnav's documented choice (see
-README, "Discretization").
+docs/definitions.md, "Discretization").
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ import numpy as np
 
 from convnav.atomic import check_output_folder, save_figure
 from convnav.errors import InvalidParameterError, PlanFormatError
-from convnav.hill import PaperHill
+from convnav.hill import Hill, PaperHill
 from convnav.plan import Plan
 from convnav.planfile import read_json_file, read_plan
 from convnav.simulate import simulate
@@ -55,6 +55,18 @@ def _load(dir_: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     return summary, rows
 
 
+def _hill(dir_: Path) -> Hill:
+    """The experiment's hill (its config.json's ``hill``; the paper hill when absent)."""
+    from convnav.experiment.config import hill_for
+
+    try:
+        config = read_json_file(dir_ / "config.json", "experiment config")
+    except (OSError, ValueError):
+        config = {}
+    spec = config.get("hill") if isinstance(config, dict) else None
+    return PaperHill() if not isinstance(spec, dict) else hill_for(spec)
+
+
 def _plan(dir_: Path, method: str, trial: int) -> Plan | None:
     """A stored plan, None when absent; a damaged one is an error naming the file."""
     p = dir_ / "plans" / f"{method}_{trial:04d}.json"
@@ -67,22 +79,40 @@ def _plan(dir_: Path, method: str, trial: int) -> Plan | None:
                                     "again with the same arguments to redo it") from None
 
 
-def _terrain(ax: Any, hill: PaperHill, arrows: bool = False) -> None:
+def plan_unit_name(hill: Any) -> str:
+    """The plan unit's name: metres on a DEM (``plan_unit_m`` of them), else plan units."""
+    m = getattr(hill, "plan_unit_m", None)
+    return "plan units" if m is None else ("m" if m == 1 else f"{m:g} m")
+
+
+def relief(ax: Any, hill: Any, arrows: bool = False, colorbar: bool = True) -> None:
+    """The hill's height as filled contours with a labelled colour bar, axes in plan units
+    (metres on a DEM); ``arrows`` adds the gradient's direction coloured by |grad h|."""
     d = hill.domain
     xs, ys = np.linspace(d.x_min, d.x_max, 161), np.linspace(d.y_min, d.y_max, 101)
     gx, gy = np.meshgrid(xs, ys)
     h = hill.height(np.stack([gx, gy], -1))
-    cs = ax.contour(gx, gy, h, levels=14, colors="0.6", linewidths=0.6)
-    ax.clabel(cs, fontsize=6, fmt="%.2g")
+    filled = ax.contourf(gx, gy, h, levels=14, cmap="terrain", alpha=0.55)
+    ax.contour(gx, gy, h, levels=filled.levels, colors="0.55", linewidths=0.4)
+    unit = plan_unit_name(hill)
+    if colorbar:
+        ax.figure.colorbar(filled, ax=ax, shrink=0.85, label=f"height h [{unit}]")
     if arrows:
         ax_, ay_ = np.meshgrid(np.linspace(d.x_min, d.x_max, 17), np.linspace(d.y_min, d.y_max, 11))
         g = hill.gradient(np.stack([ax_, ay_], -1))
         n = np.linalg.norm(g, axis=-1, keepdims=True)
         u = g / np.maximum(n, 1e-12)
-        ax.quiver(ax_, ay_, u[..., 0], u[..., 1], n[..., 0], cmap="viridis", scale=30)
+        q = ax.quiver(ax_, ay_, u[..., 0], u[..., 1], n[..., 0], cmap="viridis", scale=30)
+        ax.figure.colorbar(q, ax=ax, shrink=0.85, label="|grad h| (slope)")
     ax.set_aspect("equal")
     ax.set_xlim(d.x_min, d.x_max)
     ax.set_ylim(d.y_min, d.y_max)
+    ax.set_xlabel(f"x [{unit}]")
+    ax.set_ylabel(f"y [{unit}]")
+
+
+def _terrain(ax: Any, hill: Any, arrows: bool = False) -> None:
+    relief(ax, hill, arrows=arrows)
 
 
 def _goal(ax: Any, plan: Plan) -> None:
@@ -91,7 +121,7 @@ def _goal(ax: Any, plan: Plan) -> None:
     ax.plot(sq[:, 0], sq[:, 1], color="gold", lw=1.5)
 
 
-def _cloud(ax: Any, plan: Plan, hill: PaperHill, color: str, label: str) -> Any:
+def _cloud(ax: Any, plan: Plan, hill: Hill, color: str, label: str) -> Any:
     res = simulate(plan, hill, keep_trajectories=True)
     tr = res.trajectories
     assert tr is not None
@@ -108,7 +138,7 @@ def draw_all(dir_: str | Path) -> list[Path]:
     out = check_output_folder(d / "figures", "figures")  # before anything is read or drawn
     summary, rows = _load(d)
     plt = _plt()
-    hill = PaperHill()
+    hill = _hill(d)
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
 
@@ -124,13 +154,13 @@ def draw_all(dir_: str | Path) -> list[Path]:
     div = max((r for r in ok if r["method"] in ("m1",)), key=lambda r: r["log_Ea"], default=None)
     conv = min((r for r in ok if r["method"] in ("m8", "m2")), key=lambda r: r["log_Ea"],
                default=None)
-    if div is not None or conv is not None:
+    pair = [(r, None if r is None else _plan(d, r["method"], r["trial"])) for r in (div, conv)]
+    if any(plan is not None for _, plan in pair):  # plans/ is not stored everywhere
         fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-        for ax, r, color, title in ((axes[0], div, "tab:red", "diverging"),
-                                    (axes[1], conv, "tab:blue", "converging")):
+        for ax, (r, plan), color, title in ((axes[0], pair[0], "tab:red", "diverging"),
+                                            (axes[1], pair[1], "tab:blue", "converging")):
             _terrain(ax, hill)
             if r is not None:
-                plan = _plan(d, r["method"], r["trial"])
                 if plan is not None:
                     _cloud(ax, plan, hill, color, r["method"])
                     _goal(ax, plan)
@@ -141,7 +171,8 @@ def draw_all(dir_: str | Path) -> list[Path]:
     # Fig. 2 (a): map.
     fig, ax = plt.subplots(figsize=(7, 4.5))
     _terrain(ax, hill, arrows=True)
-    ax.set_title("paper hill: height contours and gradient direction (colour: |grad h|)")
+    ax.set_title(f"{'the paper hill' if isinstance(hill, PaperHill) else 'the hill'}: height "
+                 "and the gradient's direction")
     save(fig, "fig2_map.png")
 
     topt = _plan(d, "m8", 0) or _plan(d, "m2", 0)
@@ -225,7 +256,7 @@ def draw_all(dir_: str | Path) -> list[Path]:
                                label="methods (first trials)" if m == methods[0] else None)
                     ax.annotate(m, (x, y), fontsize=7)
             ax.set_xlabel(label)
-            ax.set_ylabel("mean path length [plan units]")
+            ax.set_ylabel(f"mean path length [{plan_unit_name(hill)}]")
             ax.set_title(f"the price of convergence: {label[5:]}")
             if ax.get_legend_handles_labels()[0]:
                 ax.legend(fontsize=7)
@@ -267,5 +298,7 @@ def draw_cells(ax: Any, hill: Any) -> None:
     ax.set_aspect("equal")
     ax.set_xlim(d.x_min, d.x_max)
     ax.set_ylim(d.y_min, d.y_max)
+    ax.set_xlabel(f"x [{plan_unit_name(hill)}]")
+    ax.set_ylabel(f"y [{plan_unit_name(hill)}]")
     ax.set_title(f"curvature cells ({cells.n_cells}): red K > 0 (p < 1), blue K < 0 (p > 1)",
                  fontsize=9)

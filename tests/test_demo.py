@@ -26,3 +26,5 @@ def test_demo_runs_and_writes_readable_plans(tmp_path: Path, capsys) -> None:
         rrd = tmp_path / name
         assert rrd.exists() and 0 < rrd.stat().st_size < 50e6
     assert "rerun " in out and "demo.rrd" in out
+    png = tmp_path / "demo.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000

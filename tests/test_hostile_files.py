@@ -215,8 +215,8 @@ def test_a_cliff_is_refused_by_the_testbed(tmp_path: Path,
     plan["hill"] = {"kind": "grid", "heights": cliff, "x": [-2, 2], "y": [0, 2.5]}
     plan.pop("waypoints", None)
     (tmp_path / "cliff.json").write_text(json.dumps(plan))
-    _refused(["compare", str(tmp_path / "cliff.json"), *FAST_FLAGS], capsys, "a cliff",
-             vmain)
+    _refused(["compare", str(tmp_path / "cliff.json"), *FAST_FLAGS], capsys,
+             "cliffs for the testbed", vmain)
 
 
 def test_init_from_another_hill_is_refused(tmp_path: Path,

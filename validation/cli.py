@@ -1,19 +1,12 @@
 """``python -m validation``: headless physics rollouts of convnav plans.
 
-    python -m validation compare PLAN.json [--particles N] [--record logs/NAME.rrd] [--json]
-    python -m validation rollout PLAN.json [--particles N] [--json]
-    python -m validation record PLAN.json --out logs/NAME.rrd [--particles N] [--rtol R]
-    python -m validation calibrate [--particles N] [--pairs K] [--seed S] [--out PATH]
-    python -m validation experiment DIR [--methods m1,...|all] [--trials K] [--particles P]
-                                        [--jobs J] [--executor process|dask --scheduler A]
+    python -m validation compare|rollout PLAN.json [--particles N] [--json] ...
+    python -m validation record PLAN.json --out logs/NAME.rrd
+    python -m validation calibrate [--pairs K] [--out PATH]
+    python -m validation experiment DIR [--methods m1,...|all] [--trials K]
 
-Common options: --settle S (seconds at rest before the plan), --speed V (m/s of the plan's
-fastest segment), --threads T, --timestep DT (the physics step: 1.25 ms by default; 5 ms
-is ~3x faster and resolves less), --sensing exact (a diagnostic: the robots get the analytic
-gradient at their true positions instead of sensing their tilt). ``record`` writes a rerun
-recording of the kinematic simulation alone (no physics). Exit status: 0 when every robot
-stayed valid, 1 when some tipped, left the terrain or went NaN (they are named), 2 on bad
-input (one line on stderr).
+``--help`` on each gives its flags with units, bounds and defaults, and the exit status
+(``convnav.console.PHYSICS_EXITS``); docs/cli.md has them all.
 """
 
 from __future__ import annotations
@@ -85,6 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "compare":
             p.add_argument("--record", default=None, metavar="PATH",
                            help="write a rerun recording (.rrd) of the comparison")
+            p.add_argument("--figure", default=None, metavar="PATH",
+                           help="draw a static figure (.png): relief, the plan, the robots' "
+                                "paths and both end clouds")
             p.add_argument("--calibration", default=None, metavar="PATH",
                            help="resolution floors to judge against (default: the "
                                 "package's validation/calibration.json)")
@@ -203,6 +199,10 @@ def _compare(args: argparse.Namespace) -> int:
         from validation.record import check_record_path
 
         check_record_path(args.record)
+    if args.figure is not None:
+        from validation.figure import check_figure_path
+
+        check_figure_path(args.figure)
     options = _options(args).for_hill(hill)
     resolution = _resolution(options, args.calibration, hill, plan.radius)
     cmp = compare(plan, hill, options, resolution=resolution)
@@ -210,6 +210,10 @@ def _compare(args: argparse.Namespace) -> int:
         from validation.record import record_comparison
 
         record_comparison(cmp, hill, args.record)
+    if args.figure is not None:
+        from validation.figure import draw_comparison
+
+        draw_comparison(cmp, hill, args.figure)
     if args.json:
         print(json.dumps(cmp.summary()))
     else:

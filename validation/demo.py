@@ -4,8 +4,8 @@ From a fixed start to a fixed goal it plans the straight-line baseline (p = 1), 
 method 2 (unconstrained, p in [0, 2]), T-OPT method 8 (D_a < 0) and B-RRT (method 3);
 simulates each kinematically (40 particles) and the straight line and T-OPT m2 also in
 MuJoCo physics (the nominal robot and 40 perturbed copies); prints the comparison table;
-writes the plans to logs/demo_*.json and the rerun recordings logs/demo.rrd (T-OPT m2) and
-logs/demo_straight.rrd.
+writes the plans to logs/demo_*.json, the rerun recordings logs/demo.rrd (T-OPT m2) and
+logs/demo_straight.rrd, and T-OPT m2's static figure logs/demo.png (validation.figure).
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ from convnav.simulate import simulate
 from convnav.topt import Topt
 from convnav.topt.presets import topt_preset
 from validation.compare import compare
+from validation.figure import draw_comparison
 from validation.record import record_comparison
 from validation.swarm import DEFAULT_TIMESTEP_S, SwarmOptions, at_timestep
 
@@ -83,11 +84,13 @@ def main(out_dir: str = "logs", robots: int = 40, speed_mps: float = 0.15,
               f"{_f(p.log_E_m):>12} {c.nominal_end_difference:>8.4f} "
               f"{p.realtime_factor:>8.1f}x {len(p.invalid):>7}  {c.verdict.value}")
         record_comparison(c, hill, out / PHYSICS[label])
+        if PHYSICS[label] == "demo.rrd":
+            draw_comparison(c, hill, out / "demo.png")
     print("verdict: agrees (|d log| <= 0.15), below_resolution (physics confirms the "
           "convergence down to its floor"
           + ("" if floor is None else f", log E_a {floor:+.2f}") + ") or disagrees")
     print(f"\nrecordings written: {', '.join(f'{out_dir}/{v}' for v in PHYSICS.values())}")
-    print(f"open with: rerun {out_dir}/demo.rrd")
+    print(f"open with: rerun {out_dir}/demo.rrd; the static figure: {out_dir}/demo.png")
     return 0
 
 

@@ -50,10 +50,10 @@ PAPER_SPEED_MPS = 0.15  # the plan's fastest segment on the paper terrain (agree
 DEM_SPEED_MPS = 0.5
 MAX_SETTLE_S = 60.0
 # The onboard controller runs every 10 ms (100 Hz) whatever the physics time step;
-# ``at_timestep`` keeps it there. 50 Hz control measured worse agreement (README).
+# ``at_timestep`` keeps it there. 50 Hz control measured worse agreement (docs/physics.md).
 CONTROL_PERIOD_S = 0.01
 # The default physics step: 1.25 ms. The resolution floor falls with the step, since the
-# sphere wheels' contacts with the heightfield's facets chatter less (README, "Lowering the
+# sphere wheels' contacts with the heightfield's facets chatter less (docs/physics.md, "Lowering the
 # floor"); 5 ms (``at_timestep(o, 0.005)``) runs ~3x faster and resolves less.
 DEFAULT_TIMESTEP_S = 0.00125
 FAST_TIMESTEP_S = 0.005  # the previous default: ~3x faster, its own (higher) floor

@@ -167,23 +167,29 @@ def build_terrain(hill: Hill, scale: TerrainScale | None = None) -> Terrain:
         heights[i:i + rows] = scale.vertical_m * hill.height(np.stack([gx, gy], axis=-1))
     if not np.all(np.isfinite(heights)):
         raise InvalidParameterError("the hill gives non-finite heights on the terrain grid")
-    steepest = _steepest_deg(heights, scale.cell_m)
-    if steepest > MAX_TERRAIN_SLOPE_DEG:
+    share = _steep_share(heights, scale.cell_m)
+    if share > MAX_CLIFF_SHARE:
         raise InvalidParameterError(
-            f"hill: the terrain's steepest slope is {steepest:.1f} deg, more than the "
-            f"{MAX_TERRAIN_SLOPE_DEG:g} deg beyond which no robot of models/ drives (it slides "
-            "and tips above 30): a cliff for the testbed, not terrain")
+            f"hill: {share:.1%} of the terrain is steeper than {MAX_TERRAIN_SLOPE_DEG:g} deg, "
+            "beyond which no robot of models/ drives (it slides and tips above 30): cliffs "
+            f"for the testbed, not terrain (at most {MAX_CLIFF_SHARE:.0%} may be)")
     return Terrain(hill, scale, (x0, x1), (y0, y1), heights)
 
 
+# Cells steeper than this are cliffs to the robot. A real DEM has a few (the Jacksboro crop:
+# 6 in a million, up to 48 deg, where the planners do not go since their ceiling is 20 deg);
+# a terrain with more than 1% of them is refused.
 MAX_TERRAIN_SLOPE_DEG = 45.0
+MAX_CLIFF_SHARE = 0.01
 
 
-def _steepest_deg(heights: NDArray[np.float64], cell_m: float) -> float:
-    """The steepest slope between neighbouring heightfield samples [deg]."""
-    dz = max(float(np.max(np.abs(np.diff(heights, axis=0)), initial=0.0)),
-             float(np.max(np.abs(np.diff(heights, axis=1)), initial=0.0)))
-    return math.degrees(math.atan(dz / cell_m))
+def _steep_share(heights: NDArray[np.float64], cell_m: float) -> float:
+    """The share of neighbouring heightfield samples with a slope beyond
+    MAX_TERRAIN_SLOPE_DEG between them."""
+    limit = math.tan(math.radians(MAX_TERRAIN_SLOPE_DEG)) * cell_m
+    steep = sum(int(np.count_nonzero(np.abs(np.diff(heights, axis=a)) > limit)) for a in (0, 1))
+    pairs = heights.shape[0] * (heights.shape[1] - 1) + heights.shape[1] * (heights.shape[0] - 1)
+    return steep / max(pairs, 1)
 
 
 def terrain_model(terrain: Terrain, extra_assets: str = "", extra_bodies: str = "",

@@ -31,8 +31,8 @@ TOPT_PRESETS: dict[str, ToptOptions] = {
     "m8": ToptOptions(mode=Mode.DA),
     "m9": ToptOptions(mode=Mode.DA, p_fixed=1.0),
     "m5w": ToptOptions(mode=Mode.DM, contraction=ContractionCheck.WAYPOINTS),
-    # w_max 0.0165 for m2e, chosen on the 200 trials (README): the largest E_m drop whose
-    # mean path length stays within 1.1x m2's; m8e keeps the default 0.02.
+    # w_max 0.0165 for m2e, chosen on the 200 trials of seed 0 (docs/experiment.md): the largest
+    # E_m drop whose mean path length stays within 1.1x m2's; m8e keeps the default 0.02.
     "m2e": ToptOptions(mode=Mode.NONE, objective=Objective.ENDPOINT,
                        weights=Weights(endpoint_max=0.0165)),
     "m8e": ToptOptions(mode=Mode.DA, objective=Objective.ENDPOINT),

@@ -78,7 +78,7 @@ class Objective(StrEnum):
 
 # The end-point objective's weights on log sigma_max(Phi) and log det(Phi) (dimensionless,
 # since the logs are). The paper's sigma term is about sigma / (2 T) log det(Phi) on the
-# default grid (T = 2450 s): 0.006; the sweep in the README chose these.
+# default grid (T = 2450 s): 0.006; the sweep in docs/topt.md chose these.
 ENDPOINT_MAX_WEIGHT = 0.02
 ENDPOINT_DET_WEIGHT = 0.006
 
