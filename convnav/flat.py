@@ -23,9 +23,9 @@ slope is at least 45 degrees everywhere, so it has no flat ground). What happens
 Steep ground. On a hill with physical units (a DEM, where slopes are the terrain's own),
 the robot of ``models/`` has a steepest slope it can climb, turn on and hold on:
 ``ROBOT_MAX_SLOPE_DEG`` = 20 degrees, measured in MuJoCo by
-``benchmarks/traversability.py`` (at 20 degrees it climbs at 80% of its commanded speed,
-turns in place and holds with centimetres of creep; at 25 degrees turning in place slides
-it a metre downhill; at 30 degrees it slides and tips whatever it does). A DEM's
+``benchmarks/traversability.py`` (at 20 degrees it climbs at 87% of its commanded speed and
+a 10 s turn in place slides it 0.15 m; at 25 degrees the turn slides it 1.2 m downhill; at
+30 degrees it slides and tips whatever it does). A DEM's
 ``max_slope_deg`` (default that limit) is ``hill.max_slope``: T-OPT bounds |grad h| from
 above by it at every waypoint and RK4 substep, the RRTs drop actions whose midpoint or end
 is steeper, and the simulator reports the steepest slope the nominal path crosses
