@@ -12,12 +12,10 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
-import math
 import os
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -34,6 +32,16 @@ from convnav.console import (
     subparsers,
 )
 from convnav.errors import ConvnavError
+from validation.commands import (
+    calibrate_command,
+    experiment_command,
+    fmt,
+    record_command,
+    resolution,
+    timestep_of,
+)
+from validation.imperfections import FLAG_UNITS, add_flags, dumps, flag_of, from_args
+from validation.robustness import add_robustness_parser, robustness_command
 
 PARTICLES_HELP = "robots besides the nominal (40; 3 to 1000)"
 THREADS_HELP = "MuJoCo stepping threads (2; at most 256)"
@@ -44,7 +52,8 @@ TIMESTEP_HELP = ("physics time step [s], dividing the 10 ms control period (0.00
 
 
 # Option fields whose flag is spelled otherwise (the rest become --field-name).
-ALIASES = {"target_speed_mps": "--speed", "settle_s": "--settle"}
+ALIASES = {"target_speed_mps": "--speed", "settle_s": "--settle",
+           **{name: flag_of(name) for name in FLAG_UNITS}}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -75,6 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="onboard: slope from the robots' tilt (default); exact: "
                             "diagnostic, the analytic gradient at the true position")
         p.add_argument("--json", action="store_true", help="print one JSON object")
+        add_flags(p)
         if name == "compare":
             p.add_argument("--record", default=None, metavar="PATH",
                            help="write a rerun recording (.rrd) of the comparison")
@@ -136,6 +146,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="particles on the uncertainty circle (40; at most 10000)")
     rec.add_argument("--rtol", type=finite_number, default=1e-8,
                      help="integrator relative tolerance (1e-8)")
+    add_robustness_parser(sub)
     return parser
 
 
@@ -146,23 +157,12 @@ def _options(args: argparse.Namespace) -> Any:
 
     o = SwarmOptions()
     changes: dict[str, Any] = {"particles": args.particles, "threads": args.threads,
-                               "sensing": args.sensing}
+                               "sensing": args.sensing, "imperfections": from_args(args)}
     if args.settle is not None:
         changes["settle_s"] = args.settle
     if args.speed is not None:
         changes["target_speed_mps"] = args.speed
-    return _timestep(replace(o, **changes), args)
-
-
-def _timestep(options: Any, args: argparse.Namespace) -> Any:
-    """``options`` at ``--timestep`` when it was given."""
-    from validation.swarm import at_timestep
-
-    return options if args.timestep is None else at_timestep(options, args.timestep)
-
-
-def _fmt(v: float) -> str:
-    return f"{v:+.4f}" if math.isfinite(v) else str(v)
+    return timestep_of(replace(o, **changes), args)
 
 
 def _rollout(args: argparse.Namespace) -> int:
@@ -177,12 +177,15 @@ def _rollout(args: argparse.Namespace) -> int:
                           "goal_reached": res.goal_reached,
                           "realtime_factor": res.realtime_factor,
                           "invalid_robots": res.invalid, "time_scale": res.time_scale,
-                          "sensing": options.sensing}))
+                          "sensing": options.sensing,
+                          "imperfections": options.imperfections.to_json()}))
     else:
         print(f"physics  {args.plan}: {options.particles} robots + nominal, "
               f"time scale {res.time_scale:.3g}, {res.simulated_s:.1f} s simulated at "
-              f"{res.realtime_factor:.1f}x real time")
-        print(f"log E_a {_fmt(res.log_E_a)}  log E_m {_fmt(res.log_E_m)}  goal reached "
+              f"{res.realtime_factor:.1f}x real time"
+              + ("" if options.imperfections.ideal else
+                 f"; imperfections {dumps(options.imperfections)}"))
+        print(f"log E_a {fmt(res.log_E_a)}  log E_m {fmt(res.log_E_m)}  goal reached "
               f"{res.goal_reached}  end [{res.end[0]:.5f}, {res.end[1]:.5f}]")
         for line in res.invalid:
             print(f"invalid robot {line}")
@@ -204,8 +207,8 @@ def _compare(args: argparse.Namespace) -> int:
 
         check_figure_path(args.figure)
     options = _options(args).for_hill(hill)
-    resolution = _resolution(options, args.calibration, hill, plan.radius)
-    cmp = compare(plan, hill, options, resolution=resolution)
+    floor = resolution(options, args.calibration, hill, plan.radius)
+    cmp = compare(plan, hill, options, resolution=floor)
     if args.record is not None:
         from validation.record import record_comparison
 
@@ -214,19 +217,40 @@ def _compare(args: argparse.Namespace) -> int:
         from validation.figure import draw_comparison
 
         draw_comparison(cmp, hill, args.figure)
+    imp = options.imperfections
+    noisy = None
+    if imp.heading_noise_deg or imp.heading_walk_deg or imp.heading_bias_deg:
+        from validation.noisy import noisy_kinematic
+
+        noisy = noisy_kinematic(plan, hill, imp, cmp.physics.time_scale,
+                                particles=args.particles)
     if args.json:
-        print(json.dumps(cmp.summary()))
+        out = cmp.summary()
+        if not imp.ideal:
+            out["imperfections"] = imp.to_json()
+        if noisy is not None:
+            out["noisy_kinematic"] = {"median_log_E_a": noisy.median_log_E_a,
+                                      "log_E_a": noisy.log_E_a.tolist(),
+                                      "log_E_m": noisy.log_E_m.tolist()}
+        print(json.dumps(out))
     else:
+        if not imp.ideal:
+            print(f"imperfections {dumps(imp)}")
+        if noisy is not None:
+            lo, hi = np.percentile(noisy.log_E_a, [10, 90])
+            print(f"kinematic with the same heading errors: median log E_a "
+                  f"{noisy.median_log_E_a:+.4f} (10-90% {lo:+.3f} to {hi:+.3f} over "
+                  f"{noisy.log_E_a.size} realizations)")
         k, p = cmp.kinematic, cmp.physics
         print(f"plan {args.plan} ({plan.method or 'unknown method'}, {len(plan.segments)} "
               f"segments), {args.particles} particles"
               + (", exact slope (diagnostic)" if args.sensing == "exact" else ""))
         print(f"{'':10} {'log E_a':>9} {'log E_m':>9} {'goal':>5}  end")
         for label, r in (("kinematic", k), ("physics", p)):
-            print(f"{label:10} {_fmt(r.log_E_a):>9} {_fmt(r.log_E_m):>9} "
+            print(f"{label:10} {fmt(r.log_E_a):>9} {fmt(r.log_E_m):>9} "
                   f"{r.goal_reached!s:>5}  [{r.end[0]:.5f}, {r.end[1]:.5f}]")
         d = cmp.end_differences
-        print(f"delta      {_fmt(cmp.delta_log_E_a):>9} {_fmt(cmp.delta_log_E_m):>9}"
+        print(f"delta      {fmt(cmp.delta_log_E_a):>9} {fmt(cmp.delta_log_E_m):>9}"
               f"        nominal end {cmp.nominal_end_difference:.4g}; particles median "
               f"{float(np.median(d)):.4g}, max {float(d.max()):.4g}")
         print(f"physics ran at {p.realtime_factor:.1f}x real time (time scale "
@@ -235,34 +259,6 @@ def _compare(args: argparse.Namespace) -> int:
         if args.record is not None:
             print(f"recording written to {args.record} (open with: rerun {args.record})")
     return EXIT_OK if cmp.physics.valid else EXIT_ROBOTS_INVALID
-
-
-def _resolution(options: Any, path: str | None, hill: Any = None,
-                radius: float = 0.05) -> Any:
-    """The floor for these options, hill and radius; a missing calibration file is one
-    warning line."""
-    from validation.verdict import resolution_for
-
-    with _one_calibration_warning():
-        return resolution_for(options, path, hill=hill, radius=radius)
-
-
-@contextlib.contextmanager
-def _one_calibration_warning() -> Iterator[None]:
-    """CalibrationWarnings raised inside, printed as one line each on stderr, at most one
-    per distinct message."""
-    import warnings
-
-    from validation.verdict import CalibrationWarning
-
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", CalibrationWarning)
-        try:
-            yield
-        finally:
-            for text in dict.fromkeys(str(w.message) for w in caught
-                                      if issubclass(w.category, CalibrationWarning)):
-                print(f"python -m validation: warning: {text}", file=sys.stderr)
 
 
 def _verdict_line(cmp: Any) -> str:
@@ -278,10 +274,10 @@ def _verdict_line(cmp: Any) -> str:
                                   f"({cmp.physics.log_E_a:+.3f} <= {floor_text} + "
                                   f"{TOLERANCE}); physics confirms the convergence down to "
                                   "what it can resolve",
-        Verdict.DISAGREES: f"d log E_a {_fmt(cmp.delta_log_E_a)}, d log E_m "
-                           f"{_fmt(cmp.delta_log_E_m)}, kinematic log E_a "
-                           f"{_fmt(cmp.kinematic.log_E_a)}, physics "
-                           f"{_fmt(cmp.physics.log_E_a)}",
+        Verdict.DISAGREES: f"d log E_a {fmt(cmp.delta_log_E_a)}, d log E_m "
+                           f"{fmt(cmp.delta_log_E_m)}, kinematic log E_a "
+                           f"{fmt(cmp.kinematic.log_E_a)}, physics "
+                           f"{fmt(cmp.physics.log_E_a)}",
     }[cmp.verdict]
     near = ("; near the floor: the verdict would change with the floor inside its "
             "interval" if cmp.near_floor else "")
@@ -290,79 +286,6 @@ def _verdict_line(cmp: Any) -> str:
               "the goal half width and 2% of the path)")
     return (f"verdict    {cmp.verdict.value}: {why}{follow}{near} ({floor_text}; "
             f"{cmp.resolution.source})")
-
-
-def _experiment(args: argparse.Namespace) -> int:
-    from dataclasses import replace
-    from pathlib import Path
-
-    from convnav.console import Progress
-    from validation.experiment import physics_units, run_physics_experiment
-    from validation.swarm import SwarmOptions
-    from validation.verdict import Resolution
-
-    methods = None if args.methods.strip() == "all" else [
-        m.strip() for m in args.methods.split(",") if m.strip()]
-    options = _timestep(SwarmOptions(particles=args.particles, threads=args.threads), args)
-    if args.speed is not None:
-        options = replace(options, target_speed_mps=args.speed)
-    totals: dict[str, int] = {}
-    for u in physics_units(Path(args.dir), methods, args.trials, options,
-                           Resolution(None, None, "")):
-        totals[u.method] = totals.get(u.method, 0) + 1
-    bar = Progress(totals)
-    with _one_calibration_warning():
-        summary = run_physics_experiment(
-            args.dir, methods=methods, trials=args.trials, options=options, jobs=args.jobs,
-            executor=args.executor, scheduler=args.scheduler, calibration=args.calibration,
-            on_unit=lambda u, row, fresh: bar.update(u.method, row["verdict"] != "disagrees",
-                                                     fresh))
-    bar.close()
-    for m, r in summary["methods"].items():
-        v = r["verdicts"]
-        print(f"{m:4} {r['rollouts']:3} rollouts: agrees {v['agrees']}, below_resolution "
-              f"{v['below_resolution']}, disagrees {v['disagrees']}")
-    floor = summary["resolution"]["log_E_a"]
-    print(f"wrote {args.dir}/physics/physics.csv, table.md, summary.json, figures/ (floor "
-          f"{'none' if floor is None else f'{floor:+.2f}'}; "
-          f"{summary['wall_s_last_run']:.0f} s)")
-    return EXIT_OK
-
-
-def _calibrate(args: argparse.Namespace) -> int:
-    from validation.calibrate import CalibrationOptions, calibrate, store_calibration
-    from validation.swarm import SwarmOptions
-
-    options = _timestep(SwarmOptions(particles=args.particles, threads=args.threads), args)
-    changes = {k: v for k, v in (("threshold", args.threshold), ("max_plans", args.max_plans))
-               if v is not None}
-    how = CalibrationOptions(pairs=args.pairs, seed=args.seed, **changes)
-    from convnav.atomic import check_output_file
-    from convnav.plancmd import load_hill
-    from validation.verdict import DEFAULT_CALIBRATION
-
-    check_output_file(args.out or DEFAULT_CALIBRATION, "--out")  # before the work
-    hill = None if args.hill is None else load_hill(args.hill)
-    entry = calibrate(options, how, progress=lambda line: print(line, flush=True), hill=hill)
-    path = store_calibration(entry, args.out)
-    print(f"floor log E_a {entry['log_E_a']:+.3f} written to {path}: {entry['source']}")
-    return EXIT_OK
-
-
-def _record(args: argparse.Namespace) -> int:
-    from convnav.planfile import read_plan
-    from convnav.simulate import simulate
-    from validation.record import check_record_path, record
-
-    plan = read_plan(args.plan)
-    hill = plan.build_hill()
-    check_record_path(args.out)
-    res = simulate(plan, hill, particles=args.particles, rtol=args.rtol,
-                   keep_trajectories=True)
-    record(args.out, plan, hill, res)
-    print(f"recording {args.out} of {args.plan}: log E_a {_fmt(res.log_E_a)}, log E_m "
-          f"{_fmt(res.log_E_m)} (open with: rerun {args.out})")
-    return EXIT_OK
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -374,8 +297,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         from convnav.ccache import check_cache_environment
 
         check_cache_environment()  # before any work: no code from a cache others can write
-        handler = {"compare": _compare, "rollout": _rollout, "record": _record,
-                   "calibrate": _calibrate, "experiment": _experiment}[args.command]
+        handler = {"compare": _compare, "rollout": _rollout, "record": record_command,
+                   "calibrate": calibrate_command, "experiment": experiment_command,
+                   "robustness": robustness_command}[args.command]
         return handler(args)
     except ConvnavError as exc:
         print(f"python -m validation: error: {flag_names(str(exc), parser, ALIASES)}",

@@ -33,6 +33,7 @@ from convnav.flat import min_slope
 from convnav.hill import Hill
 from convnav.plan import Plan
 from convnav.simulate import ConvergenceLogs, circle_particles, convergence_ratios
+from validation.imperfections import Corruption, Imperfections, perturbed_terrain
 from validation.robot import ControllerGains, OnboardController, up_from_quat
 from validation.scene import DROP_M, WHEEL_RADIUS_M, build_scene, robot_name
 from validation.terrain import Terrain, TerrainScale, build_terrain, terrain_scale_for
@@ -88,6 +89,7 @@ class SwarmOptions:
     gains: ControllerGains = field(default_factory=ControllerGains)
     scale: TerrainScale | None = None
     sensing: Sensing = Sensing.ONBOARD
+    imperfections: Imperfections = field(default_factory=Imperfections)
 
     def __post_init__(self) -> None:
         try:
@@ -111,6 +113,8 @@ class SwarmOptions:
                 raise InvalidParameterError(f"`{name}` must be in [{low:g}, {high:g}], got {v!r}")
         if self.scale is not None and not isinstance(self.scale, TerrainScale):
             raise InvalidParameterError("`scale` must be a TerrainScale or None")
+        if not isinstance(self.imperfections, Imperfections):
+            raise InvalidParameterError("`imperfections` must be an Imperfections object")
 
     @property
     def speed(self) -> float:
@@ -228,9 +232,20 @@ def _swarm_batch(plan: Plan, hill: Hill, o: SwarmOptions, terrain: Terrain) -> t
         raise InvalidParameterError(f"start: robot {robot_name(i)} at {starts[i].tolist()} "
                                     f"lies off the terrain")
     model = build_scene(terrain, starts[:1], [yaw0], o.timestep)
+    if o.imperfections.friction is not None:  # wheels and terrain: MuJoCo takes the max
+        for g in ("terrain", f"{robot_name(0)}_wheel_l", f"{robot_name(0)}_wheel_r"):
+            model.geom_friction[_geom(model, g), 0] = o.imperfections.friction
     batch = mujoco.batch.Batch(model, starts.shape[0], nthread=o.threads, persistent=True)
     _place(batch, terrain, starts, yaw0)
     return model, batch, starts
+
+
+def _geom(model: Any, name: str) -> int:
+    """The id of geom ``name``, or of the first geom of body ``name``."""
+    import mujoco
+
+    gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+    return gid if gid >= 0 else int(model.body_geomadr[model.body(name).id])
 
 
 def raw_stepping_realtime(plan: Plan, hill: Hill, options: SwarmOptions, seconds: float,
@@ -260,7 +275,7 @@ def rollout(plan: Plan, hill: Hill | None = None, options: SwarmOptions | None =
 
     hill = hill or plan.build_hill()
     o = (options or SwarmOptions()).for_hill(hill)
-    terrain = terrain or build_terrain(hill, o.terrain)
+    terrain = perturbed_terrain(terrain or build_terrain(hill, o.terrain), o.imperfections)
     k = time_scale if time_scale is not None else default_time_scale(plan, hill, o)
     check_number("time_scale", k, low=0.0, strict=True)
     model, batch, starts = _swarm_batch(plan, hill, o, terrain)
@@ -281,10 +296,15 @@ def rollout(plan: Plan, hill: Hill | None = None, options: SwarmOptions | None =
     ctrl[:] = 0.0
     batch.step(nstep=max(round(o.settle_s / o.timestep), 1), stage=stage)
 
+    imperfect = Corruption(o.imperfections, n, dt_ctrl)
+
     def read() -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """What each robot senses: orientation, accelerometer, mean wheel angle."""
-        return (sensors[:, adr["quat"]:adr["quat"] + 4], sensors[:, adr["acc"]:adr["acc"] + 3],
-                0.5 * (sensors[:, adr["enc_l"]] + sensors[:, adr["enc_r"]]))
+        """What each robot senses: orientation, accelerometer, mean wheel angle (through
+        its imperfections, which at zero pass the readings on untouched)."""
+        quat, acc = imperfect.sense(sensors[:, adr["quat"]:adr["quat"] + 4],
+                                    sensors[:, adr["acc"]:adr["acc"] + 3])
+        left, right = imperfect.encoders(sensors[:, adr["enc_l"]], sensors[:, adr["enc_r"]])
+        return quat, acc, 0.5 * (left + right)
 
     robot = OnboardController(o.gains, o.terrain, dt_ctrl, *read(),
                               flat_slope=min_slope(hill) if getattr(hill, "has_flat_ground",
@@ -326,7 +346,7 @@ def rollout(plan: Plan, hill: Hill | None = None, options: SwarmOptions | None =
     for i in range(steps):
         exact = hill.gradient(xpos[:, body, :2] / L) if o.sensing is Sensing.EXACT else None
         wl, wr = robot.command(*read(), theta_of[i], p_of[i], alpha_of[i], gradient=exact)
-        ctrl[:, 0], ctrl[:, 1] = wl, wr
+        ctrl[:, 0], ctrl[:, 1] = imperfect.wheel_commands(wl, wr)
         advance(o.control_every)
         if observer is not None:
             observer((i + 1) * dt_ctrl, xpos[:, body, :2] / L)

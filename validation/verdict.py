@@ -176,7 +176,8 @@ def configuration(options: SwarmOptions, hill: Hill | None = None,
 
     o = options.for_hill(hill) if hill is not None else options
     s = o.terrain
-    return {
+    imperfect = {} if o.imperfections.ideal else {"imperfections": o.imperfections.to_json()}
+    return {**imperfect,
         "hill": hill_identity(hill), "radius": float(radius),
         "terrain": {"horizontal_m": s.horizontal_m, "vertical_m": s.vertical_m,
                     "cell_m": s.cell_m},

@@ -1,0 +1,153 @@
+"""Imperfect robots and maps (validation.imperfections, validation.noisy,
+validation.robustness): each imperfection moves a short rollout the way it should, zero
+levels reproduce the ideal robot exactly, seeds reproduce, bad values are one-line errors."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from convnav.planfile import read_plan
+from convnav.simulate import simulate
+from tests.problems import FAST_FLAGS, fast_swarm
+from tests.test_hostile import _refused
+from validation.cli import main as vmain
+from validation.imperfections import Corruption, Imperfections
+from validation.noisy import noisy_kinematic
+from validation.robustness import run_sweep, tolerance
+from validation.swarm import default_time_scale, rollout
+
+DATA = Path(__file__).parent / "data"
+STRAIGHT = read_plan(DATA / "straight_p2.json")
+HILL = STRAIGHT.build_hill()
+
+
+def _run(imp: Imperfections, plan=STRAIGHT):
+    return rollout(plan, HILL, fast_swarm(particles=3, target_speed_mps=0.6, imperfections=imp))
+
+
+@pytest.fixture(scope="module")
+def ideal():
+    return _run(Imperfections())
+
+
+def test_zero_levels_reproduce_the_ideal_robot_exactly(ideal) -> None:
+    again = _run(Imperfections(seed=12345, map_corr_m=7.0))  # a seed alone changes nothing
+    assert np.array_equal(again.paths, ideal.paths)
+    assert again.E_a == ideal.E_a and again.E_m == ideal.E_m
+
+
+def test_seeds_reproduce_and_differ() -> None:
+    a = _run(Imperfections(tilt_noise_deg=2.0, seed=3))
+    b = _run(Imperfections(tilt_noise_deg=2.0, seed=3))
+    c = _run(Imperfections(tilt_noise_deg=2.0, seed=4))
+    assert np.array_equal(a.paths, b.paths)
+    assert not np.array_equal(a.paths, c.paths)
+
+
+@pytest.mark.parametrize("imp,at_least", [
+    (Imperfections(tilt_bias_deg=3.0), 0.02),       # a biased slope turns the path
+    (Imperfections(wheel_spread_pct=5.0), 0.005),   # odometry and speed off: a shorter run
+    (Imperfections(wheel_mismatch_pct=10.0), 0.002),  # unequal wheels curve it
+    (Imperfections(map_relief_m=0.05), 0.02),       # other ground under the wheels
+    (Imperfections(friction=0.3), 0.1),             # the robot slides
+])
+def test_each_imperfection_moves_the_nominal_end(ideal, imp: Imperfections,
+                                                 at_least: float) -> None:
+    r = _run(imp)
+    assert float(np.linalg.norm(r.end - ideal.end)) > at_least, imp
+
+
+def test_a_compass_offset_cancels(ideal) -> None:
+    """The controller steers relative to the gradient it senses, which it turns into the
+    world frame with the same heading: a constant heading offset moves nothing."""
+    r = _run(Imperfections(heading_bias_deg=10.0))
+    assert not np.array_equal(r.paths, ideal.paths)
+    assert float(np.linalg.norm(r.end - ideal.end)) < 1e-3
+
+
+def test_sensor_corruption_is_a_rotation() -> None:
+    c = Corruption(Imperfections(tilt_bias_deg=5.0, heading_noise_deg=3.0, seed=1), 4, 0.01)
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (4, 1))
+    acc = np.tile([0.0, 0.0, 9.81], (4, 1))
+    sq, sa = c.sense(q, acc)
+    assert np.allclose(np.linalg.norm(sq, axis=1), 1.0)
+    assert np.allclose(np.linalg.norm(sa, axis=1), 9.81)
+    tilt = np.degrees(np.arccos(sa[:, 2] / 9.81))
+    assert np.all(tilt > 0) and np.all(tilt < 25)
+
+
+def test_noisy_kinematic_at_zero_is_the_simulator_and_a_bias_cancels() -> None:
+    k = default_time_scale(STRAIGHT, HILL, fast_swarm(particles=8, target_speed_mps=0.6))
+    ref = simulate(STRAIGHT, HILL, particles=8).log_E_a
+    zero = noisy_kinematic(STRAIGHT, HILL, Imperfections(), k, particles=8, realizations=2)
+    assert np.allclose(zero.log_E_a, ref, atol=2e-3)
+    biased = noisy_kinematic(STRAIGHT, HILL, Imperfections(heading_bias_deg=10.0), k,
+                             particles=8, realizations=2)
+    assert np.allclose(biased.log_E_a, ref, atol=2e-3)
+    walked = noisy_kinematic(STRAIGHT, HILL, Imperfections(heading_walk_deg=20.0), k,
+                             particles=8, realizations=4)
+    assert walked.median_log_E_a > ref + 0.15  # a drifting gyro spreads the cloud
+
+
+def test_noisy_kinematic_predicts_physics_under_a_drifting_gyro() -> None:
+    """Three physics seeds against twelve kinematic realizations, medians within 0.15 (one
+    cloud of 8 robots scatters by about 0.3 from seed to seed)."""
+    plan = read_plan(DATA / "convergent_topt_m2.json")
+    hill = plan.build_hill()
+    phys = [rollout(plan, hill, fast_swarm(particles=8, target_speed_mps=0.6,
+                                           imperfections=Imperfections(heading_walk_deg=20.0,
+                                                                       seed=s)))
+            for s in range(3)]
+    kin = noisy_kinematic(plan, hill, Imperfections(heading_walk_deg=20.0),
+                          phys[0].time_scale, particles=8, realizations=12)
+    med = float(np.median([p.log_E_a for p in phys]))
+    assert med > simulate(plan, hill, particles=8).log_E_a + 0.3
+    assert abs(kin.median_log_E_a - med) <= 0.15, (kin.log_E_a, [p.log_E_a for p in phys])
+
+
+def test_tolerance_interpolates_and_says_never() -> None:
+    assert tolerance([0.0, 1.0, 2.0], [-5.0, -4.5, -3.5]) == pytest.approx(1.5)
+    assert tolerance([0.0, 1.0], [-5.0, -4.8]) == math.inf
+    assert tolerance([0.0, 1.0], [-5.0, math.inf]) == 1.0
+
+
+def test_the_sweep_writes_its_tables_and_resumes(tmp_path: Path) -> None:
+    out = tmp_path / "rob"
+    base = fast_swarm(particles=3, target_speed_mps=0.6)
+    src = [("straight", "plan", DATA / "straight_p2.json")]
+    s = run_sweep(src, "tilt_bias_deg", [2.0], base, out)
+    assert s["levels"] == [0.0, 2.0]
+    m = s["methods"]["plan"]
+    assert m["median_log_Ea"][1] > m["median_log_Ea"][0]
+    for name in ("robustness.csv", "table.md", "summary.json", "figures/tilt_bias_deg.png"):
+        assert (out / name).is_file()
+    stamps = {p.name: p.stat().st_mtime_ns for p in (out / "rows").iterdir()}
+    run_sweep(src, "tilt_bias_deg", [2.0], base, out)
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "rows").iterdir()} == stamps
+    with pytest.raises(Exception, match="other settings"):
+        run_sweep(src, "tilt_bias_deg", [3.0], base, out)
+
+
+def test_bad_values_are_one_line_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]
+                                        ) -> None:
+    plan = str(DATA / "straight_p2.json")
+    _refused(["rollout", plan, "--tilt-noise", "-1", *FAST_FLAGS], capsys,
+             "--tilt-noise must be", vmain)
+    _refused(["rollout", plan, "--wheel-mismatch", "nan", *FAST_FLAGS], capsys,
+             "--wheel-mismatch: must be finite", vmain)
+    _refused(["compare", plan, "--friction", "0", *FAST_FLAGS], capsys,
+             "--friction must be", vmain)
+    cfg = tmp_path / "imp.json"
+    cfg.write_text(json.dumps({"tilt_noise": 1.0}))
+    _refused(["rollout", plan, "--imperfections", str(cfg), *FAST_FLAGS], capsys,
+             "unknown imperfection 'tilt_noise'", vmain)
+    _refused(["robustness", plan, "--axis", "gravity", "--levels", "1", "--out",
+              str(tmp_path / "r")], capsys, "--axis: invalid choice", vmain)
+    _refused(["robustness", plan, "--axis", "tilt_bias_deg", "--levels", "1,x", "--out",
+              str(tmp_path / "r")], capsys, "--levels: not numbers", vmain)
+    assert not (tmp_path / "r").exists()
