@@ -1,0 +1,76 @@
+"""Heading errors in physics against their stochastic kinematic prediction (validation.noisy).
+
+For T-OPT plans of a ``convnav experiment`` folder (m2 and m8, the first --trials trials),
+each heading error level is rolled out in physics with --seeds seeds (robots' draws) and
+predicted by the stochastic kinematic model with 20 realizations; the figure per plan is the
+median physics log E_a minus the median kinematic one. Plans whose ideal kinematic log E_a
+lies below the physics floor (--floor) are left out: there physics cannot follow any model.
+
+    .venv/bin/python benchmarks/noise.py DIR [--trials 8] [--seeds 3] [--particles 8]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from convnav.planfile import read_plan
+from convnav.simulate import simulate
+from validation.imperfections import Imperfections
+from validation.noisy import noisy_kinematic
+from validation.swarm import FAST_TIMESTEP_S, SwarmOptions, at_timestep, rollout
+
+LEVELS = (Imperfections(heading_noise_deg=10.0), Imperfections(heading_walk_deg=5.0))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("folder", type=Path)
+    ap.add_argument("--trials", type=int, default=8)
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--particles", type=int, default=8)
+    ap.add_argument("--floor", type=float, default=-6.34,
+                    help="physics floor log E_a (5 ms, 12 robots: -6.34)")
+    args = ap.parse_args()
+    t0 = time.perf_counter()
+    print(f"physics at 5 ms with {args.particles} robots + nominal, {args.seeds} seeds; "
+          "kinematic: 20 realizations")
+    print(f"{'plan':10} {'level':24} {'ideal kin':>9} {'phys med':>9} {'kin med':>9} "
+          f"{'diff':>7}")
+    diffs: dict[str, list[float]] = {}
+    for m in ("m2", "m8"):
+        for t in range(args.trials):
+            path = args.folder / "plans" / f"{m}_{t:04d}.json"
+            if not path.is_file():
+                continue
+            plan = read_plan(path)
+            hill = plan.build_hill()
+            ideal = simulate(plan, hill, particles=args.particles).log_E_a
+            if ideal < args.floor:
+                print(f"{path.stem:10} (ideal kinematic {ideal:+.2f} below the floor: skipped)")
+                continue
+            for imp in LEVELS:
+                name = "noise 10 deg" if imp.heading_noise_deg else "walk 5 deg/sqrt(s)"
+                phys = [rollout(plan, hill, at_timestep(SwarmOptions(
+                    particles=args.particles, imperfections=Imperfections(
+                        **{**imp.to_json(), "seed": s})), FAST_TIMESTEP_S))
+                    for s in range(args.seeds)]
+                kin = noisy_kinematic(plan, hill, imp, phys[0].time_scale,
+                                      particles=args.particles)
+                med = float(np.median([p.log_E_a for p in phys]))
+                d = med - kin.median_log_E_a
+                diffs.setdefault(name, []).append(d)
+                print(f"{path.stem:10} {name:24} {ideal:>+9.3f} {med:>+9.3f} "
+                      f"{kin.median_log_E_a:>+9.3f} {d:>+7.3f}")
+    for name, d in diffs.items():
+        a = np.abs(d)
+        print(f"{name}: |physics - kinematic| median {np.median(a):.3f}, max {a.max():.3f}, "
+              f"within 0.15 on {int(np.sum(a <= 0.15))} of {a.size} plans")
+    print(f"({time.perf_counter() - t0:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
