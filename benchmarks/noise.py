@@ -65,8 +65,8 @@ def main() -> None:
                 diffs.setdefault(name, []).append(d)
                 print(f"{path.stem:10} {name:24} {ideal:>+9.3f} {med:>+9.3f} "
                       f"{kin.median_log_E_a:>+9.3f} {d:>+7.3f}")
-    for name, d in diffs.items():
-        a = np.abs(d)
+    for name, values in diffs.items():
+        a = np.abs(values)
         print(f"{name}: |physics - kinematic| median {np.median(a):.3f}, max {a.max():.3f}, "
               f"within 0.15 on {int(np.sum(a <= 0.15))} of {a.size} plans")
     print(f"({time.perf_counter() - t0:.0f} s)")
