@@ -45,7 +45,7 @@ from convnav.topt.presets import TOPT_DESCRIPTIONS, TOPT_PRESETS
 
 METHODS: tuple[str, ...] = tuple(f"m{i}" for i in range(1, 12))
 # Beyond the paper, not part of "all": m3s, the paper's waypoint-only D_m variants, the
-# end-point objective, and RRT* as sec. 2.5 describes it (m4b, m7b, m11b).
+# end-point objective, and RRT* in one reading of sec. 2.5 (m4b, m7b, m11b).
 EXTRA_METHODS: tuple[str, ...] = ("m3s", "m5w", "m6w", "m7w", "m2e", "m8e", "m4b", "m7b",
                                   "m11b")
 DESCRIPTIONS: dict[str, str] = {**TOPT_DESCRIPTIONS, **RRT_DESCRIPTIONS,

@@ -23,7 +23,7 @@ def findings(s: dict[str, Any]) -> list[dict[str, Any]]:
     add("the shortest path is not convergent on average (m1 mean log E_a > 0)",
         None if m1 is None else m1 > 0,
         "m1 mean log E_a = n/a" if m1 is None else f"m1 mean log E_a = {m1:+.3f}")
-    # m4b (RRT* as sec. 2.5 describes it) where it was run, beside the m4 preset
+    # m4b (RRT* in one reading of sec. 2.5) where it was run, beside the m4 preset
     star = ("m4", "m4b") if "m4b" in t1 else ("m4",)
     for a in ("m2", "m8"):
         for b in ("m3", *star):

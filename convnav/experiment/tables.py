@@ -61,7 +61,7 @@ COMPARISONS = [
     # the end-point objective (beyond the paper), where it was run
     ("log_Em", "m2e", "m3"), ("log_Em", "m8e", "m10"), ("log_Ea", "m2e", "m2"),
     ("log_Ea", "m8e", "m8"),
-    # RRT* as sec. 2.5 describes it (m4b, m11b), where it was run
+    # RRT* in one reading of sec. 2.5 (m4b, m11b), where it was run
     ("log_Ea", "m2", "m4b"), ("log_Ea", "m8", "m4b"), ("log_Ea", "m8", "m11b"),
     ("log_Ea", "m4b", "m3"), ("log_Ea", "m11b", "m10"), ("J_accel", "m4b", "m3"),
     ("J_accel", "m11b", "m10"),
