@@ -160,6 +160,9 @@ def draw_all(dir_: str | Path) -> list[Path]:
         for ax, (r, plan), color, title in ((axes[0], pair[0], "tab:red", "diverging"),
                                             (axes[1], pair[1], "tab:blue", "converging")):
             _terrain(ax, hill)
+            if r is None or plan is None:
+                ax.set_title(f"{title}: no {'m1' if title == 'diverging' else 'm2/m8'} plan "
+                             "stored", fontsize=9)
             if r is not None:
                 if plan is not None:
                     _cloud(ax, plan, hill, color, r["method"])

@@ -187,3 +187,16 @@ def test_the_dem_through_the_command_line_and_a_short_rollout(
     assert abs(cmp["delta_log_E_a"]) < 0.15 and cmp["verdict"] in ("agrees", "disagrees")
     assert cmp["resolution"]["log_E_a"] is None  # no floor calibrated for this DEM
     assert "no calibration for this configuration" in cmp["resolution"]["source"]
+
+
+def test_the_experiment_and_its_figures_on_a_dem(dem: tuple[Path, object], tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    spec, _ = dem
+    out = tmp_path / "exp"
+    assert main(["experiment", "--hill", str(spec), "--trials", "2", "--methods", "m1,m3",
+                 "--no-extras", "--out", str(out)]) == 0
+    config = json.loads((out / "config.json").read_text())
+    assert config["hill"]["kind"] == "dem"
+    figures = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert "fig2_map.png" in figures and "log_ea_distribution.png" in figures
+    assert "m1" in (out / "table1.md").read_text()
