@@ -151,3 +151,20 @@ def test_bad_values_are_one_line_errors(tmp_path: Path, capsys: pytest.CaptureFi
     _refused(["robustness", plan, "--axis", "tilt_bias_deg", "--levels", "1,x", "--out",
               str(tmp_path / "r")], capsys, "--levels: not numbers", vmain)
     assert not (tmp_path / "r").exists()
+
+
+def test_with_map_error_the_true_terrain_explains_physics() -> None:
+    """The robots drive on the map plus relief; the kinematic model run on that true
+    terrain predicts where they end far better than the model on the map."""
+    from validation.imperfections import perturbed_terrain, true_hill
+    from validation.terrain import build_terrain
+
+    imp = Imperfections(map_relief_m=0.05, seed=2)
+    o = fast_swarm(particles=3, target_speed_mps=0.6, imperfections=imp)
+    phys = rollout(STRAIGHT, HILL, o)
+    truth = true_hill(perturbed_terrain(build_terrain(HILL, o.for_hill(HILL).terrain), imp))
+    on_truth = simulate(STRAIGHT, truth, particles=3)
+    on_map = simulate(STRAIGHT, HILL, particles=3)
+    off_truth = float(np.linalg.norm(phys.end - on_truth.end))
+    off_map = float(np.linalg.norm(phys.end - on_map.end))
+    assert off_map > 0.02 and off_truth < 0.5 * off_map, (off_truth, off_map)

@@ -224,8 +224,20 @@ def _compare(args: argparse.Namespace) -> int:
 
         noisy = noisy_kinematic(plan, hill, imp, cmp.physics.time_scale,
                                 particles=args.particles)
+    on_truth = None
+    if imp.map_relief_m:
+        from convnav.simulate import simulate
+        from validation.imperfections import perturbed_terrain, true_hill
+        from validation.terrain import build_terrain
+
+        truth = true_hill(perturbed_terrain(build_terrain(hill, options.terrain), imp))
+        on_truth = simulate(plan, truth, particles=args.particles)
     if args.json:
         out = cmp.summary()
+        if on_truth is not None:
+            out["kinematic_on_true_terrain"] = {"log_E_a": on_truth.log_E_a,
+                                                "log_E_m": on_truth.log_E_m,
+                                                "end": on_truth.end.tolist()}
         if not imp.ideal:
             out["imperfections"] = imp.to_json()
         if noisy is not None:
@@ -236,6 +248,10 @@ def _compare(args: argparse.Namespace) -> int:
     else:
         if not imp.ideal:
             print(f"imperfections {dumps(imp)}")
+        if on_truth is not None:
+            print(f"kinematic on the true terrain (the map's error included): log E_a "
+                  f"{on_truth.log_E_a:+.4f}, log E_m {on_truth.log_E_m:+.4f}, end "
+                  f"[{on_truth.end[0]:.5f}, {on_truth.end[1]:.5f}]")
         if noisy is not None:
             lo, hi = np.percentile(noisy.log_E_a, [10, 90])
             print(f"kinematic with the same heading errors: median log E_a "

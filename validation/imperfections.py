@@ -302,3 +302,19 @@ def from_args(args: Any) -> Imperfections:
     changes = {n: getattr(args, f"imp_{n}") for n in (*FLAG_UNITS, "friction", "seed")
                if getattr(args, f"imp_{n}", None) is not None}
     return replace(imp, **changes) if changes else imp
+
+
+def true_hill(terrain: Terrain, max_samples: int = 400) -> Any:
+    """The ground a perturbed terrain really is, as a grid hill in plan units (its
+    heightfield, at most ``max_samples`` per side): the kinematic model run on it tells a
+    plan's sensitivity to the map from the robot's."""
+    from convnav.grid_hill import GridHill
+
+    nrow, ncol = terrain.shape
+    sy, sx = max(1, math.ceil(nrow / max_samples)), max(1, math.ceil(ncol / max_samples))
+    h = terrain.heights_m[::sy, ::sx] / terrain.scale.vertical_m
+    x1 = terrain.x_range[0] + (h.shape[1] - 1) * sx * (
+        terrain.x_range[1] - terrain.x_range[0]) / (ncol - 1)
+    y1 = terrain.y_range[0] + (h.shape[0] - 1) * sy * (
+        terrain.y_range[1] - terrain.y_range[0]) / (nrow - 1)
+    return GridHill(h, (terrain.x_range[0], x1), (terrain.y_range[0], y1), degree=3)

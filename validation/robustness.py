@@ -122,11 +122,14 @@ def summarize(rows: list[dict[str, Any]], levels: list[float],
     out: dict[str, Any] = {}
     for m in sorted({r["method"] for r in rows}):
         by_plan: dict[str, dict[float, float]] = {}
+        em: dict[float, list[float]] = {lv: [] for lv in levels}
         goal: dict[float, list[bool]] = {lv: [] for lv in levels}
         for r in rows:
             if r["method"] == m and r["valid"] and r["phys_log_Ea"] is not None:
                 by_plan.setdefault(r["label"], {})[r["level"]] = r["phys_log_Ea"]
                 goal[r["level"]].append(bool(r["goal_reached"]))
+                if r["phys_log_Em"] is not None:
+                    em[r["level"]].append(r["phys_log_Em"])
         plans = [p for p, v in by_plan.items() if all(lv in v for lv in levels)]
         if not plans:
             continue
@@ -137,6 +140,8 @@ def summarize(rows: list[dict[str, Any]], levels: list[float],
                 for _ in range(1000)]
         lo, hi = np.percentile(boot, [2.5, 97.5])
         out[m] = {"plans": len(plans), "median_log_Ea": [float(x) for x in med],
+                  "median_log_Em": [float(np.median(em[lv])) if em[lv] else None
+                                    for lv in levels],
                   "goal_pct": [100.0 * float(np.mean(goal[lv])) if goal[lv] else None
                                for lv in levels],
                   "tolerance": json_number(tolerance(levels, list(med))),
@@ -234,14 +239,16 @@ def _write_outputs(out: Path, rows: list[dict[str, Any]], axis: str, levels: lis
     atomic_write_text(out / "robustness.csv", buf.getvalue())
     shown = ["model's" if math.isnan(x) else f"{x:g}" for x in levels]
     lines = [f"# Robustness to {axis}", "",
-             f"Median physics log E_a per method and level ({axis}); goal success in "
-             "brackets. Tolerance: the level at which the median has risen by 1 from the "
+             f"Median physics log E_a / log E_m per method and level ({axis}); goal success "
+             "in brackets. Tolerance: the level at which the median has risen by 1 from the "
              "ideal robot's (95% bootstrap interval over plans; inf: never within the levels).",
              "", "| method | plans | " + " | ".join(shown) + " | tolerance |",
              "|---|---|" + "---|" * len(levels) + "---|"]
     for m, s in summary["methods"].items():
-        cells = [f"{v:+.2f} ({g:.0f}%)" if g is not None else f"{v:+.2f}"
-                 for v, g in zip(s["median_log_Ea"], s["goal_pct"], strict=True)]
+        cells = [(f"{v:+.2f}" + ("" if e is None else f" / {e:+.2f}")
+                  + ("" if g is None else f" ({g:.0f}%)"))
+                 for v, e, g in zip(s["median_log_Ea"], s["median_log_Em"], s["goal_pct"],
+                                    strict=True)]
         tol, (lo, hi) = s["tolerance"], s["tolerance_interval"]
         fmt = lambda v: "inf" if v is None else f"{v:.3g}"  # noqa: E731
         lines.append(f"| {m} | {s['plans']} | " + " | ".join(cells)
@@ -258,16 +265,20 @@ def _figure(out: Path, axis: str, levels: list[float], summary: dict[str, Any]) 
     import matplotlib.pyplot as plt
 
     x = [0.0 if math.isnan(v) else v for v in levels]
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
     for i, (m, s) in enumerate(summary["methods"].items()):
         color = f"C{i % 10}"
-        ax.plot(x, s["median_log_Ea"], "o-", color=color, label=f"{m} ({s['plans']} plans)")
-        ax.axhline(s["median_log_Ea"][0], color=color, ls="--", lw=0.7)
-    ax.set_xlabel(axis + (" (0: the model's)" if axis == "friction" else ""))
-    ax.set_ylabel("median physics log E_a")
-    ax.set_title(f"robustness to {axis}; dashed: the ideal robot", fontsize=9)
+        for ax, key in zip(axes, ("median_log_Ea", "median_log_Em", "goal_pct"), strict=True):
+            ys = [math.nan if v is None else v for v in s[key]]
+            ax.plot(x, ys, "o-", color=color, label=f"{m} ({s['plans']} plans)")
+            ax.axhline(ys[0], color=color, ls="--", lw=0.7)
+    for ax, label in zip(axes, ("median physics log E_a", "median physics log E_m",
+                                "goal reached [% of plans]"), strict=True):
+        ax.set_xlabel(axis + (" (0: the model's)" if axis == "friction" else ""))
+        ax.set_ylabel(label)
+    axes[0].set_title(f"robustness to {axis}; dashed: the ideal robot", fontsize=9)
     if summary["methods"]:
-        ax.legend(fontsize=7)
+        axes[0].legend(fontsize=7)
     fig.tight_layout()
     (out / "figures").mkdir(exist_ok=True)
     save_figure(fig, out / "figures" / f"{axis}.png")
