@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 
 from convnav.planfile import read_plan
 from convnav.simulate import simulate
-from validation.swarm import FAST_TIMESTEP_S, SwarmOptions, at_timestep, rollout
+from validation.swarm import FAST_TIMESTEP_S, Sensing, SwarmOptions, at_timestep, rollout
 
 
 def main() -> None:
@@ -31,13 +31,13 @@ def main() -> None:
     assert kin.trajectories is not None
     tree = cKDTree(kin.trajectories.nominal)
     print(f"{args.plan}: path {kin.path_length:.0f}, kinematic end {kin.end.round(2)}")
-    for sensing in ("onboard", "exact"):
+    for sensing in (Sensing.ONBOARD, Sensing.EXACT):
         o = at_timestep(SwarmOptions(particles=3, sensing=sensing), FAST_TIMESTEP_S)
         r = rollout(plan, hill, o)
         path = r.paths[:, 0]
         off, _ = tree.query(path)
         end = float(np.linalg.norm(r.end - kin.end))
-        print(f"sensing {sensing}: nominal end {end:.2f} from the kinematic end "
+        print(f"sensing {sensing.value}: nominal end {end:.2f} from the kinematic end "
               f"({100 * end / kin.path_length:.2f}% of the path); invalid {r.invalid or 'none'}")
         for frac in np.linspace(0.1, 1.0, 10):
             i = min(int(frac * (len(path) - 1)), len(path) - 1)
