@@ -230,16 +230,3 @@ def test_a_claimed_infeasibility_at_a_feasible_iterate_is_solved_again(topt: Top
     assert [e["status"] for e in earlier] == ["infeasible"]
     assert res.plan.meta["init"] == "feasible iterate of a claimed infeasibility"
     assert res.iterations > earlier[0]["iterations"]  # both solves' effort is counted
-
-
-def test_rk4_substeps_follow_a_grid_hills_cells() -> None:
-    from convnav.grid_hill import GridHill
-    from convnav.hill import PaperHill
-    from convnav.topt.units import MAX_SUBSTEPS, substeps_for
-
-    assert substeps_for(PaperHill(), (-1.5, 0.3), (1.2, 2.0), 50, 2) == 2
-    xs = np.linspace(0.0, 4.0, 81)  # 0.05 cells
-    grid = GridHill(np.add.outer(0.2 * xs[:51] / 4, np.sin(xs)), (0.0, 4.0), (0.0, 2.5))
-    # 3.0 apart, x 1.5 detour, over 49 segments: 0.092 per segment, 1.8 cells: 6 per cell
-    assert substeps_for(grid, (0.5, 1.0), (3.5, 1.0), 50, 2) == MAX_SUBSTEPS
-    assert substeps_for(grid, (0.5, 1.0), (0.9, 1.0), 50, 2) == 2

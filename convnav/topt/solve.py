@@ -50,7 +50,7 @@ from convnav.topt.result import (
     solve_summary,
     with_effort,
 )
-from convnav.topt.units import init_in_map_units, result_in_plan_units, substeps_for
+from convnav.topt.units import init_in_map_units, result_in_plan_units
 from convnav.waypoints import segments_from_waypoints
 
 BACKENDS = tuple(REGISTRY)
@@ -143,9 +143,6 @@ class Topt:
             ceiling = max_slope(self.work) if options.max_slope is None else options.max_slope
             floor = planning_slope(self.work) if options.min_slope is None else options.min_slope
             options = replace(options, min_slope=floor, max_slope=ceiling or 0.0)
-        substeps = substeps_for(self.work, start, goal, options.grid.n, options.rk4_substeps)
-        if substeps != options.rk4_substeps:
-            options = replace(options, rk4_substeps=substeps)
         if options.objective is Objective.ENDPOINT and init is None:
             return self._solve_endpoint(start, goal, options, backend, method,
                                         goal_half_width)
