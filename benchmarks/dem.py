@@ -24,21 +24,27 @@ from convnav.hill import Hill, PaperHill, hill_from_spec
 from convnav.methods import plan_method
 from convnav.plancmd import load_hill
 from convnav.planners.shortest import straight_line_plan
-from convnav.simulate import simulate
+from convnav.simulate import SimulationError, simulate
 from convnav.trials import experiment_pairs
 
 METHODS = ("m1", "m2", "m8", "m3")
 CROP = [20, 71, 220, 271]
 
 
-def _simulate_times(hill: Hill, pairs: Any) -> list[float]:
-    out = []
+def _simulate_times(hill: Hill, pairs: Any) -> tuple[list[float], int]:
+    """Simulation times of the straight lines that stay off flat ground, and how many
+    reach it (those end in an error, and are left out of the times)."""
+    out, flat = [], 0
     for start, goal in pairs:
         plan = straight_line_plan(hill, start, goal)
         t = time.perf_counter()
-        simulate(plan, hill)
+        try:
+            simulate(plan, hill)
+        except SimulationError:
+            flat += 1
+            continue
         out.append(time.perf_counter() - t)
-    return out
+    return out, flat
 
 
 def _methods(hill: Hill, pairs: Any) -> dict[str, dict[str, Any]]:
@@ -66,10 +72,12 @@ def main() -> None:
     dem = load_hill(args.hill) if args.hill else hill_from_spec(jacksboro_spec(CROP))
     hills = {"paper": PaperHill(), "dem": dem}
     pairs = {k: experiment_pairs(h, args.pairs, seed=0) for k, h in hills.items()}
-    sim = {k: statistics.median(_simulate_times(h, pairs[k])) for k, h in hills.items()}
+    runs = {k: _simulate_times(h, pairs[k]) for k, h in hills.items()}
+    sim = {k: statistics.median(times) for k, (times, _) in runs.items()}
     print(f"simulate, straight line (49 segments, 40 particles), {args.pairs} pairs: median "
           f"paper {sim['paper']:.3f} s, DEM {sim['dem']:.3f} s, ratio "
-          f"{sim['dem'] / sim['paper']:.2f}")
+          f"{sim['dem'] / sim['paper']:.2f} (straight lines that reach flat ground, left "
+          f"out: paper {runs['paper'][1]}, DEM {runs['dem'][1]})")
     res = {k: _methods(h, pairs[k][:args.method_pairs]) for k, h in hills.items()}
     print(f"methods on the first {args.method_pairs} pairs of each hill:")
     print(f"{'method':6} {'hill':5} {'success':>8} {'in goal':>8} {'median s':>9} {'max s':>8}")
