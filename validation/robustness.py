@@ -138,7 +138,9 @@ def summarize(rows: list[dict[str, Any]], levels: list[float],
         boot = [tolerance(levels, list(np.median(table[rng.integers(0, len(plans),
                                                                      len(plans))], axis=0)))
                 for _ in range(1000)]
-        lo, hi = np.percentile(boot, [2.5, 97.5])
+        ranked = np.sort(boot)  # order statistics: +inf (never risen) needs no arithmetic
+        lo = ranked[int(0.025 * (len(ranked) - 1))]
+        hi = ranked[math.ceil(0.975 * (len(ranked) - 1))]
         out[m] = {"plans": len(plans), "median_log_Ea": [float(x) for x in med],
                   "median_log_Em": [float(np.median(em[lv])) if em[lv] else None
                                     for lv in levels],
