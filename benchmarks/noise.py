@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -55,9 +56,8 @@ def main() -> None:
             for imp in LEVELS:
                 name = "noise 10 deg" if imp.heading_noise_deg else "walk 5 deg/sqrt(s)"
                 phys = [rollout(plan, hill, at_timestep(SwarmOptions(
-                    particles=args.particles, imperfections=Imperfections(
-                        **{**imp.to_json(), "seed": s})), FAST_TIMESTEP_S))
-                    for s in range(args.seeds)]
+                    particles=args.particles, imperfections=replace(imp, seed=s)),
+                    FAST_TIMESTEP_S)) for s in range(args.seeds)]
                 kin = noisy_kinematic(plan, hill, imp, phys[0].time_scale,
                                       particles=args.particles)
                 med = float(np.median([p.log_E_a for p in phys]))

@@ -133,6 +133,17 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     return p
 
 
+def file_sha256(path: str | Path) -> str:
+    """The SHA-256 of a file's content (hex), read in 1 MiB blocks."""
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
 def save_figure(fig: Any, path: str | Path, dpi: int = 130) -> Path:
     """A matplotlib figure as PNG through ``atomic_write_bytes``: never through a symbolic
     link, never half a file."""

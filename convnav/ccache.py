@@ -35,6 +35,7 @@ import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from convnav.atomic import file_sha256
 from convnav.errors import ConvnavError
 
 COMPILE_TIMEOUT_S = 3600.0
@@ -106,14 +107,6 @@ def compiler_name() -> str:
     return os.environ.get("CC") or "cc"
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def _trusted_file(path: Path) -> str | None:
     """Why the file at ``path`` cannot be trusted, or None when it can (it may be absent:
     then the reason says so)."""
@@ -143,7 +136,7 @@ def verified_library(library: Path) -> str | None:
             return f"its {what} is {why}"
     try:
         expected = manifest.read_text(encoding="ascii").strip()
-        actual = _sha256(library)
+        actual = file_sha256(library)
     except (OSError, UnicodeDecodeError) as exc:
         return f"it cannot be read ({exc})"
     if actual != expected:
@@ -154,7 +147,7 @@ def verified_library(library: Path) -> str | None:
 def _install(partial: Path, library: Path) -> None:
     """Copy the built ``partial`` into the cache as ``library`` with its manifest, each
     under a private name first and renamed into place (manifest last)."""
-    digest = _sha256(partial)
+    digest = file_sha256(partial)
     tag = f"{os.getpid()}.tmp"
     staged = library.with_name(f".{library.name}.{tag}")
     shutil.copyfile(partial, staged)

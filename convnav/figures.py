@@ -111,10 +111,6 @@ def relief(ax: Any, hill: Any, arrows: bool = False, colorbar: bool = True) -> N
     ax.set_ylabel(f"y [{unit}]")
 
 
-def _terrain(ax: Any, hill: Any, arrows: bool = False) -> None:
-    relief(ax, hill, arrows=arrows)
-
-
 def _goal(ax: Any, plan: Plan) -> None:
     c, w = np.asarray(plan.goal), plan.goal_half_width
     sq = c + w * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]])
@@ -159,7 +155,7 @@ def draw_all(dir_: str | Path) -> list[Path]:
         fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
         for ax, (r, plan), color, title in ((axes[0], pair[0], "tab:red", "diverging"),
                                             (axes[1], pair[1], "tab:blue", "converging")):
-            _terrain(ax, hill)
+            relief(ax, hill)
             if r is None or plan is None:
                 ax.set_title(f"{title}: no {'m1' if title == 'diverging' else 'm2/m8'} plan "
                              "stored", fontsize=9)
@@ -173,7 +169,7 @@ def draw_all(dir_: str | Path) -> list[Path]:
 
     # Fig. 2 (a): map.
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    _terrain(ax, hill, arrows=True)
+    relief(ax, hill, arrows=True)
     ax.set_title(f"{'the paper hill' if isinstance(hill, PaperHill) else 'the hill'}: height "
                  "and the gradient's direction")
     save(fig, "fig2_map.png")
@@ -185,7 +181,7 @@ def draw_all(dir_: str | Path) -> list[Path]:
         brrts.append(read_plan(path))
     if topt is not None or brrts:
         fig, ax = plt.subplots(figsize=(7, 4.5))
-        _terrain(ax, hill)
+        relief(ax, hill)
         for i, p in enumerate(brrts[:5]):
             tb = simulate(p, hill, particles=3, keep_trajectories=True).trajectories
             assert tb is not None
@@ -208,7 +204,7 @@ def draw_all(dir_: str | Path) -> list[Path]:
         fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
         for ax, p, color, label in ((axes[0], straight, "tab:red", "straight line, p = 1"),
                                     (axes[1], topt, "tab:blue", f"T-OPT {topt.method}")):
-            _terrain(ax, hill)
+            relief(ax, hill)
             res = _cloud(ax, p, hill, color, label)
             _goal(ax, p)
             ax.set_title(f"{label}: E_a {res.E_a:.3g}, E_m {res.E_m:.3g}", fontsize=9)

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import hashlib
 import io
 import json
 import os
@@ -34,7 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from convnav.atomic import atomic_write_text, check_output_folder
+from convnav.atomic import atomic_write_text, check_output_folder, file_sha256
 from convnav.errors import ConvnavError, PlanFormatError, check_integer, json_number
 from convnav.executors import EXECUTORS, map_units
 from convnav.experiment import read_trials_csv
@@ -89,10 +88,6 @@ def run_physics_unit(unit: PhysicsUnit) -> dict[str, Any]:
             "wall_s": time.perf_counter() - t,
             "realtime_factor": json_number(c.physics.realtime_factor),
             "plan_sha256": unit.plan_sha256}
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def physics_csv(rows: Sequence[dict[str, Any]]) -> str:
@@ -261,7 +256,7 @@ def physics_units(exp_dir: Path, methods: Sequence[str] | None, trials: int | No
             if not plan.is_file():
                 raise PhysicsExperimentError(f"{plan}: the plan of a successful row is "
                                              "missing; rerun convnav experiment on DIR")
-            out.append(PhysicsUnit(m, r["trial"], str(plan), _sha256(plan), options,
+            out.append(PhysicsUnit(m, r["trial"], str(plan), file_sha256(plan), options,
                                    resolution))
     return out
 

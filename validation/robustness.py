@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import hashlib
 import io
 import json
 import math
@@ -31,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from convnav.atomic import atomic_write_text, check_output_folder, save_figure
+from convnav.atomic import atomic_write_text, check_output_folder, file_sha256, save_figure
 from convnav.errors import InvalidParameterError, json_number
 from convnav.executors import map_units
 from validation.imperfections import LEVELS, Imperfections
@@ -151,10 +150,6 @@ def summarize(rows: list[dict[str, Any]], levels: list[float],
     return out
 
 
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def run_sweep(sources: list[tuple[str, str, Path]], axis: str, levels: list[float],
               base: SwarmOptions, out: Path, *, jobs: int = 1, executor: str = "process",
               scheduler: str | None = None, on_row: Any = None) -> dict[str, Any]:
@@ -174,7 +169,7 @@ def run_sweep(sources: list[tuple[str, str, Path]], axis: str, levels: list[floa
     rows_dir = out / "rows"
     want = {"format": "convnav-robustness/1", "axis": axis,
             "levels": [json_number(x) for x in lv],
-            "base": {k: v for k, v in _config(base).items()}}
+            "base": _config(base)}
     cfg_path = out / "config.json"
     if cfg_path.exists():
         have = read_json_file(cfg_path, "robustness config")
@@ -186,7 +181,7 @@ def run_sweep(sources: list[tuple[str, str, Path]], axis: str, levels: list[floa
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(cfg_path, json.dumps(want, indent=2, sort_keys=True))
     rows_dir.mkdir(exist_ok=True)
-    units = [RobustUnit(label, m, str(p), _sha256(p), axis, x, _at(base, axis, x))
+    units = [RobustUnit(label, m, str(p), file_sha256(p), axis, x, _at(base, axis, x))
              for label, m, p in sources for x in lv]
     done: dict[str, dict[str, Any]] = {}
     for u in units:
