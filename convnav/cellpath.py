@@ -152,3 +152,80 @@ def resample_polyline(path: FloatArray, n: int) -> FloatArray:
     target = np.linspace(0.0, arc[-1], n)
     return np.stack([np.interp(target, arc, path[:, 0]), np.interp(target, arc, path[:, 1])],
                     -1)
+
+
+TERRAIN_SPACING = 0.025  # map units (1% of the paper map's smaller side)
+TERRAIN_MARGIN = 0.15  # the path keeps this fraction of the slope window inside its bounds
+TERRAIN_MOVES = np.array([(dx, dy) for dx in range(-2, 3) for dy in range(-2, 3)
+                          if (dx or dy) and math.gcd(dx, dy) == 1])
+
+
+def traversable_path(hill: Hill, start: ArrayLike, goal: ArrayLike, floor: float,
+                     ceiling: float, *, spacing: float = TERRAIN_SPACING) -> FloatArray | None:
+    """The shortest polyline (M, 2) from ``start`` to ``goal`` over ground whose slope
+    |grad h| stays inside [floor, ceiling] with a margin, or None when there is none.
+
+    The graph is a lattice of ``spacing`` over the map; a node is open where its slope lies
+    inside the window shrunk by TERRAIN_MARGIN of its width on each side (in log slope when
+    the ceiling is infinite: 1.5 x the floor), and a move (16 directions, up to 2 steps) is
+    allowed when its midpoint is open too. Start and goal join the nearest open nodes
+    within 3 spacings. T-OPT's guess on rough terrain, where the straight line crosses flat
+    or steep ground; the optimizer's constraints decide feasibility."""
+    d = hill.domain
+    xs = np.linspace(d.x_min, d.x_max, max(2, round((d.x_max - d.x_min) / spacing) + 1))
+    ys = np.linspace(d.y_min, d.y_max, max(2, round((d.y_max - d.y_min) / spacing) + 1))
+    lo, hi = _slope_window(floor, ceiling)
+
+    def open_at(q: FloatArray) -> NDArray[np.bool_]:
+        s = np.linalg.norm(hill.gradient(q), axis=-1)
+        return (s >= lo) & (s <= hi)
+
+    grid = np.stack(np.meshgrid(xs, ys), axis=-1)  # (ny, nx, 2)
+    ok = open_at(grid)
+    ny, nx = ok.shape
+    index = -np.ones((ny, nx), dtype=np.int64)
+    iy, ix = np.nonzero(ok)
+    n = iy.size
+    if n == 0:
+        return None
+    index[iy, ix] = np.arange(n)
+    pts = grid[iy, ix]
+    rows, cols, weights = [], [], []
+    for dx, dy in TERRAIN_MOVES:
+        jx, jy = ix + dx, iy + dy
+        inside = (jx >= 0) & (jx < nx) & (jy >= 0) & (jy < ny)
+        inside[inside] = ok[jy[inside], jx[inside]]
+        src = np.flatnonzero(inside)
+        dst = index[jy[src], jx[src]]
+        keep = open_at(0.5 * (pts[src] + pts[dst]))
+        rows.append(src[keep])
+        cols.append(dst[keep])
+        weights.append(np.full(int(keep.sum()), math.hypot(dx, dy) * spacing))
+    ends = [np.asarray(start, dtype=float).reshape(2), np.asarray(goal, dtype=float).reshape(2)]
+    for k, q in enumerate(ends):  # start: node n (edges out), goal: node n + 1 (edges in)
+        dist = np.hypot(pts[:, 0] - q[0], pts[:, 1] - q[1])
+        near = np.flatnonzero(dist <= 3.0 * spacing)
+        src, dst = (np.full(near.size, n), near) if k == 0 else (near, np.full(near.size, n + 1))
+        rows.append(src)
+        cols.append(dst)
+        weights.append(np.maximum(dist[near], 1e-12))
+    graph = coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))),
+                       shape=(n + 2, n + 2)).tocsr()
+    dist, pred = dijkstra(graph, directed=True, indices=n, return_predecessors=True)
+    if not np.isfinite(dist[n + 1]):
+        return None
+    path = [ends[1]]
+    node = int(pred[n + 1])
+    while node != n:
+        path.append(pts[node])
+        node = int(pred[node])
+    path.append(ends[0])
+    return np.vstack(path[::-1])
+
+
+def _slope_window(floor: float, ceiling: float) -> tuple[float, float]:
+    """[floor, ceiling] shrunk by TERRAIN_MARGIN of its width at each side."""
+    if not math.isfinite(ceiling) or ceiling <= 0.0:
+        return (1.0 + 3.0 * TERRAIN_MARGIN) * floor, math.inf
+    width = ceiling - floor
+    return floor + TERRAIN_MARGIN * width, ceiling - TERRAIN_MARGIN * width

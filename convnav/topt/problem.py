@@ -39,10 +39,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from convnav.cellpath import cell_map_path, resample_polyline
+from convnav.cellpath import cell_map_path, resample_polyline, traversable_path
 from convnav.contraction import ContractionCheck, CurvatureCells
 from convnav.controller import clip_power, power_bounds, power_field
 from convnav.discretization import Discretization
+from convnav.divergence import strict_contraction_possible
 from convnav.errors import InvalidParameterError, check_choice, check_integer, check_number
 from convnav.hill import Hill
 from convnav.plan import Plan
@@ -266,6 +267,49 @@ def cell_map_guess(hill: Hill, problem: PlanningProblem, options: ToptOptions,
     vel[:-1] = np.diff(pos, axis=0) / options.grid.dt
     vel[-1] = vel[-2]
     return Guess(pos, vel, contraction_seeking_powers(hill, pos, options), "cell_map")
+
+
+def crosses_bounds(hill: Hill, positions: ArrayLike, options: ToptOptions,
+                   samples: int = 400) -> bool:
+    """Whether the polyline ``positions`` crosses ground outside T-OPT's slope window
+    [min_slope, max_slope] (sampled at ``samples`` points by arc length)."""
+    pts = resample_polyline(np.asarray(positions, dtype=float), samples)
+    slope = np.linalg.norm(hill.gradient(pts), axis=-1)
+    ceiling = options.max_slope or math.inf
+    return bool(np.any(slope < (options.min_slope or 0.0)) or np.any(slope > ceiling))
+
+
+def terrain_guess(hill: Hill, problem: PlanningProblem, options: ToptOptions) -> Guess | None:
+    """The shortest path over traversable ground (``convnav.cellpath.traversable_path``)
+    resampled to the grid at constant speed, p = 1 clipped; None when there is none."""
+    path = traversable_path(hill, problem.start, problem.goal, options.min_slope or 0.0,
+                            options.max_slope or math.inf)
+    if path is None:
+        return None
+    pos = resample_polyline(path, options.grid.n)
+    vel = np.empty_like(pos)
+    vel[:-1] = np.diff(pos, axis=0) / options.grid.dt
+    vel[-1] = vel[-2]
+    return Guess(pos, vel, np.full(options.grid.n, clip_power(1.0, options.p_bounds)),
+                 "traversable_path")
+
+
+def impossible_start(hill: Hill, q0: NDArray[np.float64], options: ToptOptions) -> str | None:
+    """A proof of infeasibility that needs no solve, or None.
+
+    D_m < 0 at the fixed start q_0 needs a p in the power bounds with
+    det(H(q_0)) (p - 1) < 0 (Lemma 2, eq. 15); with p = 1 only, Lemma 1 rules it out
+    everywhere."""
+    if options.mode is not Mode.DM:
+        return None
+    lo, hi = options.p_bounds
+    if lo == hi == 1.0:
+        return "D_m < 0 is impossible with p = 1 (Lemma 1)"
+    if not (strict_contraction_possible(hill, q0, lo)
+            or strict_contraction_possible(hill, q0, hi)):
+        return (f"D_m < 0 is impossible at the start for p in [{lo}, {hi}]: "
+                "det(H) (p - 1) < 0 fails there (Lemma 2, eq. 15)")
+    return None
 
 
 def options_summary(options: ToptOptions) -> dict[str, Any]:

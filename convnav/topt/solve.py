@@ -19,9 +19,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from convnav.contraction import certify, curvature_cells
-from convnav.divergence import strict_contraction_possible
+from convnav.controller import clip_power
 from convnav.errors import InvalidParameterError
-from convnav.flat import max_slope, planning_slope
+from convnav.flat import max_slope, min_slope, planning_slope
 from convnav.hill import Hill
 from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan
 from convnav.planning import PlanningProblem
@@ -39,10 +39,14 @@ from convnav.topt.problem import (
     ToptOptions,
     cell_map_guess,
     contraction_seeking_powers,
+    crosses_bounds,
     guess_from_plan,
+    impossible_start,
     options_summary,
     straight_line_guess,
+    terrain_guess,
 )
+from convnav.topt.reshoot import reshoot
 from convnav.topt.result import (
     FEASIBILITY_TOL,
     Status,
@@ -50,6 +54,7 @@ from convnav.topt.result import (
     solve_summary,
     with_effort,
 )
+from convnav.topt.rough import REFINE_MIN_TIME, refine_until_followed, time_left
 from convnav.topt.units import init_in_map_units, result_in_plan_units
 from convnav.waypoints import segments_from_waypoints
 
@@ -157,6 +162,8 @@ class Topt:
         q0 = problem.start
         if init is None:
             guess = straight_line_guess(problem, options)
+            if crosses_bounds(self.work, guess.positions, options):
+                guess = terrain_guess(self.work, problem, options) or guess
         elif isinstance(init, Plan):
             guess = guess_from_plan(init, self.work, options)
         elif isinstance(init, Guess):
@@ -185,19 +192,22 @@ class Topt:
                 guess = cell_map_guess(self.work, problem, options, cells) or guess
             before = time.perf_counter() - t1  # the check and the guess are solve time
         else:
-            reason = self._impossible(q0, options)
+            reason = impossible_start(self.work, q0, options)
             if reason is not None:
                 return self._solve_once(problem, options, backend, guess, method,
                                         skip=(Status.INFEASIBLE, reason))
             before = 0.0
-        if options.mode is Mode.DM and options.objective is not Objective.SHORTEST:
-            res = self._solve_dm_two_phase(problem, options, backend, guess, method)
+        if options.objective is not Objective.SHORTEST and (
+                options.mode is Mode.DM or planning_slope(self.work)):
+            res = self._solve_two_phase(problem, options, backend, guess, method)
         else:
             res = self._solve_once(problem, options, backend, guess, method)
             if res.status is Status.INFEASIBLE and res.max_violation <= FEASIBILITY_TOL:
                 res = self._from_feasible_point(problem, options, backend, res, method)
-        return proven_path(replace(res, solve_time_s=res.solve_time_s + before), options,
-                           self.work)
+        res = replace(res, solve_time_s=res.solve_time_s + before)
+        res = refine_until_followed(
+            res, options, lambda o, g: self._solve_once(problem, o, backend, g, method))
+        return proven_path(res, options, self.work)
 
     def _from_feasible_point(self, problem: PlanningProblem, options: ToptOptions,
                              backend: str, claimed: ToptResult,
@@ -249,31 +259,16 @@ class Topt:
                          goal_half_width=goal_half_width)
         return with_effort(res, before)
 
-    def _impossible(self, q0: NDArray[np.float64], options: ToptOptions) -> str | None:
-        """A proof of infeasibility that needs no solve, or None.
-
-        D_m < 0 at the fixed start q_0 needs a p in the power bounds with
-        det(H(q_0)) (p - 1) < 0 (Lemma 2, eq. 15); with p = 1 only, Lemma 1 rules it out
-        everywhere."""
-        if options.mode is not Mode.DM:
-            return None
-        lo, hi = options.p_bounds
-        if lo == hi == 1.0:
-            return "D_m < 0 is impossible with p = 1 (Lemma 1)"
-        if not (strict_contraction_possible(self.work, q0, lo)
-                or strict_contraction_possible(self.work, q0, hi)):
-            return (f"D_m < 0 is impossible at the start for p in [{lo}, {hi}]: "
-                    "det(H) (p - 1) < 0 fails there (Lemma 2, eq. 15)")
-        return None
-
-    def _solve_dm_two_phase(
+    def _solve_two_phase(
         self, problem: PlanningProblem, options: ToptOptions, backend: str, guess: Guess,
         method: str | None,
     ) -> ToptResult:
-        """D_m < 0: first find a feasible path (the path term alone under the same
-        constraints, p at the contraction-seeking side of 1), then minimize the full cost
-        from it. From the straight line directly IPOPT rarely converges on this problem
-        (measured: 0 of 12 pairs at 1000 iterations; two phases: 3 of 20).
+        """D_m < 0, and every mode on ground that can be flat (grids, DEMs): first find a
+        feasible path (the path term alone under the same constraints; under D_m < 0 with p
+        at the contraction-seeking side of 1), then minimize the full cost from it. From
+        the straight line directly IPOPT rarely converges on these problems (measured under
+        D_m < 0: 0 of 12 pairs at 1000 iterations, two phases: 3 of 20; on the Jacksboro
+        DEM, m2: 0 of 2 pairs within the 60 s limit, two phases: see docs/hills.md).
 
         Under the path-wise rule the feasibility phase gets at most PHASE1_MAX_ITER
         iterations (measured over the 200 trials: every one that converged did so within
@@ -282,12 +277,15 @@ class Topt:
         cost phase then fails from a feasible point, the result is the feasibility phase's
         plan (it meets every constraint; its objective is the path term alone), with
         ``solver_status`` and ``stats["cost_phase"]`` saying so."""
-        guess = Guess(guess.positions, guess.velocities,
-                      contraction_seeking_powers(self.work, guess.positions, options),
-                      f"{guess.source}_dm_powers")
+        if options.mode is Mode.DM:
+            guess = Guess(guess.positions, guess.velocities,
+                          contraction_seeking_powers(self.work, guess.positions, options),
+                          f"{guess.source}_dm_powers")
         cap = min(options.max_iter, PHASE1_MAX_ITER) if options.path_wise else options.max_iter
         first = self._solve_once(
-            problem, replace(options, objective=Objective.SHORTEST, max_iter=cap),
+            problem, replace(options, objective=Objective.SHORTEST, max_iter=cap,
+                             p_fixed=None if options.mode is not Mode.NONE
+                             else clip_power(1.0, options.p_bounds)),
             backend, guess, method)
         found = Guess(first.positions, first.velocities, first.powers, "dm_feasibility_phase")
         skip = None
@@ -296,8 +294,15 @@ class Topt:
             status = Status.FAILED if first.status.converged else first.status
             skip = (status, f"feasibility phase ended {first.status.value}: "
                             f"{first.solver_status}")
-        second = self._solve_once(problem, options, backend, found, method, skip=skip,
-                                  phase1=first)
+        left = options.time_limit - first.solve_time_s
+        if skip is None and left < REFINE_MIN_TIME:
+            skip = (Status.TIME_LIMIT, f"the feasibility phase used {first.solve_time_s:.1f} "
+                                       f"s of the {options.time_limit:g} s limit")
+        # the cost phase gets what is left of the limit
+        second = self._solve_once(
+            problem, replace(options, time_limit=time_left(options.time_limit,
+                                                           first.solve_time_s)),
+            backend, found, method, skip=skip, phase1=first)
         if second.feasible or not first.feasible:
             return second
         digest = {"status": second.status.value, "solver_status": second.solver_status,
@@ -361,10 +366,19 @@ class Topt:
         init_obj = float(np.asarray(nlp.f_obj(w0, prm)[0]).item())
         pos, vel, powers = nlp.unpack(w)
         seg = segments_from_waypoints(self.work, pos, vel, powers, options.grid.dt)
+        stats = out.stats
+        if (planning_slope(self.work) and out.status.converged
+                and max(violations.values()) <= FEASIBILITY_TOL):
+            # rough terrain: the executed robot must pass through the optimized waypoints
+            t = time.perf_counter()
+            fix = reshoot(self.work, seg, pos, floor=min_slope(self.work))
+            seg = fix.segments
+            solve_time += time.perf_counter() - t
+            stats = {**stats, "reshoot": fix.summary()}
         term_map = dict(zip(TERM_NAMES, terms, strict=True))
         summary = solve_summary(out.status, out.solver_status, backend, objective, term_map,
                                 violations, out.iterations, solve_time, build_time, init_obj,
-                                init_viol, out.stats)
+                                init_viol, stats)
         meta = {"planner": "topt", "options": options_summary(options), "init": guess.source,
                 "solve": summary}
         plan = Plan(
@@ -377,5 +391,5 @@ class Topt:
             objective=objective, terms=term_map, max_violation=max(violations.values()),
             violations=violations, iterations=out.iterations, solve_time_s=solve_time,
             build_time_s=build_time, plan=plan, positions=pos, velocities=vel, powers=powers,
-            initial_objective=init_obj, initial_violation=init_viol, stats=out.stats,
+            initial_objective=init_obj, initial_violation=init_viol, stats=stats,
         )

@@ -1,0 +1,160 @@
+"""Re-aiming T-OPT's segments at its waypoints with an accurate integrator.
+
+T-OPT ties consecutive waypoints by a few RK4 steps of each segment's controller. On rough
+terrain (a DEM's valleys, near flat ground) that shooting is accurate to centimetres per
+segment, and a divergent plan (m1's p = 1 above all) amplifies those errors a thousandfold:
+the executed robot, which starts exactly at the start, then misses the goal although the
+optimized path reaches it. Measured on the Jacksboro DEM (50 pairs, m1): the executed end
+was 0.1 m to 1.2 km from the last waypoint.
+
+The fix keeps the optimized path and corrects the controls: segment by segment, from where
+the executed robot really is, Newton's method on the segment's heading theta and gain
+log alpha (p and the duration stay) puts the accurate flow's end (Dormand-Prince, rtol
+RTOL) on the next waypoint. The executed robot then passes through every waypoint, so
+nothing accumulates. The corrections are as small as the shooting's errors (their largest
+is reported); a segment whose end cannot be reached within NEWTON_STEPS keeps its best
+controls and the report says how far it ends (inf: its integration failed, and the
+segments after it are left as they were).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.integrate import solve_ivp
+
+from convnav.controller import power_field
+from convnav.hill import Hill
+from convnav.plan import Segments
+
+FloatArray = NDArray[np.float64]
+RTOL = 1e-10
+NEWTON_STEPS = 8
+PROBE = 1e-6  # finite-difference step in theta [rad] and log alpha
+MAX_CHANGE = 0.2  # the largest Newton step in theta [rad] and in log alpha
+MISS_TOLERANCE = 1e-6  # relative to the largest coordinate, for ``reached``
+FLAT_SAMPLES = 33  # points per segment at which the executed path's slope is checked
+MAX_EVALUATIONS = 5000  # field evaluations per integration (a segment is ~50 RK steps)
+
+
+class _Spent(Exception):
+    """An integration ran out of its evaluation budget (stiff or flat ground)."""
+
+
+@dataclass(frozen=True)
+class Reshoot:
+    """The corrected segments and what the correction did: the largest change of heading
+    [rad] and of log gain, and the largest distance [plan units] between a segment's
+    executed end and its waypoint after the correction (``before``: without it);
+    ``reached``: every segment ends within MISS_TOLERANCE of the map's size of its
+    waypoint; ``failed_at``: the segment whose executed path fails (its integration, or
+    flat ground), None when none does."""
+
+    segments: Segments
+    max_heading_change: float
+    max_log_gain_change: float
+    max_miss: float
+    max_miss_before: float
+    reached: bool
+    failed_at: int | None = None
+
+    def summary(self) -> dict[str, float | bool | int | None]:
+        """A JSON-ready digest for the plan's solve metadata."""
+        return {"max_heading_change_deg": math.degrees(self.max_heading_change),
+                "max_log_gain_change": self.max_log_gain_change,
+                "max_miss": self.max_miss, "max_miss_before": self.max_miss_before,
+                "reached": self.reached, "failed_at": self.failed_at}
+
+
+def _ends(hill: Hill, z: FloatArray, theta: FloatArray, p: float, alpha: FloatArray,
+          duration: float, scale: float) -> FloatArray:
+    """The accurate flow's ends (n, 2) from z under n controls (theta, alpha) at once."""
+    return _flow(hill, z, theta, p, alpha, duration, scale)[-1]
+
+
+def _flow(hill: Hill, z: FloatArray, theta: FloatArray, p: float, alpha: FloatArray,
+          duration: float, scale: float, samples: int | None = None) -> FloatArray:
+    """The accurate flow (T, n, 2) from z under n controls, at ``samples`` equal times
+    (its end last) or at its end alone (all NaN when the integration fails or runs out of
+    its budget)."""
+    n = theta.size
+    count = [0]
+
+    def rhs(_t: float, y: FloatArray) -> FloatArray:
+        count[0] += 1
+        if count[0] > MAX_EVALUATIONS:
+            raise _Spent
+        q = y.reshape(n, 2)
+        return power_field(hill, q, theta, np.full(n, p), alpha).reshape(-1)
+
+    try:
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            sol = solve_ivp(rhs, (0.0, duration), np.tile(z, n), method="DOP853", rtol=RTOL,
+                            atol=RTOL * scale, t_eval=None if samples is None
+                            else np.linspace(0.0, duration, samples))
+    except _Spent:
+        return np.full((1, n, 2), np.nan)
+    if sol.status != 0:
+        return np.full((1, n, 2), np.nan)
+    y = sol.y if samples is not None else sol.y[:, -1:]
+    return np.asarray(y.T, dtype=float).reshape(-1, n, 2)
+
+
+def reshoot(hill: Hill, segments: Segments, waypoints: FloatArray,
+            floor: float = 0.0) -> Reshoot:
+    """Segments whose accurate execution from ``waypoints[0]`` passes through every
+    waypoint (module docstring). ``waypoints`` (N, 2), N - 1 = the number of segments.
+    ``floor``: the smallest |grad h| the executed path may reach (at the integrator's
+    steps); a segment that goes below it stops the correction there (``failed_at``)."""
+    pts = np.asarray(waypoints, dtype=float)
+    theta = np.array(segments.theta, dtype=float)
+    alpha = np.array(segments.alpha, dtype=float)
+    scale = float(np.max(np.abs(pts))) + 1.0
+    z = pts[0].copy()
+    d_theta = d_gain = miss = miss_before = 0.0
+    flat_at: int | None = None
+    for k in range(theta.size):
+        p, dur, target = float(segments.p[k]), float(segments.duration[k]), pts[k + 1]
+        th, lg = theta[k], math.log(alpha[k])
+        tol = 1e-8 * (float(np.linalg.norm(target - pts[k])) + 1e-12 * scale)
+        best = (math.inf, th, lg)
+        for step in range(NEWTON_STEPS + 1):
+            ends = _ends(hill, z, np.array([th, th + PROBE, th]), p,
+                         np.exp([lg, lg, lg + PROBE]), dur, scale)
+            r = ends[0] - target
+            err = float(np.linalg.norm(r))
+            if not math.isfinite(err):
+                break
+            if step == 0:
+                miss_before = max(miss_before, err)
+            if err < best[0]:
+                best = (err, th, lg)
+            if err <= tol or step == NEWTON_STEPS:
+                break
+            jac = np.column_stack([ends[1] - ends[0], ends[2] - ends[0]]) / PROBE
+            try:
+                delta = np.linalg.solve(jac, -r)
+            except np.linalg.LinAlgError:
+                break
+            delta *= min(1.0, MAX_CHANGE / max(float(np.max(np.abs(delta))), 1e-300))
+            th, lg = th + float(delta[0]), lg + float(delta[1])
+        err, th, lg = best
+        d_theta = max(d_theta, abs(th - theta[k]))
+        d_gain = max(d_gain, abs(lg - math.log(alpha[k])))
+        theta[k], alpha[k] = th, math.exp(lg)
+        path = _flow(hill, z, np.array([th]), p, np.array([alpha[k]]), dur, scale,
+                     samples=FLAT_SAMPLES)[:, 0]
+        z = path[-1]
+        miss = max(miss, float(np.linalg.norm(z - target)))
+        low = float(np.min(np.linalg.norm(hill.gradient(path), axis=-1)))
+        if not (np.all(np.isfinite(z)) and low >= floor):
+            # the rest keep their controls; the report says where and why
+            miss, flat_at = math.inf, k
+            break
+    out = Segments(theta=theta, p=np.asarray(segments.p, dtype=float), alpha=alpha,
+                   duration=np.asarray(segments.duration, dtype=float))
+    return Reshoot(out, d_theta, d_gain, miss, miss_before, miss <= MISS_TOLERANCE * scale,
+                   flat_at)

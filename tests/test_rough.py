@@ -1,0 +1,81 @@
+"""T-OPT on rough terrain: the traversable-path guess and the re-aimed segments, on the
+small DEM with a flat floor (tests/problems.py)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from convnav.cellpath import traversable_path
+from convnav.controller import power_field
+from convnav.flat import planning_slope
+from convnav.hill import hill_from_spec
+from convnav.plan import Plan, Segments
+from convnav.scale import working_hill
+from convnav.simulate import simulate
+from convnav.topt.presets import TOPT_PRESETS
+from convnav.topt.problem import ToptOptions, crosses_bounds
+from convnav.topt.reshoot import reshoot
+from convnav.topt.solve import Topt
+from tests.problems import write_small_dem
+
+START, GOAL = (2.0, 16.0), (16.0, 2.0)  # metres: the straight line crosses the flat floor
+
+
+@pytest.fixture(scope="module")
+def hill(tmp_path_factory: pytest.TempPathFactory) -> object:
+    spec = write_small_dem(tmp_path_factory.mktemp("rough"))
+    return hill_from_spec(json.loads(Path(spec).read_text()), Path(spec).parent)
+
+
+def test_the_traversable_path_goes_around_the_flat_floor(hill: object) -> None:
+    work, s = working_hill(hill)  # type: ignore[arg-type]
+    floor = planning_slope(work)
+    a, b = np.array(START) / s, np.array(GOAL) / s
+    options = ToptOptions(min_slope=floor, max_slope=0.0)
+    assert crosses_bounds(work, np.array([a, b]), options)
+    path = traversable_path(work, a, b, floor, np.inf)
+    assert path is not None
+    assert np.allclose(path[0], a) and np.allclose(path[-1], b)
+    assert not crosses_bounds(work, path[1:-1], options)  # its lattice part stays off it
+    # ground steeper everywhere than a window's ceiling leaves no path
+    assert traversable_path(work, a, b, floor, 1.2 * floor) is None
+
+
+def test_reshoot_puts_the_executed_robot_on_every_waypoint(hill: object) -> None:
+    h = hill
+    rng = np.random.default_rng(3)
+    k = 6
+    seg = Segments(theta=rng.uniform(-0.6, 0.6, k), p=np.full(k, 1.2),
+                   alpha=np.full(k, 0.05), duration=np.full(k, 40.0))
+    pts = [np.array([30.0, 30.0])]
+    for i in range(k):  # the waypoints: the accurate flow of the true controls
+        def f(_t: float, y: np.ndarray, i: int = i) -> np.ndarray:
+            return power_field(h, y[None], seg.theta[i:i + 1], seg.p[i:i + 1],  # type: ignore[arg-type]
+                               seg.alpha[i:i + 1])[0]
+        pts.append(solve_ivp(f, (0, 40.0), pts[-1], method="DOP853", rtol=1e-12,
+                             atol=1e-12).y[:, -1])
+    wp = np.array(pts)
+    off = Segments(theta=seg.theta + 0.01, p=seg.p, alpha=seg.alpha * 1.01,
+                   duration=seg.duration)
+    fix = reshoot(h, off, wp)  # type: ignore[arg-type]
+    assert fix.reached and fix.max_miss_before > 1e-2 and fix.max_miss < 1e-6
+    assert np.allclose(fix.segments.theta, seg.theta, atol=1e-6)
+    assert np.allclose(fix.segments.alpha, seg.alpha, rtol=1e-6)
+    plan = Plan(hill=h.spec(), start=tuple(wp[0]), goal=tuple(wp[-1]),  # type: ignore[attr-defined]
+                segments=fix.segments, goal_half_width=1.0, method="test")
+    assert np.linalg.norm(simulate(plan, h, particles=3).end - wp[-1]) < 1e-5  # type: ignore[arg-type]
+
+
+def test_topt_crosses_rough_ground_and_the_robot_follows(hill: object) -> None:
+    res = Topt(hill).solve(START, GOAL, TOPT_PRESETS["m1"], method="m1")  # type: ignore[arg-type]
+    assert res.feasible, res.solver_status
+    assert res.plan.meta["init"] == "traversable_path"
+    assert res.stats["reshoot"]["reached"]
+    sim = simulate(res.plan, hill, particles=3)  # type: ignore[arg-type]
+    assert sim.goal_reached
+    assert np.linalg.norm(sim.end - res.positions[-1]) < 1e-4
