@@ -41,7 +41,8 @@ MAX_EVALUATIONS = 5000  # field evaluations per integration (a segment is ~50 RK
 
 
 class _Spent(Exception):
-    """An integration ran out of its evaluation budget (stiff or flat ground)."""
+    """An integration ran out of its evaluation budget (stiff or flat ground) or left the
+    finite numbers."""
 
 
 @dataclass(frozen=True)
@@ -85,7 +86,7 @@ def _flow(hill: Hill, z: FloatArray, theta: FloatArray, p: float, alpha: FloatAr
 
     def rhs(_t: float, y: FloatArray) -> FloatArray:
         count[0] += 1
-        if count[0] > MAX_EVALUATIONS:
+        if count[0] > MAX_EVALUATIONS or not np.all(np.isfinite(y)):
             raise _Spent
         q = y.reshape(n, 2)
         return power_field(hill, q, theta, np.full(n, p), alpha).reshape(-1)
@@ -149,8 +150,8 @@ def reshoot(hill: Hill, segments: Segments, waypoints: FloatArray,
                      samples=FLAT_SAMPLES)[:, 0]
         z = path[-1]
         miss = max(miss, float(np.linalg.norm(z - target)))
-        low = float(np.min(np.linalg.norm(hill.gradient(path), axis=-1)))
-        if not (np.all(np.isfinite(z)) and low >= floor):
+        finite = bool(np.all(np.isfinite(path)))
+        if not (finite and np.min(np.linalg.norm(hill.gradient(path), axis=-1)) >= floor):
             # the rest keep their controls; the report says where and why
             miss, flat_at = math.inf, k
             break
