@@ -262,11 +262,19 @@ def cell_map_guess(hill: Hill, problem: PlanningProblem, options: ToptOptions,
                          options.p_bounds, cells=cells)
     if path is None:
         return None
+    pos, vel = _constant_speed(path, options)
+    return Guess(pos, vel, contraction_seeking_powers(hill, pos, options), "cell_map")
+
+
+def _constant_speed(path: NDArray[np.float64], options: ToptOptions
+                    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """A polyline resampled to the grid's N waypoints by arc length, with Euler velocities
+    (q_{i+1} - q_i) / dt (the last repeats the one before)."""
     pos = resample_polyline(path, options.grid.n)
     vel = np.empty_like(pos)
     vel[:-1] = np.diff(pos, axis=0) / options.grid.dt
     vel[-1] = vel[-2]
-    return Guess(pos, vel, contraction_seeking_powers(hill, pos, options), "cell_map")
+    return pos, vel
 
 
 def crosses_bounds(hill: Hill, positions: ArrayLike, options: ToptOptions,
@@ -286,10 +294,7 @@ def terrain_guess(hill: Hill, problem: PlanningProblem, options: ToptOptions) ->
                             options.max_slope or math.inf)
     if path is None:
         return None
-    pos = resample_polyline(path, options.grid.n)
-    vel = np.empty_like(pos)
-    vel[:-1] = np.diff(pos, axis=0) / options.grid.dt
-    vel[-1] = vel[-2]
+    pos, vel = _constant_speed(path, options)
     return Guess(pos, vel, np.full(options.grid.n, clip_power(1.0, options.p_bounds)),
                  "traversable_path")
 
