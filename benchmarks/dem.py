@@ -57,7 +57,10 @@ def _methods(hill: Hill, pairs: Any) -> dict[str, dict[str, Any]]:
             times.append(res.time_s)
             if res.success and res.plan is not None:
                 ok += 1
-                goal += bool(simulate(res.plan, hill, particles=3).goal_reached)
+                try:
+                    goal += bool(simulate(res.plan, hill, particles=3).goal_reached)
+                except SimulationError:  # the executed robot reached flat ground: not in goal
+                    pass
         out[m] = {"ok": ok, "goal": goal, "n": len(pairs),
                   "median_s": statistics.median(times), "max_s": max(times)}
     return out
