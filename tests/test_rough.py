@@ -79,3 +79,46 @@ def test_topt_crosses_rough_ground_and_the_robot_follows(hill: object) -> None:
     sim = simulate(res.plan, hill, particles=3)  # type: ignore[arg-type]
     assert sim.goal_reached
     assert np.linalg.norm(sim.end - res.positions[-1]) < 1e-4
+
+
+def test_a_cost_phase_cut_off_hands_back_its_best_feasible_iterate() -> None:
+    """IPOPT's iterates are watched: a cost phase stopped at its iteration limit returns the
+    lowest-cost iterate that meets every constraint, which beats its start (the feasibility
+    phase's solution); with too few iterations to reach one, nothing is substituted."""
+    from dataclasses import replace
+
+    from convnav.hill import PaperHill
+    from convnav.planning import PlanningProblem
+    from convnav.topt.ipopt import solve_ipopt
+    from convnav.topt.nlp import violation_report
+    from convnav.topt.problem import Guess
+    from convnav.topt.result import FEASIBILITY_TOL, Status
+    from convnav.topt.rough import best_cost_iterate
+
+    paper = PaperHill()
+    topt = Topt(paper)
+    start, goal = (-1.0, 0.4), (1.2, 1.9)
+    first = topt.solve(start, goal, TOPT_PRESETS["m1"])
+    assert first.feasible
+    problem = PlanningProblem(paper, start, goal, first.plan.goal_half_width)
+    for max_iter, substituted in ((20, True), (4, False)):
+        o = replace(TOPT_PRESETS["m2"], min_slope=0.0, max_slope=0.0, max_iter=max_iter)
+        nlp, _ = topt.nlp(o)
+        lbx, ubx = nlp.bounds(problem, o)
+        guess = Guess(first.positions, first.velocities, first.powers, "m1")
+        w0 = np.clip(nlp.pack(paper, guess, o), lbx, ubx)
+        prm = nlp.parameters(o)
+        out = solve_ipopt(topt, nlp, o, w0, lbx, ubx, prm)
+        assert out.status is Status.ITERATION_LIMIT
+        res = best_cost_iterate(out, nlp, w0, prm, first)
+        if not substituted:
+            assert out.best_feasible is None and res is out
+            continue
+        best = out.best_feasible
+        assert best is not None
+        assert max(violation_report(nlp, best, lbx, ubx, prm).values()) <= FEASIBILITY_TOL
+        f0, fb = (float(nlp.f_obj(w, prm)[0]) for w in (w0, best))
+        assert fb < f0
+        assert res.status is first.status and np.array_equal(res.w, best)
+        assert res.stats["cost_phase"]["objective_best"] == pytest.approx(fb)
+        assert "best feasible iterate" in res.solver_status

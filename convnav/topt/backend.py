@@ -37,6 +37,10 @@ class BackendOutput:
     iterations: int
     stats: dict[str, Any]
     build_time_s: float = 0.0
+    # the lowest-objective iterate that met every constraint and bound, where the backend
+    # watches its iterates (IPOPT), and its iteration number
+    best_feasible: FloatArray | None = None
+    best_iteration: int = -1
 
 
 class SolverCache(Protocol):

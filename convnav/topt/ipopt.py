@@ -2,10 +2,17 @@
 
 The ``nlpsol`` object is built once per problem shape (and iteration/time limits) and kept
 by the ``Topt`` instance; start, goal, bounds and weights change per call without a rebuild.
+
+Every iterate is watched (``BestFeasible``, IPOPT's iteration callback): the one with the
+lowest objective among those that meet every constraint and bound to FEASIBILITY_TOL is
+handed back beside the final iterate. A solve that stops at its limit on rough terrain has
+usually passed through such points (measured on the Jacksboro DEM, m2 pair 0: the cost
+phase's 1000 iterations end infeasible, its best feasible iterate came at iteration 155).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import casadi as ca
@@ -16,7 +23,7 @@ from convnav.topt.backend import BackendOutput, SolverCache
 from convnav.topt.codegen import compiled_nlpsol
 from convnav.topt.nlp import ToptNlp
 from convnav.topt.problem import ToptOptions
-from convnav.topt.result import Status
+from convnav.topt.result import FEASIBILITY_TOL, Status
 
 _STATUS = {
     "Solve_Succeeded": Status.CONVERGED,
@@ -51,6 +58,61 @@ def ipopt_options(o: ToptOptions) -> dict[str, Any]:
     }
 
 
+class BestFeasible(ca.Callback):
+    """IPOPT's iteration callback: keeps the lowest-objective iterate that meets every
+    constraint and bound to FEASIBILITY_TOL (``reset`` before each solve)."""
+
+    def __init__(self, nx: int, ng: int) -> None:
+        ca.Callback.__init__(self)
+        self.nx, self.ng = nx, ng
+        self.reset(np.zeros(nx), np.zeros(nx), np.zeros(ng), np.zeros(ng))
+        self.construct("best_feasible", {})
+
+    def reset(self, lbx: NDArray[np.float64], ubx: NDArray[np.float64],
+              lbg: NDArray[np.float64], ubg: NDArray[np.float64]) -> None:
+        """Clear the record and take this solve's bounds."""
+        self.bounds = (lbx, ubx, lbg, ubg)
+        self.best: NDArray[np.float64] | None = None
+        self.best_f = np.inf
+        self.best_iteration = -1
+        self.count = 0
+
+    def get_n_in(self) -> int:
+        """CasADi's callback protocol: the inputs are nlpsol's outputs."""
+        return int(ca.nlpsol_n_out())
+
+    def get_n_out(self) -> int:
+        """One (ignored) output."""
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        """nlpsol's output names."""
+        return str(ca.nlpsol_out(i))
+
+    def get_name_out(self, i: int) -> str:
+        """The output's name."""
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> Any:
+        """Dense x, f, g and multipliers; empty for p."""
+        size = {"f": 1, "x": self.nx, "lam_x": self.nx, "g": self.ng, "lam_g": self.ng}
+        n = size.get(str(ca.nlpsol_out(i)), 0)
+        return ca.Sparsity.dense(n) if n else ca.Sparsity(0, 0)
+
+    def eval(self, arg: Sequence[ca.DM]) -> list[int]:
+        """Record the iterate if it is feasible and the best so far."""
+        x = np.asarray(arg[0], dtype=float).ravel()
+        f = float(arg[1])
+        g = np.asarray(arg[2], dtype=float).ravel()
+        lbx, ubx, lbg, ubg = self.bounds
+        over = max(np.max(np.maximum(g - ubg, 0.0) + np.maximum(lbg - g, 0.0), initial=0.0),
+                   np.max(np.maximum(x - ubx, 0.0) + np.maximum(lbx - x, 0.0), initial=0.0))
+        if over <= FEASIBILITY_TOL and np.isfinite(f) and f < self.best_f:
+            self.best, self.best_f, self.best_iteration = x.copy(), f, self.count
+        self.count += 1
+        return [0]
+
+
 def solve_ipopt(
     cache: SolverCache, nlp: ToptNlp, o: ToptOptions, w0: NDArray[np.float64],
     lbx: NDArray[np.float64],
@@ -62,11 +124,14 @@ def solve_ipopt(
     where = cache.codegen_dir
 
     def build() -> Any:
+        watch = BestFeasible(nlp.nw, nlp.lbg.size)
+        opts = {**ipopt_options(o), "iteration_callback": watch}
         if where is None:
-            return ca.nlpsol("topt", "ipopt", nlp.nlp, ipopt_options(o))
-        return compiled_nlpsol("topt", nlp.nlp, ipopt_options(o), where)
+            return ca.nlpsol("topt", "ipopt", nlp.nlp, opts), watch
+        return compiled_nlpsol("topt", nlp.nlp, opts, where), watch
 
-    solver, build_time = cache.cached_solver(key, build)
+    (solver, watch), build_time = cache.cached_solver(key, build)
+    watch.reset(lbx, ubx, nlp.lbg, nlp.ubg)
     sol = solver(x0=w0, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg, p=prm)
     stats = solver.stats()
     raw = str(stats.get("return_status", "unknown"))
@@ -77,4 +142,6 @@ def solve_ipopt(
         iterations=int(stats.get("iter_count", 0)),
         stats={"t_wall_total": float(stats.get("t_wall_total", 0.0))},
         build_time_s=build_time,
+        best_feasible=watch.best,
+        best_iteration=watch.best_iteration,
     )

@@ -6,6 +6,13 @@ a segment crosses flat ground or a critical point between the RK4 substeps that 
 checked), the problem is solved again from that solution with twice the RK4 substeps, up to
 MAX_RK4_SUBSTEPS and within what is left of the time limit; a plan still not followed is
 reported as failed, with the segment named.
+
+A cost phase (the second of ``Topt``'s two phases) that stops at its limit without
+converging hands back its best feasible iterate (``best_cost_iterate``) when that beats the
+feasibility phase's solution on the full cost; before, the plan fell back to the
+feasibility phase's (the path term alone). On the Jacksboro DEM IPOPT's cost phase rarely
+converges: the convergent objective keeps falling for hundreds of iterations through ground
+whose curvature changes from cell to cell.
 """
 
 from __future__ import annotations
@@ -13,6 +20,10 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import replace
 
+import numpy as np
+
+from convnav.topt.backend import BackendOutput
+from convnav.topt.nlp import ToptNlp
 from convnav.topt.problem import Guess, ToptOptions
 from convnav.topt.result import Status, ToptResult, with_effort
 
@@ -50,3 +61,28 @@ def refine_until_followed(res: ToptResult, options: ToptOptions,
             f"units in segment {fix['failed_at']}: flat ground or a critical point between "
             "waypoints)"))
     return res
+
+
+def best_cost_iterate(out: BackendOutput, nlp: ToptNlp, w0: np.ndarray, prm: np.ndarray,
+                      phase1: ToptResult) -> BackendOutput:
+    """``out`` of a cost phase started from the feasibility phase's solution w0, or, when it
+    stopped without converging, its best feasible iterate where that has a lower full cost
+    than w0. The status is then the feasibility phase's (the plan meets every constraint,
+    as that phase's does) and ``solver_status`` and ``stats["cost_phase"]`` say what
+    happened."""
+    best = out.best_feasible
+    if out.status.converged or best is None or not phase1.feasible:
+        return out
+    f_best = float(np.asarray(nlp.f_obj(best, prm)[0]).item())
+    f_start = float(np.asarray(nlp.f_obj(w0, prm)[0]).item())
+    if not f_best < f_start:
+        return out
+    digest = {"status": out.status.value, "solver_status": out.solver_status,
+              "best_iteration": out.best_iteration, "objective_start": f_start,
+              "objective_best": f_best}
+    return replace(
+        out, w=best, status=phase1.status, stats={**out.stats, "cost_phase": digest},
+        solver_status=(f"{phase1.solver_status}; the cost phase stopped ({out.solver_status}"
+                       f"), so the plan is its best feasible iterate (iteration "
+                       f"{out.best_iteration}, objective {f_best:.4g} against the "
+                       f"feasibility phase's {f_start:.4g})"))

@@ -27,6 +27,7 @@ from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan
 from convnav.planning import PlanningProblem
 from convnav.scale import default_goal_half_width, working_hill
 from convnav.symbolic import HillFunctions
+from convnav.topt import rough
 from convnav.topt.assess import proven_path
 from convnav.topt.backend import Backend, BackendOutput
 from convnav.topt.backends import REGISTRY
@@ -47,14 +48,7 @@ from convnav.topt.problem import (
     terrain_guess,
 )
 from convnav.topt.reshoot import reshoot
-from convnav.topt.result import (
-    FEASIBILITY_TOL,
-    Status,
-    ToptResult,
-    solve_summary,
-    with_effort,
-)
-from convnav.topt.rough import REFINE_MIN_TIME, refine_until_followed, time_left
+from convnav.topt.result import FEASIBILITY_TOL, Status, ToptResult, solve_summary, with_effort
 from convnav.topt.units import init_in_map_units, result_in_plan_units
 from convnav.waypoints import segments_from_waypoints
 
@@ -205,7 +199,7 @@ class Topt:
             if res.status is Status.INFEASIBLE and res.max_violation <= FEASIBILITY_TOL:
                 res = self._from_feasible_point(problem, options, backend, res, method)
         res = replace(res, solve_time_s=res.solve_time_s + before)
-        res = refine_until_followed(
+        res = rough.refine_until_followed(
             res, options, lambda o, g: self._solve_once(problem, o, backend, g, method))
         return proven_path(res, options, self.work)
 
@@ -271,22 +265,25 @@ class Topt:
         DEM, m2: 0 of 2 pairs within the 60 s limit, two phases: see docs/hills.md).
 
         Under the path-wise rule the feasibility phase gets at most PHASE1_MAX_ITER
-        iterations (measured over the 200 trials: every one that converged did so within
-        262); the paper's waypoint rule keeps ``max_iter`` (its straight-line phase needs
-        more: 18 successes of 200 with the cap against 23 without). When the
-        cost phase then fails from a feasible point, the result is the feasibility phase's
-        plan (it meets every constraint; its objective is the path term alone), with
-        ``solver_status`` and ``stats["cost_phase"]`` saying so."""
+        iterations (over the 200 trials every one that converged did so within 262); the
+        waypoint rule keeps ``max_iter`` (18 successes of 200 with the cap, 23 without).
+        A feasibility path the executed robot does not follow is refined first
+        (``refine_until_followed``), and the cost phase uses its finer shooting. When the
+        cost phase then fails from a feasible point, the result is its best feasible
+        iterate (``best_cost_iterate``) or else the feasibility phase's plan (the path term
+        alone), with ``solver_status`` and ``stats["cost_phase"]`` saying so."""
         if options.mode is Mode.DM:
             guess = Guess(guess.positions, guess.velocities,
                           contraction_seeking_powers(self.work, guess.positions, options),
                           f"{guess.source}_dm_powers")
         cap = min(options.max_iter, PHASE1_MAX_ITER) if options.path_wise else options.max_iter
-        first = self._solve_once(
-            problem, replace(options, objective=Objective.SHORTEST, max_iter=cap,
-                             p_fixed=None if options.mode is not Mode.NONE
-                             else clip_power(1.0, options.p_bounds)),
-            backend, guess, method)
+        phase1 = replace(options, objective=Objective.SHORTEST, max_iter=cap,
+                         p_fixed=None if options.mode is not Mode.NONE
+                         else clip_power(1.0, options.p_bounds))
+        first = rough.refine_until_followed(
+            self._solve_once(problem, phase1, backend, guess, method), phase1,
+            lambda o, g: self._solve_once(problem, o, backend, g, method))
+        options = replace(options, rk4_substeps=first.plan.meta["options"]["rk4_substeps"])
         found = Guess(first.positions, first.velocities, first.powers, "dm_feasibility_phase")
         skip = None
         if not first.feasible:
@@ -295,25 +292,27 @@ class Topt:
             skip = (status, f"feasibility phase ended {first.status.value}: "
                             f"{first.solver_status}")
         left = options.time_limit - first.solve_time_s
-        if skip is None and left < REFINE_MIN_TIME:
+        if skip is None and left < rough.REFINE_MIN_TIME:
             skip = (Status.TIME_LIMIT, f"the feasibility phase used {first.solve_time_s:.1f} "
                                        f"s of the {options.time_limit:g} s limit")
         # the cost phase gets what is left of the limit
         second = self._solve_once(
-            problem, replace(options, time_limit=time_left(options.time_limit,
+            problem, replace(options, time_limit=rough.time_left(options.time_limit,
                                                            first.solve_time_s)),
             backend, found, method, skip=skip, phase1=first)
-        if second.feasible or not first.feasible:
+        best = second.stats.get("cost_phase")  # its best feasible iterate (rough.py)
+        if not first.feasible or (second.feasible and (not best or rough.followed(second))):
             return second
         digest = {"status": second.status.value, "solver_status": second.solver_status,
                   "iterations": second.iterations - first.iterations,
-                  "max_violation": second.max_violation}
+                  "max_violation": second.max_violation, **(best or {})}
         return replace(
             first, iterations=second.iterations, solve_time_s=second.solve_time_s,
             build_time_s=second.build_time_s, stats={**first.stats, "cost_phase": digest},
             solver_status=f"{first.solver_status}; the cost phase ended "
-                          f"{second.status.value}, so the plan is the feasibility phase's "
-                          "(path term only)")
+                          f"{digest['status']}" + (" (its best feasible iterate is not "
+                          "followed)" if best else "") + ", so the plan is the feasibility "
+                          "phase's (path term only)")
 
     def _solve_once(
         self, problem: PlanningProblem, options: ToptOptions, backend: str, guess: Guess,
@@ -339,6 +338,8 @@ class Topt:
             t = time.perf_counter()
             out = run(self, nlp, options, w0, lbx, ubx, prm)
             solve_time = time.perf_counter() - t - out.build_time_s
+            if phase1 is not None:
+                out = rough.best_cost_iterate(out, nlp, w0, prm, phase1)
         build_time += out.build_time_s
         if phase1 is not None:
             digest = {"status": phase1.status.value, "iterations": phase1.iterations,
