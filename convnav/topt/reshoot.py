@@ -36,7 +36,12 @@ NEWTON_STEPS = 8
 PROBE = 1e-6  # finite-difference step in theta [rad] and log alpha
 MAX_CHANGE = 0.2  # the largest Newton step in theta [rad] and in log alpha
 MISS_TOLERANCE = 1e-6  # relative to the largest coordinate, for ``reached``
-FLAT_SAMPLES = 33  # points per segment at which the executed path's slope is checked
+FLAT_SAMPLES = 65  # points per segment at which the executed path's slope is checked
+# T-OPT asks the executed path to keep this multiple of the flat threshold (the NLP keeps
+# PLANNING_FACTOR = 3 at its substeps): a dip below it between substeps calls for finer
+# shooting. Measured on Jacksboro m8 pair 0: a segment's path dipped to 0.997x the
+# threshold between 33 samples that all passed 1x, and the simulated robot stopped there.
+EXECUTION_FACTOR = 2.0
 MAX_EVALUATIONS = 5000  # field evaluations per integration (a segment is ~50 RK steps)
 
 

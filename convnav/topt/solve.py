@@ -47,7 +47,7 @@ from convnav.topt.problem import (
     straight_line_guess,
     terrain_guess,
 )
-from convnav.topt.reshoot import reshoot
+from convnav.topt.reshoot import EXECUTION_FACTOR, reshoot
 from convnav.topt.result import FEASIBILITY_TOL, Status, ToptResult, solve_summary, with_effort
 from convnav.topt.units import init_in_map_units, result_in_plan_units
 from convnav.waypoints import segments_from_waypoints
@@ -372,7 +372,7 @@ class Topt:
                 and max(violations.values()) <= FEASIBILITY_TOL):
             # rough terrain: the executed robot must pass through the optimized waypoints
             t = time.perf_counter()
-            fix = reshoot(self.work, seg, pos, floor=min_slope(self.work))
+            fix = reshoot(self.work, seg, pos, floor=EXECUTION_FACTOR * min_slope(self.work))
             seg = fix.segments
             solve_time += time.perf_counter() - t
             stats = {**stats, "reshoot": fix.summary()}
