@@ -37,6 +37,11 @@ def time_left(limit: float, used: float) -> float:
     return max(REFINE_MIN_TIME, REFINE_MIN_TIME * ((limit - used) // REFINE_MIN_TIME))
 
 
+def spent(res: ToptResult) -> float:
+    """Seconds of the time limit a result has used: solving and building its NLPs."""
+    return res.solve_time_s + res.build_time_s
+
+
 def followed(res: ToptResult) -> bool:
     """Whether the executed robot follows the plan's waypoints (True where not checked)."""
     return bool(res.stats.get("reshoot", {}).get("reached", True))
@@ -48,9 +53,9 @@ def refine_until_followed(res: ToptResult, options: ToptOptions,
     runs one solve with the given options from a guess."""
     limit = options.time_limit
     while (res.feasible and not followed(res) and options.rk4_substeps < MAX_RK4_SUBSTEPS
-           and limit - res.solve_time_s >= REFINE_MIN_TIME):
+           and limit - spent(res) >= REFINE_MIN_TIME):
         options = replace(options, rk4_substeps=2 * options.rk4_substeps,
-                          time_limit=time_left(limit, res.solve_time_s))
+                          time_limit=time_left(limit, spent(res)))
         point = Guess(res.positions, res.velocities, res.powers, "coarser shooting")
         res = with_effort(solve(options, point), [res])
     if res.feasible and not followed(res):

@@ -291,14 +291,14 @@ class Topt:
             status = Status.FAILED if first.status.converged else first.status
             skip = (status, f"feasibility phase ended {first.status.value}: "
                             f"{first.solver_status}")
-        left = options.time_limit - first.solve_time_s
+        left = options.time_limit - rough.spent(first)
         if skip is None and left < rough.REFINE_MIN_TIME:
-            skip = (Status.TIME_LIMIT, f"the feasibility phase used {first.solve_time_s:.1f} "
+            skip = (Status.TIME_LIMIT, f"the feasibility phase used {rough.spent(first):.1f} "
                                        f"s of the {options.time_limit:g} s limit")
         # the cost phase gets what is left of the limit
         second = self._solve_once(
             problem, replace(options, time_limit=rough.time_left(options.time_limit,
-                                                           first.solve_time_s)),
+                                                                 rough.spent(first))),
             backend, found, method, skip=skip, phase1=first)
         best = second.stats.get("cost_phase")  # its best feasible iterate (rough.py)
         if not first.feasible or (second.feasible and (not best or rough.followed(second))):
