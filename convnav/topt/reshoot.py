@@ -38,10 +38,11 @@ MAX_CHANGE = 0.2  # the largest Newton step in theta [rad] and in log alpha
 MISS_TOLERANCE = 1e-6  # relative to the largest coordinate, for ``reached``
 FLAT_SAMPLES = 65  # points per segment at which the executed path's slope is checked
 # T-OPT asks the executed path to keep this multiple of the flat threshold (the NLP keeps
-# PLANNING_FACTOR = 3 at its substeps): a dip below it between substeps calls for finer
-# shooting. Measured on Jacksboro m8 pair 0: a segment's path dipped to 0.997x the
-# threshold between 33 samples that all passed 1x, and the simulated robot stopped there.
-EXECUTION_FACTOR = 2.0
+# PLANNING_FACTOR = 3 at its substeps), a margin for the simulator's own integration error:
+# a dip below it calls for finer shooting. Measured on Jacksboro: m8 pair 0 dipped to 0.997x
+# between 33 samples that all passed 1x (its simulated robot stopped there); m1's plans on
+# pairs 0-7 dip to 1.17-3.0x (2x failed three of them).
+EXECUTION_FACTOR = 1.1
 MAX_EVALUATIONS = 5000  # field evaluations per integration (a segment is ~50 RK steps)
 
 
