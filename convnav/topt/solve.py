@@ -297,8 +297,8 @@ class Topt:
                                        f"s of the {options.time_limit:g} s limit")
         # the cost phase gets what is left of the limit
         second = self._solve_once(
-            problem, replace(options, time_limit=rough.time_left(options.time_limit,
-                                                                 rough.spent(first))),
+            problem, replace(options, time_limit=rough.time_left(
+                options.time_limit, rough.spent(first) + rough.FINISH_RESERVE)),
             backend, found, method, skip=skip, phase1=first)
         best = second.stats.get("cost_phase")  # its best feasible iterate (rough.py)
         if not first.feasible or (second.feasible and (not best or rough.followed(second))):
