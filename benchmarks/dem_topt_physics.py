@@ -1,0 +1,70 @@
+"""Physics on T-OPT plans of a real DEM: does the nominal robot end where the kinematic one does?
+
+For each of the first --pairs experiment pairs (``convnav.trials.experiment_pairs``, seed 0)
+of the DEM (matplotlib's Jacksboro crop unless --hill SPEC.json), plans --method with
+``convnav.methods.plan_method``, writes the plan to --out, and compares it in physics
+(``python -m validation compare PLAN --particles P --timestep 0.005 --json``). One row per
+plan: path length, the nominal robot's end against the kinematic end (in metres and as a
+share of the path; the issue's target is 2%), kinematic and physics log E_a, the verdict and
+the robots that went invalid. Runs are long: a 2 km plan takes 2-10 minutes on one core.
+
+    .venv/bin/python benchmarks/dem_topt_physics.py [--method m1] [--pairs 8] [--out DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from convnav.dem import jacksboro_spec
+from convnav.hill import hill_from_spec
+from convnav.methods import plan_method
+from convnav.plancmd import load_hill
+from convnav.planfile import write_plan
+from convnav.trials import experiment_pairs
+
+CROP = [20, 71, 220, 271]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--method", default="m1")
+    ap.add_argument("--pairs", type=int, default=8)
+    ap.add_argument("--particles", type=int, default=4)
+    ap.add_argument("--hill", default=None)
+    ap.add_argument("--out", default="dem_topt_physics")
+    args = ap.parse_args()
+    hill = load_hill(args.hill) if args.hill else hill_from_spec(jacksboro_spec(CROP))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for i, (start, goal) in enumerate(experiment_pairs(hill, args.pairs, seed=0)):
+        res = plan_method(args.method, hill, start, goal, seed=i)
+        if not res.success or res.plan is None:
+            print(f"{args.method} pair {i}: no plan ({res.status})", flush=True)
+            continue
+        path = write_plan(res.plan, out / f"{args.method}_{i:02d}.json")
+        run = subprocess.run([sys.executable, "-m", "validation", "compare", str(path),
+                              "--particles", str(args.particles), "--timestep", "0.005",
+                              "--json"], capture_output=True, text=True, check=False)
+        if not run.stdout.strip():
+            print(f"{args.method} pair {i}: compare failed: {run.stderr.strip()[-200:]}")
+            continue
+        r = json.loads(run.stdout)
+        wp = res.plan.waypoints
+        length = float(np.linalg.norm(np.diff(wp, axis=0), axis=1).sum()) if wp is not None \
+            else math.nan
+        d = float(r["nominal_end_difference"])
+        print(f"{args.method} pair {i}: path {length:.0f} m, nominal end {d:.1f} m from the "
+              f"kinematic ({100 * d / length:.2f}%), log E_a kinematic "
+              f"{math.log(r['kinematic']['E_a']):+.2f} physics {math.log(r['physics']['E_a']):+.2f}"
+              f", verdict {r['verdict']}, invalid robots {len(r['invalid_robots'])}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
