@@ -61,6 +61,18 @@ class _Headings:
 POWER_FRACTIONS = (0.25, 0.5, 0.75, 1.0)  # of the way from 1 to the bound, on the cell's side
 
 
+
+def _number_nodes(mask: NDArray[np.bool_]
+                  ) -> tuple[NDArray[np.int64], NDArray[np.intp], NDArray[np.intp]] | None:
+    """(index, iy, ix): the lattice nodes where ``mask`` holds, numbered 0 .. n - 1 in
+    index (-1 elsewhere), and their rows and columns; None when there are none."""
+    iy, ix = np.nonzero(mask)
+    if iy.size == 0:
+        return None
+    index = -np.ones(mask.shape, dtype=np.int64)
+    index[iy, ix] = np.arange(iy.size)
+    return index, iy, ix
+
 def _cell_powers(sign: int, lo: float, hi: float) -> tuple[float, ...]:
     """The powers a move may use in a cell of this sign: between 1 and the bound on the
     side Lemma 2 needs (the contracting interval's width varies with p)."""
@@ -98,12 +110,11 @@ def cell_map_path(hill: Hill, start: ArrayLike, goal: ArrayLike, goal_half_width
     xs, ys = cells.x[::stride], cells.y[::stride]
     inside = cells.labels[::stride, ::stride] == c0
     ny, nx = inside.shape
-    index = -np.ones((ny, nx), dtype=np.int64)
-    iy, ix = np.nonzero(inside)
-    n = iy.size
-    if n == 0:
+    numbered = _number_nodes(inside)
+    if numbered is None:
         return None
-    index[iy, ix] = np.arange(n)
+    index, iy, ix = numbered
+    n = iy.size
     pts = np.stack([xs[ix], ys[iy]], -1)
     heads = _Headings.at(hill, pts, powers)
     rows, cols, weights = [], [], []
@@ -183,12 +194,11 @@ def traversable_path(hill: Hill, start: ArrayLike, goal: ArrayLike, floor: float
     grid = np.stack(np.meshgrid(xs, ys), axis=-1)  # (ny, nx, 2)
     ok = open_at(grid)
     ny, nx = ok.shape
-    index = -np.ones((ny, nx), dtype=np.int64)
-    iy, ix = np.nonzero(ok)
-    n = iy.size
-    if n == 0:
+    numbered = _number_nodes(ok)
+    if numbered is None:
         return None
-    index[iy, ix] = np.arange(n)
+    index, iy, ix = numbered
+    n = iy.size
     pts = grid[iy, ix]
     rows, cols, weights = [], [], []
     for dx, dy in TERRAIN_MOVES:
