@@ -118,3 +118,37 @@ def test_the_floor_interval_is_a_bootstrap_over_plans() -> None:
     hits = sum(lo <= truth <= hi for lo, hi in (
         floor_interval(rng.normal(-7.8, 0.4, 40), 0.9, resamples=500)[1:] for _ in range(60)))
     assert hits >= 45
+
+
+def test_a_stopped_calibration_resumes_from_its_journal(
+        fake: list[tuple[int, int]], tmp_path: Any) -> None:
+    how = CalibrationOptions(pairs=len(KIN), threshold=-8.0, max_plans=6, min_plans=3,
+                             target_half_width=1e-9, rerun_plans=2)
+    path = tmp_path / "journal.jsonl"
+    entry = calibrate(SwarmOptions(particles=5), how, journal=path)
+    assert len(fake) == 6 + 2  # the first 2 plans rolled out twice, the other 4 once
+    assert entry["statistics"]["run_to_run_median"] == pytest.approx(0.1)
+    lines = path.read_text().splitlines()
+    assert len(lines) == 1 + 9  # the header, then every (pair, method) up to the 6th plan
+    # stopped mid-write: the last attempt is cut off, and only it is redone
+    path.write_text("\n".join(lines[:-1]) + "\n" + lines[-1][:7])
+    fake.clear()
+    again = calibrate(SwarmOptions(particles=5), how, journal=path)
+    assert len(fake) == 1 and again["log_E_a"] == entry["log_E_a"]
+    assert again["plans"] == entry["plans"]
+    assert len(path.read_text().splitlines()) == 10
+
+
+def test_a_journal_of_another_calibration_is_refused(
+        fake: list[tuple[int, int]], tmp_path: Any) -> None:
+    path = tmp_path / "journal.jsonl"
+    how = CalibrationOptions(pairs=len(KIN), min_plans=2, max_plans=3)
+    calibrate(SwarmOptions(particles=5), how, journal=path)
+    with pytest.raises(CalibrationError, match="belongs to another calibration"):
+        calibrate(SwarmOptions(particles=6), how, journal=path)  # another robot count
+    with pytest.raises(CalibrationError, match="belongs to another calibration"):
+        calibrate(SwarmOptions(particles=5), CalibrationOptions(
+            pairs=len(KIN), min_plans=2, max_plans=3, threshold=-7.0), journal=path)
+    path.write_text(path.read_text().splitlines()[0] + "\n{not json\n[]\n")
+    with pytest.raises(CalibrationError, match="line 2 is not a calibration attempt"):
+        calibrate(SwarmOptions(particles=5), how, journal=path)

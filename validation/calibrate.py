@@ -13,15 +13,24 @@ log E_a levels off: that level is the floor. The calibration
    one T-OPT plan in fifty on the paper hill; the calibration reports how many physics
    still follows within the verdict's tolerance, and says when most do: its floor is then
    only an upper bound);
-3. rolls each out in physics twice with the configuration's options: as configured, and
-   with the settle time changed by ``rerun_settle_s`` (the run-to-run spread);
+3. rolls each out in physics with the configuration's options, and the first
+   ``rerun_plans`` (10) once more with the settle time changed by ``rerun_settle_s``: the
+   run-to-run spread, reported beside the floor (the floor's interval already carries it,
+   since each plan's figure is one realization);
 4. takes the floor as the ``quantile`` (0.9) of the first runs' physics log E_a: nine in
    ten saturated plans reach it, so a plan whose physics does not (by more than the
    verdict's 0.15) disagrees with its kinematic prediction beyond the testbed's limit;
 5. stops adding plans once there are ``min_plans`` (10) and the floor's 95% bootstrap
    interval (the plans resampled, ``validation.verdict.floor_interval``) has a half-width
-   of at most ``target_half_width`` (0.15), or at ``max_plans`` (60); the interval is
+   of at most ``target_half_width`` (0.15), or at ``max_plans`` (100); the interval is
    stored with the floor.
+
+Every attempt (a pair and method: infeasible, not saturated, or rolled out with its figures)
+is appended to a journal (``Journal``, one JSON line each, flushed to disk), whose first
+line names the configuration and the calibration's options. Run again with the same
+options and the journal is replayed instead of re-planned and re-rolled, so a calibration
+stopped part-way (an hour or more on 2 cores) resumes where it stopped, and the journal is
+the evidence behind the stored floor.
 
 The floor is for the robot count it was measured with (the hull of more robots samples
 more of their scatter and comes out larger); a count without a calibration gets no floor.
@@ -30,8 +39,10 @@ more of their scatter and comes out larger); a count without a calibration gets 
 from __future__ import annotations
 
 import datetime
+import hashlib
 import json
 import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -39,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-from convnav.atomic import atomic_write_text
+from convnav.atomic import atomic_write_text, check_output_file
 from convnav.errors import check_integer, check_number
 from convnav.hill import Hill, PaperHill
 from convnav.scale import default_goal_half_width
@@ -64,6 +75,7 @@ from validation.verdict import (
 )
 
 CALIBRATION_METHODS = ("m2", "m8", "m9")
+JOURNAL_FORMAT = "convnav-calibration-journal/1"
 
 
 @dataclass(frozen=True)
@@ -76,14 +88,16 @@ class CalibrationOptions:
     quantile: float = 0.9
     rerun_settle_s: float = 0.37
     min_plans: int = 10
-    max_plans: int = 60
+    max_plans: int = 100
     target_half_width: float = 0.15
+    rerun_plans: int = 10
 
     def __post_init__(self) -> None:
         check_integer("pairs", self.pairs, low=1)
         check_integer("seed", self.seed, low=0)
         check_integer("min_plans", self.min_plans, low=2)
         check_integer("max_plans", self.max_plans, low=self.min_plans)
+        check_integer("rerun_plans", self.rerun_plans, low=1)
         check_number("threshold", self.threshold)
         check_number("quantile", self.quantile, low=0.0)
         if self.quantile > 1.0:
@@ -102,18 +116,90 @@ class CalibrationOptions:
         return 0.5 * (hi - lo) <= self.target_half_width
 
 
+class Journal:
+    """A calibration's attempts, one JSON line each, appended and flushed as they finish.
+
+    The first line is ``header`` (the configuration and the calibration's options); a
+    journal with another header belongs to another calibration and is refused. A last line
+    cut off by a stop mid-write is dropped; a corrupt line elsewhere is refused."""
+
+    def __init__(self, path: str | Path, header: dict[str, Any]) -> None:
+        self.path = check_output_file(path, "--journal")
+        self.attempts: dict[tuple[int, str], dict[str, Any]] = {}
+        head = json.dumps(header, sort_keys=True)
+        if not self.path.exists() or self.path.stat().st_size == 0:
+            self._append(head)
+            return
+        data = self.path.read_bytes()
+        if not data.endswith(b"\n"):  # stopped mid-write: drop the partial line
+            data = data[:data.rfind(b"\n") + 1]
+            with open(self.path, "r+b") as f:
+                f.truncate(len(data))
+        lines = data.decode("utf-8", errors="replace").splitlines()
+        try:
+            first = json.loads(lines[0]) if lines else None
+        except json.JSONDecodeError:
+            first = None
+        if first != json.loads(head):
+            raise CalibrationError(
+                f"`--journal` {self.path} belongs to another calibration (other "
+                "configuration, pairs, seed, threshold or methods); give another path")
+        for n, line in enumerate(lines[1:], start=2):
+            try:
+                rec = json.loads(line)
+                self.attempts[(int(rec["pair"]), str(rec["method"]))] = rec
+            except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+                raise CalibrationError(
+                    f"`--journal` {self.path}: line {n} is not a calibration attempt") from None
+
+    def add(self, record: dict[str, Any]) -> None:
+        """Append one attempt (a dict with ``pair``, ``method`` and ``outcome``)."""
+        self.attempts[(record["pair"], record["method"])] = record
+        self._append(json.dumps(record))
+
+    def _append(self, line: str) -> None:
+        with open(self.path, "a", encoding="utf-8") as f:
+            f.write(line + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def journal_header(options: SwarmOptions, how: CalibrationOptions,
+                   hill: Hill) -> dict[str, Any]:
+    """What a journal's attempts depend on: the configuration and the options that decide
+    which plans are drawn, which count as saturated and how they are rolled out."""
+    return {"format": JOURNAL_FORMAT,
+            "configuration": configuration(options, hill, default_goal_half_width(hill)),
+            "pairs": how.pairs, "seed": how.seed, "threshold": how.threshold,
+            "methods": list(CALIBRATION_METHODS), "rerun_settle_s": how.rerun_settle_s,
+            "rerun_plans": how.rerun_plans}
+
+
+def default_journal(options: SwarmOptions, how: CalibrationOptions,
+                    hill: Hill | None = None) -> Path:
+    """``logs/calibrate-<digest>.jsonl``: one journal per calibration, so that the same
+    command resumes its own and no other."""
+    header = journal_header(options.for_hill(hill or PaperHill()), how, hill or PaperHill())
+    digest = hashlib.sha256(json.dumps(header, sort_keys=True).encode()).hexdigest()[:12]
+    return Path("logs") / f"calibrate-{digest}.jsonl"
+
+
 def calibrate(options: SwarmOptions, how: CalibrationOptions | None = None,
               progress: Callable[[str], None] | None = None,
-              hill: Hill | None = None) -> dict[str, Any]:
+              hill: Hill | None = None, journal: str | Path | None = None) -> dict[str, Any]:
     """Measure the floor for ``options`` on ``hill`` (the paper hill by default; pairs as
     the experiment draws them, ``convnav.trials.experiment_pairs``, at the hill's default
-    radius); returns the calibration entry (not written). Raises CalibrationError when
-    fewer than ``min_plans`` saturated plans are found."""
+    radius); returns the calibration entry (not written). ``journal``: the attempts' file
+    (``Journal``), replayed where it already holds them; None keeps them in memory. Raises
+    CalibrationError when fewer than ``min_plans`` saturated plans are found."""
     how = how or CalibrationOptions()
     say = progress or (lambda _line: None)
     hill = hill or PaperHill()
     options = options.for_hill(hill)
-    terrain = build_terrain(hill, options.terrain)
+    record = Journal(journal, journal_header(options, how, hill)) if journal else None
+    if record is not None and record.attempts:
+        say(f"resuming from {record.path}: {len(record.attempts)} attempts recorded")
+    terrain: Any = None
     topt = Topt(hill)
     none = Resolution(None, None, "calibration run")
     rows: list[dict[str, Any]] = []
@@ -121,40 +207,62 @@ def calibrate(options: SwarmOptions, how: CalibrationOptions | None = None,
         return how.enough([r["phys_log_Ea"] for r in rows if r["invalid"] == 0
                            and math.isfinite(r["phys_log_Ea"])])
 
+    def attempt(i: int, method: str, start: Any, goal: Any) -> dict[str, Any]:
+        nonlocal terrain
+        res = topt.solve(start, goal, topt_preset(method), method=method)
+        if not res.feasible:
+            return {"pair": i, "method": method, "outcome": "infeasible",
+                    "status": res.status.value}
+        kin = simulate(res.plan, hill, particles=options.particles).log_E_a
+        if kin > how.threshold:
+            return {"pair": i, "method": method, "outcome": "unsaturated", "kin_log_Ea": kin}
+        if terrain is None:  # built once, and only when a plan needs it
+            terrain = build_terrain(hill, options.terrain)
+        first = compare(res.plan, hill, options, terrain, resolution=none)
+        again = None
+        if len(rows) < how.rerun_plans:
+            again = compare(res.plan, hill,
+                            replace(options, settle_s=options.settle_s + how.rerun_settle_s),
+                            terrain, resolution=none)
+        return {"pair": i, "method": method, "outcome": "rolled",
+                "kin_log_Ea": first.kinematic.log_E_a, "phys_log_Ea": first.physics.log_E_a,
+                "phys_log_Ea_rerun": None if again is None else again.physics.log_E_a,
+                "d_log_Em": first.delta_log_E_m,
+                "invalid": len(first.physics.invalid)
+                           + (0 if again is None else len(again.physics.invalid))}
+
     for i, (start, goal) in enumerate(experiment_pairs(hill, how.pairs, how.seed)):
         if done():
             break
         for method in CALIBRATION_METHODS:
             if done():
                 break
-            res = topt.solve(start, goal, topt_preset(method), method=method)
-            if not res.feasible:
-                say(f"pair {i} {method}: no feasible plan ({res.status.value})")
-                continue
-            kin = simulate(res.plan, hill, particles=options.particles).log_E_a
-            if kin > how.threshold:
-                say(f"pair {i} {method}: kinematic {kin:+.3f}, not saturated")
-                continue
-            first = compare(res.plan, hill, options, terrain, resolution=none)
-            again = compare(res.plan, hill,
-                            replace(options, settle_s=options.settle_s + how.rerun_settle_s),
-                            terrain, resolution=none)
-            row = {"pair": i, "method": method, "kin_log_Ea": first.kinematic.log_E_a,
-                   "phys_log_Ea": first.physics.log_E_a,
-                   "phys_log_Ea_rerun": again.physics.log_E_a,
-                   "d_log_Em": first.delta_log_E_m,
-                   "invalid": len(first.physics.invalid) + len(again.physics.invalid)}
-            rows.append(row)
-            say(f"pair {i} {method}: kinematic {row['kin_log_Ea']:+.3f}, physics "
-                f"{row['phys_log_Ea']:+.3f} / {row['phys_log_Ea_rerun']:+.3f}")
+            kept = None if record is None else record.attempts.get((i, method))
+            rec = kept if kept is not None else attempt(i, method, start, goal)
+            if kept is None and record is not None:
+                record.add(rec)
+            again_text = "" if kept is None else " (journal)"
+            if rec["outcome"] == "infeasible":
+                say(f"pair {i} {method}: no feasible plan ({rec['status']}){again_text}")
+            elif rec["outcome"] == "unsaturated":
+                say(f"pair {i} {method}: kinematic {rec['kin_log_Ea']:+.3f}, not saturated"
+                    + again_text)
+            else:
+                row = {k: rec[k] for k in ("pair", "method", "kin_log_Ea", "phys_log_Ea",
+                                           "phys_log_Ea_rerun", "d_log_Em", "invalid")}
+                rows.append(row)
+                rerun = ("" if row["phys_log_Ea_rerun"] is None
+                         else f" / {row['phys_log_Ea_rerun']:+.3f}")
+                say(f"pair {i} {method}: kinematic {row['kin_log_Ea']:+.3f}, physics "
+                    f"{row['phys_log_Ea']:+.3f}{rerun}{again_text}")
     valid = [r for r in rows if r["invalid"] == 0 and math.isfinite(r["phys_log_Ea"])]
     if len(valid) < how.min_plans:
         raise CalibrationError(
             f"calibration: only {len(valid)} saturated plans (kinematic log E_a <= "
             f"{how.threshold}) among {how.pairs} pairs; need {how.min_plans} (raise --pairs)")
     phys = np.array([r["phys_log_Ea"] for r in valid])
-    rerun = np.array([r["phys_log_Ea_rerun"] for r in valid])
-    spread = np.abs(phys - rerun)
+    spread = np.array([abs(r["phys_log_Ea"] - r["phys_log_Ea_rerun"]) for r in valid
+                       if r["phys_log_Ea_rerun"] is not None])
     floor, lo, hi = floor_interval(phys, how.quantile)
     em = np.abs([r["d_log_Em"] for r in valid])
     # A plan that physics follows within the verdict's tolerance is not saturated; when most
@@ -167,7 +275,8 @@ def calibrate(options: SwarmOptions, how: CalibrationOptions | None = None,
               f"log E_a <= {how.threshold:g}) with {options.particles} robots; physics "
               f"median {float(np.median(phys)):+.2f}, range [{phys.min():+.2f}, "
               f"{phys.max():+.2f}]; run-to-run |difference| median "
-              f"{float(np.median(spread)):.3f}, max {float(spread.max()):.3f}; "
+              f"{float(np.median(spread)):.3f}, max {float(spread.max()):.3f} (first "
+              f"{spread.size} plans rolled out twice); "
               f"{following} of {len(valid)} within {TOLERANCE} of their kinematic log E_a"
               + (" (most are not saturated: the floor is an upper bound)"
                  if 2 * following > len(valid) else "")

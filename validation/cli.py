@@ -110,13 +110,17 @@ def build_parser() -> argparse.ArgumentParser:
                      help="kinematic log E_a at or below which a plan counts as saturated "
                           "(-8)")
     cal.add_argument("--max-plans", type=int, default=None,
-                     help="saturated plans rolled out, at most (60; it stops earlier once "
+                     help="saturated plans rolled out, at most (100; it stops earlier once "
                           "the floor's 95%% interval is +-0.15)")
     cal.add_argument("--out", default=None, metavar="PATH",
                      help="calibration file (default: validation/calibration.json)")
     cal.add_argument("--hill", default=None, metavar="SPEC.json",
                      help="the hill to calibrate on: a JSON file holding a plan file's hill "
                           "object, e.g. a DEM (default: the paper hill)")
+    cal.add_argument("--journal", default=None, metavar="PATH",
+                     help="the attempts' journal (JSON lines), replayed when the same "
+                          "command runs again, so a stopped calibration resumes (default: "
+                          "logs/calibrate-<digest of the configuration and options>.jsonl)")
     exp = sub.add_parser("experiment", help="re-test a convnav experiment folder in physics",
                          description="One swarm rollout per successful plan of DIR (written "
                                      "by convnav experiment); writes DIR/physics/ (physics.csv, "
@@ -329,7 +333,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("python -m validation: interrupted; " + (
             "finished rollouts are kept (run again to resume)"
             if getattr(args, "command", None) == "experiment" else
-            "nothing was written (the calibration stores its floor at the end)" if kept
+            "the finished attempts are in the journal (run the same command to resume)"
+            if kept
             else "nothing was written"), file=sys.stderr)
         return EXIT_INTERRUPTED
 

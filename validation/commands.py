@@ -93,7 +93,12 @@ def experiment_command(args: argparse.Namespace) -> int:
 
 def calibrate_command(args: argparse.Namespace) -> int:
     """``python -m validation calibrate``: measure and store a resolution floor."""
-    from validation.calibrate import CalibrationOptions, calibrate, store_calibration
+    from validation.calibrate import (
+        CalibrationOptions,
+        calibrate,
+        default_journal,
+        store_calibration,
+    )
     from validation.swarm import SwarmOptions
 
     options = timestep_of(SwarmOptions(particles=args.particles, threads=args.threads), args)
@@ -106,7 +111,12 @@ def calibrate_command(args: argparse.Namespace) -> int:
 
     check_output_file(args.out or DEFAULT_CALIBRATION, "--out")  # before the work
     hill = None if args.hill is None else load_hill(args.hill)
-    entry = calibrate(options, how, progress=lambda line: print(line, flush=True), hill=hill)
+    journal = args.journal or default_journal(options, how, hill)
+    if args.journal is None:
+        journal.parent.mkdir(parents=True, exist_ok=True)
+    print(f"journal {journal} (the same command resumes from it)", flush=True)
+    entry = calibrate(options, how, progress=lambda line: print(line, flush=True), hill=hill,
+                      journal=journal)
     path = store_calibration(entry, args.out)
     print(f"floor log E_a {entry['log_E_a']:+.3f} written to {path}: {entry['source']}")
     return EXIT_OK
