@@ -145,12 +145,16 @@ def terrain_scale_for(hill: Hill) -> TerrainScale:
     return TerrainScale(horizontal_m=unit, vertical_m=unit, cell_m=round(cell, 4), margin=0.0)
 
 
-def build_terrain(hill: Hill, scale: TerrainScale | None = None) -> Terrain:
-    """Sample ``hill`` on a grid of ``cell_m`` metres over its domain plus the margin."""
+def build_terrain(hill: Hill, scale: TerrainScale | None = None,
+                  region: tuple[float, float, float, float] | None = None) -> Terrain:
+    """Sample ``hill`` on a grid of ``cell_m`` metres over its domain plus the margin, or
+    over ``region`` (x_min, x_max, y_min, y_max in plan units) where given."""
     scale = scale or terrain_scale_for(hill)
     d = hill.domain
     x0, x1 = d.x_min - scale.margin, d.x_max + scale.margin
     y0, y1 = d.y_min - scale.margin, d.y_max + scale.margin
+    if region is not None:
+        x0, x1, y0, y1 = region
     step = scale.cell_m / scale.horizontal_m
     ncol = math.ceil((x1 - x0) / step - 1e-9) + 1
     nrow = math.ceil((y1 - y0) / step - 1e-9) + 1
