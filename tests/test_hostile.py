@@ -288,6 +288,11 @@ def test_validation_bounds_and_recording_paths(tmp_path: Path,
     _refused(["calibrate", "--timestep", "-1"], capsys, "--timestep must be", vmain)
     _refused(["calibrate", "--max-plans", "1"], capsys, "--max-plans must be", vmain)
     _refused(["calibrate", "--threshold", "nan"], capsys, "--threshold: must be finite", vmain)
+    fifo = tmp_path / "journal.jsonl"
+    os.mkfifo(fifo)  # a FIFO as the journal is refused before any planning, never opened
+    _refused(["calibrate", "--journal", str(fifo), "--out", str(tmp_path / "cal.json")],
+             capsys, "--journal", vmain)
+    assert not (tmp_path / "cal.json").exists()
     _refused(["record", plan, "--out", "/proc/convnav.rrd"], capsys, "cannot create files",
              vmain)
 
