@@ -152,3 +152,13 @@ def test_a_journal_of_another_calibration_is_refused(
     path.write_text(path.read_text().splitlines()[0] + "\n{not json\n[]\n")
     with pytest.raises(CalibrationError, match="line 2 is not a calibration attempt"):
         calibrate(SwarmOptions(particles=5), how, journal=path)
+
+
+def test_more_calibration_pairs_extend_the_same_list() -> None:
+    from convnav.hill import PaperHill
+
+    short = np.array(list(cal.calibration_pairs(PaperHill(), 130, 11)))
+    long = np.array(list(cal.calibration_pairs(PaperHill(), 250, 11)))
+    assert short.shape == (130, 2, 2) and long.shape == (250, 2, 2)
+    assert np.array_equal(short, long[:130])
+    assert not np.array_equal(long[:100], long[100:200])  # blocks are drawn apart

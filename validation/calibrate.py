@@ -5,8 +5,10 @@ own, so over plans that the kinematic model says contract far more than that, ph
 log E_a levels off: that level is the floor. The calibration
 
 1. plans T-OPT m2, m8 and m9 (the smooth, strongly convergent methods) on up to ``pairs``
-   (200) seeded start/goal pairs (``random_pairs(hill, pairs, seed)``; seed 11 by default,
-   so that the calibration plans are not the physics benchmark's, which uses seed 7);
+   seeded start/goal pairs (``calibration_pairs``: drawn as the experiment draws them, in
+   blocks of PAIR_BLOCK with a seed derived from ``seed`` and the block, so that more pairs
+   extend the same list; seed 11 by default, so that the calibration plans are not the
+   physics benchmark's, which uses seed 7);
 2. keeps adding the plans whose kinematic log E_a is at or below
    ``threshold`` (-8: about a unit below where physics levels off with the 1.25 ms step,
    ~-7; -6.5 served the 5 ms step, which levels off near -5.5), which are saturated (about
@@ -43,12 +45,13 @@ import hashlib
 import json
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from convnav.atomic import atomic_write_text, check_output_file
 from convnav.errors import check_integer, check_number
@@ -76,13 +79,26 @@ from validation.verdict import (
 
 CALIBRATION_METHODS = ("m2", "m8", "m9")
 JOURNAL_FORMAT = "convnav-calibration-journal/1"
+PAIR_BLOCK = 100
+
+
+def calibration_pairs(hill: Hill, n: int, seed: int) -> Iterator[NDArray[np.float64]]:
+    """The first ``n`` calibration pairs, (2, 2) each: blocks of PAIR_BLOCK pairs as
+    ``experiment_pairs`` draws them, block b with the seed SeedSequence([seed, b]), drawn
+    as they are reached. The first n pairs of a longer list are the same, so a journal stays
+    valid when ``pairs`` grows."""
+    for b in range(math.ceil(n / PAIR_BLOCK)):
+        block_seed = int(np.random.SeedSequence([seed, b]).generate_state(1)[0])
+        # the whole block is drawn whatever n: a shorter draw is not a prefix of a longer
+        block = experiment_pairs(hill, PAIR_BLOCK, block_seed)
+        yield from block[:n - b * PAIR_BLOCK]
 
 
 @dataclass(frozen=True)
 class CalibrationOptions:
     """How the floor is measured (see the module docstring)."""
 
-    pairs: int = 400
+    pairs: int = 3000
     seed: int = 11
     threshold: float = -8.0
     quantile: float = 0.9
@@ -143,7 +159,7 @@ class Journal:
         if first != json.loads(head):
             raise CalibrationError(
                 f"`--journal` {self.path} belongs to another calibration (other "
-                "configuration, pairs, seed, threshold or methods); give another path")
+                "configuration, seed, threshold or methods); give another path")
         for n, line in enumerate(lines[1:], start=2):
             try:
                 rec = json.loads(line)
@@ -170,7 +186,7 @@ def journal_header(options: SwarmOptions, how: CalibrationOptions,
     which plans are drawn, which count as saturated and how they are rolled out."""
     return {"format": JOURNAL_FORMAT,
             "configuration": configuration(options, hill, default_goal_half_width(hill)),
-            "pairs": how.pairs, "seed": how.seed, "threshold": how.threshold,
+            "seed": how.seed, "threshold": how.threshold,
             "methods": list(CALIBRATION_METHODS), "rerun_settle_s": how.rerun_settle_s,
             "rerun_plans": how.rerun_plans}
 
@@ -231,7 +247,7 @@ def calibrate(options: SwarmOptions, how: CalibrationOptions | None = None,
                 "invalid": len(first.physics.invalid)
                            + (0 if again is None else len(again.physics.invalid))}
 
-    for i, (start, goal) in enumerate(experiment_pairs(hill, how.pairs, how.seed)):
+    for i, (start, goal) in enumerate(calibration_pairs(hill, how.pairs, how.seed)):
         if done():
             break
         for method in CALIBRATION_METHODS:

@@ -102,9 +102,10 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--threads", type=int, default=2, help=THREADS_HELP)
     cal.add_argument("--timestep", type=finite_number, default=None,
                      help=TIMESTEP_HELP)
-    cal.add_argument("--pairs", type=int, default=200,
+    cal.add_argument("--pairs", type=int, default=3000,
                      help="seeded start/goal pairs searched for saturated plans, at most "
-                          "(200)")
+                          "(3000; it stops once it has enough plans; more pairs extend the "
+                          "same list, so a journal resumes with a larger --pairs)")
     cal.add_argument("--seed", type=int, default=11, help="seed of the pairs (11)")
     cal.add_argument("--threshold", type=finite_number, default=None,
                      help="kinematic log E_a at or below which a plan counts as saturated "
