@@ -3,12 +3,16 @@
 For each of the first --pairs experiment pairs (``convnav.trials.experiment_pairs``, seed 0)
 of the DEM (matplotlib's Jacksboro crop unless --hill SPEC.json), plans --method with
 ``convnav.methods.plan_method``, writes the plan to --out, and compares it in physics
-(``python -m validation compare PLAN --particles P --timestep 0.005 --json``). One row per
-plan: path length, the nominal robot's end against the kinematic end (in metres and as a
-share of the path; the issue's target is 2%), kinematic and physics log E_a, the verdict and
-the robots that went invalid. Runs are long: a 2 km plan takes 2-10 minutes on one core.
+(``python -m validation compare PLAN --particles P --timestep T --json``; T is the default
+1.25 ms step: at 5 ms the chassis pitches 0.06 deg while driving, which gentle DEM ground
+turns into degrees of heading error, ``benchmarks/pitch_bias.py``). A plan already in
+--out is reused, not planned again. One row per plan: path length, the nominal robot's end
+against the kinematic end (in metres and as a share of the path; the issue's target is 2%),
+kinematic and physics log E_a, the verdict and the robots that went invalid. Runs are
+long: a 2 km plan takes 7-15 minutes on 2 cores at 1.25 ms.
 
     .venv/bin/python benchmarks/dem_topt_physics.py [--method m1] [--pairs 8] [--out DIR]
+        [--timestep 0.00125] [--first 0]
 """
 
 from __future__ import annotations
@@ -26,8 +30,9 @@ from convnav.dem import jacksboro_spec
 from convnav.hill import hill_from_spec
 from convnav.methods import plan_method
 from convnav.plancmd import load_hill
-from convnav.planfile import write_plan
+from convnav.planfile import read_plan, write_plan
 from convnav.trials import experiment_pairs
+from validation.swarm import DEFAULT_TIMESTEP_S
 
 CROP = [20, 71, 220, 271]
 
@@ -39,24 +44,34 @@ def main() -> None:
     ap.add_argument("--particles", type=int, default=4)
     ap.add_argument("--hill", default=None)
     ap.add_argument("--out", default="dem_topt_physics")
+    ap.add_argument("--timestep", type=float, default=DEFAULT_TIMESTEP_S)
+    ap.add_argument("--first", type=int, default=0, help="the first pair to run")
     args = ap.parse_args()
     hill = load_hill(args.hill) if args.hill else hill_from_spec(jacksboro_spec(CROP))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for i, (start, goal) in enumerate(experiment_pairs(hill, args.pairs, seed=0)):
-        res = plan_method(args.method, hill, start, goal, seed=i)
-        if not res.success or res.plan is None:
-            print(f"{args.method} pair {i}: no plan ({res.status})", flush=True)
+        if i < args.first:
             continue
-        path = write_plan(res.plan, out / f"{args.method}_{i:02d}.json")
+        path = out / f"{args.method}_{i:02d}.json"
+        if path.exists():
+            plan = read_plan(path)
+        else:
+            res = plan_method(args.method, hill, start, goal, seed=i)
+            if not res.success or res.plan is None:
+                print(f"{args.method} pair {i}: no plan ({res.status})", flush=True)
+                continue
+            plan = res.plan
+            write_plan(plan, path)
         run = subprocess.run([sys.executable, "-m", "validation", "compare", str(path),
-                              "--particles", str(args.particles), "--timestep", "0.005",
-                              "--json"], capture_output=True, text=True, check=False)
+                              "--particles", str(args.particles), "--timestep",
+                              str(args.timestep), "--json"],
+                             capture_output=True, text=True, check=False)
         if not run.stdout.strip():
             print(f"{args.method} pair {i}: compare failed: {run.stderr.strip()[-200:]}")
             continue
         r = json.loads(run.stdout)
-        wp = res.plan.waypoints
+        wp = plan.waypoints
         length = float(np.linalg.norm(np.diff(wp, axis=0), axis=1).sum()) if wp is not None \
             else math.nan
         d = float(r["nominal_end_difference"])

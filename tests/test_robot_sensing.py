@@ -66,3 +66,36 @@ def test_robot_off_the_terrain_is_refused() -> None:
     terrain = build_terrain(PAPER)
     with pytest.raises(InvalidParameterError, match=r"robot r001 start .* lies off the terrain"):
         build_scene(terrain, [[0.0, 1.0], [3.0, 1.0]], [0.0, 0.0])
+
+
+def _tilted(a: float, phi: np.ndarray) -> np.ndarray:
+    """Unit quaternions (n, 4) of a chassis tilted by ``a`` towards directions ``phi``:
+    up-axis (sin a cos phi, sin a sin phi, cos a), yaw 0."""
+    axis = np.stack([-np.sin(phi), np.cos(phi), np.zeros_like(phi)], axis=-1)
+    return np.concatenate([np.full((phi.size, 1), np.cos(a / 2)), np.sin(a / 2) * axis],
+                          axis=-1)
+
+
+@pytest.mark.parametrize("kind", ["first-order", "lag-free"])
+def test_the_tilt_filter_lags_a_turning_slope_unless_lag_free(kind: str) -> None:
+    """The slope's direction turns at a steady 0.1 rad/s (a robot crossing a valley): the
+    first-order filter reads it tau * rate behind (0.03 rad at tau 0.3 s), the lag-free
+    filter on time; both pass a constant tilt through unchanged."""
+    from validation.robot import ControllerGains, OnboardController, up_from_quat
+    from validation.terrain import TerrainScale
+
+    gains = ControllerGains(filter=kind)
+    dt, rate, a = 0.01, 0.1, np.radians(3.0)
+    phi0 = np.array([0.2, -1.0])  # two robots
+    robot = OnboardController(gains, TerrainScale(1.0, 1.0), dt, _tilted(a, phi0),
+                              np.zeros((2, 3)), np.zeros(2))
+    assert np.allclose(robot.estimate, up_from_quat(_tilted(a, phi0)))
+    for i in range(1, 801):  # 8 s, many time constants
+        phi = phi0 + rate * i * dt
+        robot.command(_tilted(a, phi), np.zeros((2, 3)), np.zeros(2), 0.0, 0.0, 0.0)
+    read = np.arctan2(robot.estimate[:, 1], robot.estimate[:, 0])
+    lag = phi - read
+    if kind == "first-order":  # the discrete filter's delay: (tau + dt) * rate, roughly
+        assert np.allclose(lag, rate * (gains.filter_tau_s + dt), rtol=0.05)
+    else:
+        assert np.all(np.abs(lag) < 0.02 * rate * gains.filter_tau_s)

@@ -82,6 +82,16 @@ def gradient_from_up(up: ArrayLike, horizontal_m: float,
         * (horizontal_m / vertical_m)
 
 
+class Filter(StrEnum):
+    """How the chassis up-axis is low-passed: one first-order stage (its estimate lags the
+    tilt by ``filter_tau_s``), or a lag-free pair (double exponential smoothing,
+    2 y1 - y2 with y2 the first stage's output filtered again: a tilt that changes at a
+    steady rate is tracked without lag, at twice the first stage's high-frequency gain)."""
+
+    FIRST_ORDER = "first-order"
+    LAG_FREE = "lag-free"
+
+
 class Tilt(StrEnum):
     """Which sensor gives the chassis tilt: the orientation (attitude) or the accelerometer."""
 
@@ -96,14 +106,17 @@ class ControllerGains:
     ``tilt``: "attitude" reads the chassis up-axis from the orientation sensor (an AHRS's
     roll and pitch), "accelerometer" from the low-passed specific force (exact at rest,
     contaminated by the robot's own accelerations while driving). ``filter_tau_s``: the
-    up-axis low-pass time constant. Heading: PI on the wrapped heading error, turn rate
-    limited to ``max_turn_rate``; speed limited to ``max_speed_mps`` separately (a
-    per-wheel limit would starve steering while the speed ramps). ``catch_up_gain`` [1/s]
-    feeds back the horizontal distance the wheels say the robot is behind its plan clock.
+    up-axis low-pass time constant, and ``filter`` its kind (``Filter``; None: chosen for
+    the hill by ``SwarmOptions.for_hill``, first-order where not chosen). Heading: PI on
+    the wrapped heading error, turn rate limited to ``max_turn_rate``; speed limited to
+    ``max_speed_mps`` separately (a per-wheel limit would starve steering while the speed
+    ramps). ``catch_up_gain`` [1/s] feeds back the horizontal distance the wheels say the
+    robot is behind its plan clock.
     """
 
     tilt: Tilt = Tilt.ATTITUDE
     filter_tau_s: float = 0.3
+    filter: Filter | None = None
     heading_kp: float = 8.0
     heading_ki: float = 4.0
     max_turn_rate: float = 4.0
@@ -120,6 +133,12 @@ class ControllerGains:
         except ValueError:
             raise InvalidParameterError(
                 f"tilt must be 'attitude' or 'accelerometer', got {self.tilt!r}") from None
+        if self.filter is not None:
+            try:
+                object.__setattr__(self, "filter", Filter(self.filter))
+            except ValueError:
+                raise InvalidParameterError(
+                    f"filter must be 'first-order' or 'lag-free', got {self.filter!r}") from None
         for name in ("filter_tau_s", "max_turn_rate", "max_speed_mps", "half_track_m",
                      "wheel_radius_m"):
             check_number(name, getattr(self, name), low=0.0, strict=True)
@@ -145,6 +164,9 @@ class OnboardController:
         self.flat_slope = flat_slope  # |grad h| below which a robot stops (convnav.flat)
         self.beta = dt / (gains.filter_tau_s + dt)
         self.up = self._up(quat, accel)
+        self.lag_free = gains.filter is Filter.LAG_FREE
+        self.up2 = self.up.copy()  # the second stage of the lag-free filter
+        self.estimate = self.up.copy()  # the filtered up-axis the slope is read from
         self.angle = np.array(wheel_angle, dtype=float)
         n = self.angle.shape[0]
         self.planned = np.zeros(n)
@@ -169,11 +191,17 @@ class OnboardController:
         error; a real robot has no such input."""
         g = self.g
         self.up += self.beta * (self._up(quat, accel) - self.up)
+        if self.lag_free:
+            self.up2 += self.beta * (self.up - self.up2)
+            self.estimate = 2.0 * self.up - self.up2
+        else:
+            self.estimate = self.up
         L, S = self.scale.horizontal_m, self.scale.vertical_m
         if gradient is None:
             # gradient_from_up, written out: the ratio n_xy / n_z needs no normalization.
-            k = -(L / S) / self.up[:, 2]
-            gx, gy = self.up[:, 0] * k, self.up[:, 1] * k
+            up = self.estimate
+            k = -(L / S) / up[:, 2]
+            gx, gy = up[:, 0] * k, up[:, 1] * k
         else:
             grad = np.asarray(gradient, dtype=float)
             gx, gy = grad[:, 0], grad[:, 1]

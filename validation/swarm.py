@@ -34,7 +34,7 @@ from convnav.hill import Hill
 from convnav.plan import Plan
 from convnav.simulate import ConvergenceLogs, circle_particles, convergence_ratios
 from validation.imperfections import Corruption, Imperfections, perturbed_terrain
-from validation.robot import ControllerGains, OnboardController, up_from_quat
+from validation.robot import ControllerGains, Filter, OnboardController, up_from_quat
 from validation.scene import DROP_M, WHEEL_RADIUS_M, build_scene, robot_name
 from validation.terrain import Terrain, TerrainScale, build_terrain, terrain_scale_for
 
@@ -49,6 +49,15 @@ PAPER_SPEED_MPS = 0.15  # the plan's fastest segment on the paper terrain (agree
 # the controller's 0.8 m/s limit room to catch up on a 20 degree climb (at 1 m/s the robot
 # falls behind its plan clock: measured 4.6 m short on an 18 m path)
 DEM_SPEED_MPS = 0.5
+# On a DEM the first-order tilt filter's lag is the robot's largest systematic slope error:
+# 0.3 s at 0.5 m/s reads the slope 15 cm behind the robot, and where the slope's direction
+# turns along the path (valleys, spurs) the window means of the sensed direction's error
+# match the lag's prediction (-0.14 against -0.12 deg, -0.16 against -0.17, ...: 2.3 km
+# T-OPT m1 plan, 1.25 ms; docs/hills.md), and that error, grown along a divergent plan,
+# takes the robot hundreds of metres off. The lag-free filter tracks a steadily turning
+# slope without it. The paper terrain keeps the first-order filter its floors were
+# measured with.
+DEM_FILTER = Filter.LAG_FREE
 MAX_SETTLE_S = 60.0
 # The onboard controller runs every 10 ms (100 Hz) whatever the physics time step;
 # ``at_timestep`` keeps it there. 50 Hz control measured worse agreement (docs/physics.md).
@@ -127,13 +136,18 @@ class SwarmOptions:
         return self.scale if self.scale is not None else TerrainScale()
 
     def for_hill(self, hill: Hill) -> SwarmOptions:
-        """These options with the speed and scale left None chosen for ``hill``: its own
-        metres and DEM_SPEED_MPS on a DEM (``terrain_scale_for``), else the paper's."""
+        """These options with the speed, scale and tilt filter left None chosen for
+        ``hill``: its own metres, DEM_SPEED_MPS and the lag-free filter on a DEM
+        (``terrain_scale_for``), else the paper's scale and speed and the first-order
+        filter."""
         dem = getattr(hill, "plan_unit_m", None) is not None
         speed = self.target_speed_mps
         if speed is None:
             speed = DEM_SPEED_MPS if dem else PAPER_SPEED_MPS
-        return replace(self, target_speed_mps=speed,
+        gains = self.gains
+        if gains.filter is None:
+            gains = replace(gains, filter=DEM_FILTER if dem else Filter.FIRST_ORDER)
+        return replace(self, target_speed_mps=speed, gains=gains,
                        scale=self.scale if self.scale is not None else terrain_scale_for(hill))
 
 

@@ -37,6 +37,7 @@ from typing import Any
 from convnav.errors import ConvnavError
 from convnav.hill import Hill
 from convnav.plan import DEFAULT_GOAL_HALF_WIDTH
+from validation.robot import Filter
 from validation.scene import MODELS
 from validation.swarm import SwarmOptions
 from validation.terrain import CONTACT
@@ -184,8 +185,11 @@ def configuration(options: SwarmOptions, hill: Hill | None = None,
         "model": _model_digest(), "mujoco": mujoco.__version__,
         "timestep": o.timestep, "control_every": o.control_every,
         "target_speed_mps": o.speed, "settle_s": o.settle_s,
+        # the first-order filter (and None, when no hill chose one) is written as no entry:
+        # every floor stored before the lag-free filter existed was measured with it
         "gains": {k: (v.value if isinstance(v, StrEnum) else v)
-                  for k, v in asdict(o.gains).items()},
+                  for k, v in asdict(o.gains).items()
+                  if not (k == "filter" and v in (None, Filter.FIRST_ORDER))},
         "sensing": o.sensing.value, "robots": o.particles,
     }
 
