@@ -41,7 +41,8 @@ def bias(step: float, slope_deg: float, heading_deg: float) -> tuple[float, floa
     start = 0.5 * SIZE_M - 0.5 * RUN_M * ahead
     plan = Plan(hill={"kind": "paper"}, start=(float(start[0]), float(start[1])),
                 goal=(0.5 * SIZE_M, 0.5 * SIZE_M),
-                segments=Segments(theta=[t], p=[1.0], alpha=[1.0], duration=[RUN_M]),
+                segments=Segments(theta=np.array([t]), p=np.array([1.0]), alpha=np.array([1.0]),
+                                  duration=np.array([RUN_M])),
                 goal_half_width=5.0)
     o = at_timestep(SwarmOptions(particles=3, target_speed_mps=SPEED_MPS,
                                  scale=TerrainScale(1.0, 1.0, 2.0, margin=0.0)), step)

@@ -1,11 +1,12 @@
-"""CasADi functions compiled to C once per machine and kept in a cache directory.
+"""Generated C compiled once per machine and kept in a cache directory.
 
-Shared by compiled T-OPT (``convnav.topt.codegen``) and the compiled RRT kernels
-(``convnav.planners.compiled``). A library is named ``<prefix>-<digest>.so``; the digest
-covers the generated source, the compiler, its flags and the CasADi version, so a library
-is reused exactly when it would be rebuilt identically. It is compiled in a temporary
-folder and renamed into the cache in one step, so another process never loads half a
-library.
+Shared by compiled T-OPT (``convnav.topt.codegen``), the compiled RRT kernels
+(``convnav.planners.compiled``), both CasADi's generated code, and the compiled grid-hill
+spline (``convnav.cspline``, a small hand-written loop). A library is named
+``<prefix>-<digest>.so``; the digest covers the source, the compiler, its flags and the
+CasADi version, so a library is reused exactly when it would be rebuilt identically. It
+is compiled in a temporary folder and renamed into the cache in one step, so another
+process never loads half a library.
 
 Trust rule: a shared library runs code when it is loaded, so only a library that is
 provably this user's own build is ever loaded.
@@ -41,6 +42,7 @@ from convnav.errors import ConvnavError
 COMPILE_TIMEOUT_S = 3600.0
 TOPT_ENV = "CONVNAV_TOPT_CODEGEN"
 RRT_ENV = "CONVNAV_RRT_CODEGEN"
+SPLINE_ENV = "CONVNAV_SPLINE_CODEGEN"
 MANIFEST_SUFFIX = ".sha256"
 MAX_LIBRARY_BYTES = 2 * 2**30
 
@@ -97,8 +99,9 @@ def cache_dir(explicit: str | Path | None, env: str) -> Path | None:
 
 def check_cache_environment() -> None:
     """Refuse, before any work, a compile cache named by the environment
-    ($CONVNAV_TOPT_CODEGEN, $CONVNAV_RRT_CODEGEN) that may hold someone else's code."""
-    for env in (TOPT_ENV, RRT_ENV):
+    ($CONVNAV_TOPT_CODEGEN, $CONVNAV_RRT_CODEGEN, $CONVNAV_SPLINE_CODEGEN) that may hold
+    someone else's code."""
+    for env in (TOPT_ENV, RRT_ENV, SPLINE_ENV):
         cache_dir(None, env)
 
 

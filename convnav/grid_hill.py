@@ -9,10 +9,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from convnav.errors import HillError
-from convnav.hill import Domain, as_points, sym2, sym3
+from convnav.hill import Domain, as_points, sym3
 from convnav.spline import UniformSpline
 
 FloatArray = NDArray[np.float64]
+# where grad h and the Hessian sit in a spline table (T[..., b, a] = d^(a+b) h / dx^a dy^b)
+_GRADIENT_ROWS, _GRADIENT_COLS = np.array([0, 1]), np.array([1, 0])
+_HESSIAN_ROWS, _HESSIAN_COLS = np.array([[0, 1], [1, 2]]), np.array([[2, 1], [1, 0]])
 CHUNK = 65536  # points per spline call when a whole lattice is checked
 
 
@@ -151,18 +154,17 @@ class GridHill:
     def gradient(self, q: ArrayLike) -> FloatArray:
         """grad h(q) from the spline, shape (..., 2)."""
         t = self.spline.table(as_points(q), 1)
-        return np.stack([t[..., 0, 1], t[..., 1, 0]], axis=-1)
+        return t[..., _GRADIENT_ROWS, _GRADIENT_COLS]
 
     def hessian(self, q: ArrayLike) -> FloatArray:
         """The spline's Hessian at q, shape (..., 2, 2)."""
         t = self.spline.table(as_points(q), 2)
-        return sym2(t[..., 0, 2], t[..., 1, 1], t[..., 2, 0])
+        return t[..., _HESSIAN_ROWS, _HESSIAN_COLS]
 
     def gradient_and_hessian(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """(grad h, Hessian) at q from one pass over the spline: (..., 2), (..., 2, 2)."""
         t = self.spline.table(as_points(q), 2)
-        return (np.stack([t[..., 0, 1], t[..., 1, 0]], axis=-1),
-                sym2(t[..., 0, 2], t[..., 1, 1], t[..., 2, 0]))
+        return t[..., _GRADIENT_ROWS, _GRADIENT_COLS], t[..., _HESSIAN_ROWS, _HESSIAN_COLS]
 
     def derivative_bounds(self, lo: ArrayLike, hi: ArrayLike
                           ) -> tuple[FloatArray, FloatArray]:

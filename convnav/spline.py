@@ -136,6 +136,10 @@ class UniformSpline:
         oy, ox = np.mgrid[0:4, 0:4]
         self._scale = 1.0 / (self.dx**ox * self.dy**oy)
         self._maxima: dict[tuple[int, int], FloatArray] | None = None
+        from convnav.cspline import compiled_table_function
+
+        self._ctable = compiled_table_function(degree)
+        self._cargs: dict[int, tuple[Any, ...]] = {}
 
     # -- numpy -----------------------------------------------------------------------------
     def table(self, q: ArrayLike, max_order: int = 2) -> FloatArray:
@@ -144,6 +148,9 @@ class UniformSpline:
         derivatives, and must not be read. Shape (..., max_order + 1, max_order + 1)."""
         a = np.asarray(q, dtype=float)
         flat = a.reshape(-1, 2)
+        if self._ctable is not None:
+            return self._compiled_table(flat, max_order).reshape(*a.shape[:-1], max_order + 1,
+                                                                 max_order + 1)
         k = self.degree
         u = (flat - self._origin) / self._step  # node coordinates (n, 2)
         m = np.clip(np.floor(u), self._m_low, self._m_high)
@@ -158,6 +165,31 @@ class UniformSpline:
         out = rows @ np.swapaxes(basis[:, 0], 1, 2)  # (n, y-order, x-order)
         out *= self._scale[:orders, :orders]
         return out.reshape(*a.shape[:-1], orders, orders)
+
+    def _compiled_table(self, flat: FloatArray, max_order: int) -> FloatArray:
+        """``table`` by the C loop of ``convnav.cspline`` (same basis matrices and sums)."""
+        import ctypes
+
+        orders = max_order + 1
+        args = self._cargs.get(orders)
+        if args is None:
+            k = self.degree
+            s = _stacked(k, orders).reshape(k + 1, orders, k + 1)
+            sx = np.ascontiguousarray(s / self.dx ** np.arange(orders)[None, :, None])
+            sy = np.ascontiguousarray(s / self.dy ** np.arange(orders)[None, :, None])
+            keep = (self._flat, self._origin.copy(), self._step.copy(),
+                    self._m_high.astype(float), sx, sy)
+            ptr = [ctypes.c_void_p(x.ctypes.data) for x in keep]
+            args = (keep, ptr[0], ctypes.c_long(self.coef.shape[1]), *ptr[1:4],
+                    ctypes.c_long(orders), *ptr[4:])
+            self._cargs[orders] = args
+        pts = flat if flat.flags.c_contiguous else np.ascontiguousarray(flat)
+        n = pts.shape[0]
+        out = np.empty((n, orders, orders))
+        _, coef, ncx, origin, step, high, o_, sx, sy = args
+        self._ctable(coef, ncx, pts.ctypes.data, n, origin, step, high, o_, sx, sy,
+                     out.ctypes.data)
+        return out
 
     def derivatives(self, q: ArrayLike, max_order: int = 2) -> dict[tuple[int, int], FloatArray]:
         """h and its partial derivatives d^(a+b) h / dx^a dy^b with a + b <= max_order

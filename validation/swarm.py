@@ -49,15 +49,15 @@ PAPER_SPEED_MPS = 0.15  # the plan's fastest segment on the paper terrain (agree
 # the controller's 0.8 m/s limit room to catch up on a 20 degree climb (at 1 m/s the robot
 # falls behind its plan clock: measured 4.6 m short on an 18 m path)
 DEM_SPEED_MPS = 0.5
-# On a DEM the first-order tilt filter's lag is the robot's largest systematic slope error:
-# 0.3 s at 0.5 m/s reads the slope 15 cm behind the robot, and where the slope's direction
-# turns along the path (valleys, spurs) the window means of the sensed direction's error
-# match the lag's prediction (-0.14 against -0.12 deg, -0.16 against -0.17, ...: 2.3 km
-# T-OPT m1 plan, 1.25 ms; docs/hills.md), and that error, grown along a divergent plan,
-# takes the robot hundreds of metres off. The lag-free filter tracks a steadily turning
-# slope without it. The paper terrain keeps the first-order filter its floors were
-# measured with.
-DEM_FILTER = Filter.LAG_FREE
+# The tilt filter on a DEM. The first-order filter lags: 0.3 s at 0.5 m/s reads the slope
+# 15 cm behind the robot, and where the slope's direction turns along the path the window
+# means of the sensed direction's error match the lag's prediction (-0.14 against -0.12 deg,
+# -0.16 against -0.17, ...: 2.3 km T-OPT m1 plan, 1.25 ms). The lag-free filter removes that
+# error, but it does not move the end of that divergent plan (nominal end 762 m from the
+# kinematic one against 771 m first-order, 1.25 ms, 3 + 1 robots): the plan's own
+# divergence (kinematic log E_a +2.2) grows any error, so the simpler first-order filter,
+# the paper terrain's, stays the default (docs/hills.md); Filter.LAG_FREE is an option.
+DEM_FILTER = Filter.FIRST_ORDER
 MAX_SETTLE_S = 60.0
 # The onboard controller runs every 10 ms (100 Hz) whatever the physics time step;
 # ``at_timestep`` keeps it there. 50 Hz control measured worse agreement (docs/physics.md).
@@ -137,7 +137,7 @@ class SwarmOptions:
 
     def for_hill(self, hill: Hill) -> SwarmOptions:
         """These options with the speed, scale and tilt filter left None chosen for
-        ``hill``: its own metres, DEM_SPEED_MPS and the lag-free filter on a DEM
+        ``hill``: its own metres, DEM_SPEED_MPS and DEM_FILTER on a DEM
         (``terrain_scale_for``), else the paper's scale and speed and the first-order
         filter."""
         dem = getattr(hill, "plan_unit_m", None) is not None
