@@ -4,7 +4,9 @@ The DEM is matplotlib's Jacksboro SRTM crop (docs/hills.md) unless --hill SPEC.j
 another. Pairs: the experiment's (``convnav.trials.experiment_pairs``, seed 0) on each hill.
 
 * simulate: the straight-line plan (49 segments, N = 50) of each pair, simulated with 40
-  particles; median wall time per hill and the ratio (target: DEM at most 2x the paper's);
+  particles; median wall time per hill and the ratio (target: DEM at most 2x the paper's),
+  with the DEM's spline evaluated by numpy and by the compiled loop (``convnav.cspline``,
+  built in a fresh private cache folder);
 * methods: m1, m2, m8 (T-OPT) and m3 (B-RRT) on the first --method-pairs pairs of each hill:
   success, plans that end in their goal square, median time, and the longest run against the
   method's own time limit; the ratio of T-OPT m2's median solve (target: at most 3x).
@@ -15,10 +17,13 @@ another. Pairs: the experiment's (``convnav.trials.experiment_pairs``, seed 0) o
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
+import tempfile
 import time
 from typing import Any
 
+from convnav.ccache import SPLINE_ENV
 from convnav.dem import jacksboro_spec
 from convnav.hill import Hill, PaperHill, hill_from_spec
 from convnav.methods import plan_method
@@ -72,15 +77,29 @@ def main() -> None:
     ap.add_argument("--method-pairs", type=int, default=10)
     ap.add_argument("--hill", default=None)
     args = ap.parse_args()
-    dem = load_hill(args.hill) if args.hill else hill_from_spec(jacksboro_spec(CROP))
+    os.environ.pop(SPLINE_ENV, None)
+
+    def dem_hill() -> Hill:
+        return load_hill(args.hill) if args.hill else hill_from_spec(jacksboro_spec(CROP))
+
+    dem = dem_hill()
     hills = {"paper": PaperHill(), "dem": dem}
     pairs = {k: experiment_pairs(h, args.pairs, seed=0) for k, h in hills.items()}
-    runs = {k: _simulate_times(h, pairs[k]) for k, h in hills.items()}
+    with tempfile.TemporaryDirectory() as cache:
+        os.environ[SPLINE_ENV] = cache
+        compiled = dem_hill()
+        del os.environ[SPLINE_ENV]
+        runs = {k: _simulate_times(h, pairs[k]) for k, h in hills.items()}
+        runs["dem compiled"] = _simulate_times(compiled, pairs["dem"])
     sim = {k: statistics.median(times) for k, (times, _) in runs.items()}
     print(f"simulate, straight line (49 segments, 40 particles), {args.pairs} pairs: median "
-          f"paper {sim['paper']:.3f} s, DEM {sim['dem']:.3f} s, ratio "
-          f"{sim['dem'] / sim['paper']:.2f} (straight lines that reach flat ground, left "
-          f"out: paper {runs['paper'][1]}, DEM {runs['dem'][1]})")
+          f"paper {sim['paper']:.3f} s, DEM {sim['dem']:.3f} s (ratio "
+          f"{sim['dem'] / sim['paper']:.2f}), DEM with the compiled spline "
+          f"{sim['dem compiled']:.3f} s (ratio {sim['dem compiled'] / sim['paper']:.2f}; "
+          f"target <= 2); straight lines that reach flat ground, left out: paper "
+          f"{runs['paper'][1]}, DEM {runs['dem'][1]}")
+    if args.method_pairs <= 0:
+        return
     res = {k: _methods(h, pairs[k][:args.method_pairs]) for k, h in hills.items()}
     print(f"methods on the first {args.method_pairs} pairs of each hill:")
     print(f"{'method':6} {'hill':5} {'success':>8} {'in goal':>8} {'median s':>9} {'max s':>8}")
