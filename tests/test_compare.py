@@ -24,6 +24,7 @@ was off by 0.030). The strongly convergent m8 plan has its own test and toleranc
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from dataclasses import replace
@@ -96,9 +97,17 @@ def test_compare_cli_prints_the_documented_json(capsys: pytest.CaptureFixture[st
                *FAST_FLAGS])
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
+    assert set(out["physics"]) == {"E_a", "E_m", "end", "goal_reached"}
+    assert set(out["kinematic"]) == {"E_a", "E_m", "end", "goal_reached", "stopped",
+                                     "linearized"}
     for side in ("kinematic", "physics"):
-        assert set(out[side]) == {"E_a", "E_m", "end", "goal_reached"}
         assert len(out[side]["end"]) == 2
+    # no particle stops on this plan, so the hull and the linearized prediction agree, up
+    # to the start's pentagon of 5 particles against the circle's pi r^2
+    kin = out["kinematic"]
+    assert kin["stopped"] == 0
+    pentagon = math.log(5 / (2 * math.pi) * math.sin(2 * math.pi / 5))
+    assert abs(math.log(kin["E_a"]) - math.log(kin["linearized"]["E_a"]) - pentagon) < 0.05
     assert out["invalid_robots"] == [] and out["realtime_factor"] > 0
     assert out["verdict"] == "agrees"
     assert set(out["resolution"]) == {"log_E_a", "log_E_m", "source", "interval", "half_width"}

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from collections.abc import Sequence
@@ -270,6 +271,12 @@ def _compare(args: argparse.Namespace) -> int:
         for label, r in (("kinematic", k), ("physics", p)):
             print(f"{label:10} {fmt(r.log_E_a):>9} {fmt(r.log_E_m):>9} "
                   f"{r.goal_reached!s:>5}  [{r.end[0]:.5f}, {r.end[1]:.5f}]")
+        if k.stalled:
+            print(f"kinematic: {len(k.stalled)} of {args.particles} particles stopped before the "
+                  f"end (flat ground or the map's edge), so the hull, not the plan's contraction,"
+                  f" sets E_a; linearized along the nominal: log E_a "
+                  f"{fmt(math.log(k.linearized.E_a) if k.linearized.E_a > 0 else math.nan)}, "
+                  f"log E_m {fmt(math.log(k.linearized.E_m))}")
         d = cmp.end_differences
         print(f"delta      {fmt(cmp.delta_log_E_a):>9} {fmt(cmp.delta_log_E_m):>9}"
               f"        nominal end {cmp.nominal_end_difference:.4g}; particles median "

@@ -86,7 +86,10 @@ class Comparison:
             return {"E_a": json_number(r.E_a), "E_m": json_number(r.E_m), "end": r.end.tolist(),
                     "goal_reached": bool(r.goal_reached)}
 
-        return {"kinematic": side(self.kinematic), "physics": side(self.physics),
+        lin = self.kinematic.linearized
+        kinematic = {**side(self.kinematic), "stopped": len(self.kinematic.stalled),
+                     "linearized": {"E_a": json_number(lin.E_a), "E_m": json_number(lin.E_m)}}
+        return {"kinematic": kinematic, "physics": side(self.physics),
                 "realtime_factor": json_number(self.physics.realtime_factor),
                 "invalid_robots": list(self.physics.invalid),
                 "delta_log_E_a": json_number(self.delta_log_E_a),
