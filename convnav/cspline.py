@@ -8,7 +8,7 @@ per machine with the system's C compiler and kept as ``DIR/spline-<digest>.so`` 
 compile cache's trust rule (``convnav.ccache``: only a library provably this user's own
 build is loaded). It computes exactly what ``UniformSpline.table`` does (same basis
 matrices, same clamping of the knot interval, same sums; results agree to rounding,
-``tests/test_spline.py``). Without a compiler, or when the build fails, one CodegenWarning
+``tests/test_cspline.py``). Without a compiler, or when the build fails, one CodegenWarning
 says so and the numpy evaluation is used.
 """
 
@@ -26,6 +26,7 @@ from convnav.ccache import SPLINE_ENV, cache_dir, compiled_library
 
 FloatArray = NDArray[np.float64]
 FLAGS = ("-O3", "-fPIC", "-shared")
+DEGREES = (3, 5)  # the spline degrees UniformSpline allows, one C function each
 
 SOURCE = r"""
 /* T[n][oy][ox] = sum_{ry, rx} By[oy][ry] C[my + ry][mx + rx] Bx[ox][rx], with B = powers . S;
@@ -98,8 +99,6 @@ def _load(directory: Path) -> ctypes.CDLL | None:
         f.argtypes = [p, n, p, n, p, p, p, n, p, p, p]
     return lib
 
-
-DEGREES = (3, 5)
 
 
 def compiled_table_function(degree: int, explicit: str | Path | None = None) -> Any:

@@ -168,11 +168,11 @@ class UniformSpline:
 
     def _compiled_table(self, flat: FloatArray, max_order: int) -> FloatArray:
         """``table`` by the C loop of ``convnav.cspline`` (same basis matrices and sums)."""
-        import ctypes
-
         orders = max_order + 1
         args = self._cargs.get(orders)
-        if args is None:
+        if args is None:  # the constant arguments, built once per order
+            import ctypes
+
             k = self.degree
             s = _stacked(k, orders).reshape(k + 1, orders, k + 1)
             sx = np.ascontiguousarray(s / self.dx ** np.arange(orders)[None, :, None])
