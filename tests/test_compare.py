@@ -97,15 +97,17 @@ def test_compare_cli_prints_the_documented_json(capsys: pytest.CaptureFixture[st
                *FAST_FLAGS])
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out["physics"]) == {"E_a", "E_m", "end", "goal_reached"}
+    assert set(out["physics"]) == {"E_a", "E_m", "end", "goal_reached", "stopped",
+                                   "stopped_particles", "nominal_stopped"}
     assert set(out["kinematic"]) == {"E_a", "E_m", "end", "goal_reached", "stopped",
-                                     "linearized"}
+                                     "stopped_particles", "linearized"}
     for side in ("kinematic", "physics"):
         assert len(out[side]["end"]) == 2
     # no particle stops on this plan, so the hull and the linearized prediction agree, up
     # to the start's pentagon of 5 particles against the circle's pi r^2
     kin = out["kinematic"]
-    assert kin["stopped"] == 0
+    assert kin["stopped"] == 0 and kin["stopped_particles"] == []
+    assert out["physics"]["stopped"] == 0 and out["physics"]["nominal_stopped"] is False
     pentagon = math.log(5 / (2 * math.pi) * math.sin(2 * math.pi / 5))
     assert abs(math.log(kin["E_a"]) - math.log(kin["linearized"]["E_a"]) - pentagon) < 0.05
     assert out["invalid_robots"] == [] and out["realtime_factor"] > 0

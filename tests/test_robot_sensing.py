@@ -99,3 +99,32 @@ def test_the_tilt_filter_lags_a_turning_slope_unless_lag_free(kind: str) -> None
         assert np.allclose(lag, rate * (gains.filter_tau_s + dt), rtol=0.05)
     else:
         assert np.all(np.abs(lag) < 0.02 * rate * gains.filter_tau_s)
+
+
+def test_a_robot_that_senses_flat_ground_stays_stopped() -> None:
+    """Two robots on a 3 deg slope; robot 1 then reads a 0.5 deg tilt (below a 1 deg flat
+    threshold) for one control step and 3 deg again. It stops its wheels and its turning at
+    once and for good, as a kinematic particle that reaches flat ground stays stopped;
+    robot 0 drives on. Without the latch robot 1 would drive again, with the whole lag to
+    catch up."""
+    from validation.robot import ControllerGains, OnboardController
+    from validation.terrain import TerrainScale
+
+    gains = ControllerGains(filter_tau_s=1e-6)  # the tilt read as it is, no filter lag
+    dt, phi = 0.01, np.array([np.pi, np.pi])  # uphill along +x, the robots facing it
+    slope, flat = np.radians(3.0), np.radians(0.5)
+    robot = OnboardController(gains, TerrainScale(1.0, 1.0), dt, _tilted(slope, phi),
+                              np.zeros((2, 3)), np.zeros(2), flat_slope=np.tan(np.radians(1.0)))
+
+    def step(a1: float) -> tuple[np.ndarray, np.ndarray]:
+        quat = np.concatenate([_tilted(slope, phi[:1]), _tilted(a1, phi[1:])])
+        return robot.command(quat, np.zeros((2, 3)), np.zeros(2), 0.0, 0.5, 0.05)
+
+    left, right = step(slope)
+    assert np.all(left > 0) and np.all(right > 0) and not robot.stopped.any()
+    step(flat)
+    assert robot.stopped.tolist() == [False, True]
+    for _ in range(50):
+        left, right = step(slope)
+        assert left[0] > 0 and right[0] > 0
+        assert left[1] == 0.0 and right[1] == 0.0

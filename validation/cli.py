@@ -277,6 +277,9 @@ def _compare(args: argparse.Namespace) -> int:
                   f" sets E_a; linearized along the nominal: log E_a "
                   f"{fmt(math.log(k.linearized.E_a) if k.linearized.E_a > 0 else math.nan)}, "
                   f"log E_m {fmt(math.log(k.linearized.E_m))}")
+        if p.stopped:
+            print("physics: robots stopped on flat ground for good: "
+                  + ", ".join("nominal" if j == 0 else str(j) for j in p.stopped))
         d = cmp.end_differences
         print(f"delta      {fmt(cmp.delta_log_E_a):>9} {fmt(cmp.delta_log_E_m):>9}"
               f"        nominal end {cmp.nominal_end_difference:.4g}; particles median "

@@ -88,8 +88,12 @@ class Comparison:
 
         lin = self.kinematic.linearized
         kinematic = {**side(self.kinematic), "stopped": len(self.kinematic.stalled),
+                     "stopped_particles": sorted(s.particle for s in self.kinematic.stalled),
                      "linearized": {"E_a": json_number(lin.E_a), "E_m": json_number(lin.E_m)}}
-        return {"kinematic": kinematic, "physics": side(self.physics),
+        robots = [j for j in self.physics.stopped if j > 0]
+        physics = {**side(self.physics), "stopped": len(robots), "stopped_particles": robots,
+                   "nominal_stopped": 0 in self.physics.stopped}
+        return {"kinematic": kinematic, "physics": physics,
                 "realtime_factor": json_number(self.physics.realtime_factor),
                 "invalid_robots": list(self.physics.invalid),
                 "delta_log_E_a": json_number(self.delta_log_E_a),

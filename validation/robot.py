@@ -155,7 +155,10 @@ class OnboardController:
     scale), converted to speed along the surface with the sensed slope along the heading.
     The distance covered is integrated from the wheel encoders, projected to the horizontal
     with the same slope, and the lag behind the plan clock is fed back. No position is read.
-    A robot that senses a slope below ``flat_slope`` (``convnav.flat``) stops.
+    A robot that senses a slope below ``flat_slope`` (``convnav.flat``) stops for good, wheels
+    and turning, as a kinematic particle that reaches flat ground stays where it stopped;
+    ``stopped`` (n,) says which. (Unlatched, a stopped robot whose sensed slope rose over the
+    threshold again would drive on with the lag its plan clock ran up while it stood.)
     """
 
     def __init__(self, gains: ControllerGains, scale: Any, dt: float, quat: ArrayLike,
@@ -170,6 +173,7 @@ class OnboardController:
         self.angle = np.array(wheel_angle, dtype=float)
         n = self.angle.shape[0]
         self.planned = np.zeros(n)
+        self.stopped = np.zeros(n, dtype=bool)
         self.travelled = np.zeros(n)
         self.integral = np.zeros(n)
         self.last_dir: NDArray[np.float64] | None = None
@@ -221,12 +225,14 @@ class OnboardController:
         lag = self.planned - self.travelled
         v = np.minimum(np.maximum(v_h * stretch + g.catch_up_gain * lag, 0.0), g.max_speed_mps)
         if self.flat_slope > 0.0:  # on ground too flat to steer by, a robot stops
-            v = np.where(np.hypot(gx, gy) < self.flat_slope, 0.0, v)
+            self.stopped |= np.hypot(gx, gy) < self.flat_slope
+            v = np.where(self.stopped, 0.0, v)
         err = wrap_angle(heading - yaw)
         bound = g.max_turn_rate / max(g.heading_ki, 1e-9)
         self.integral = np.minimum(np.maximum(self.integral + err * self.dt, -bound), bound)
         w = np.minimum(np.maximum(ff + g.heading_kp * err + g.heading_ki * self.integral,
                                   -g.max_turn_rate), g.max_turn_rate)
+        w = np.where(self.stopped, 0.0, w)
         self.planned += v_h * self.dt
         r, b = g.wheel_radius_m, g.half_track_m
         return (v - w * b) / r, (v + w * b) / r

@@ -169,7 +169,8 @@ class SwarmResult(ConvergenceLogs):
     steps, the last sample at the plan's end; robot 0 is the nominal. ``quats``
     (T, n + 1, 4) give the bodies' orientation at the same samples, ``heights_m``
     (T, n + 1) their chassis height. ``invalid`` names robots that tipped, left the terrain
-    or went NaN, with the reason; a rollout with any is not valid."""
+    or went NaN, with the reason; a rollout with any is not valid. ``stopped``: the robots
+    (0 the nominal) that sensed flat ground and stopped for good (``OnboardController``)."""
 
     E_a: float
     E_m: float
@@ -185,6 +186,7 @@ class SwarmResult(ConvergenceLogs):
     wall_s: float
     simulated_s: float
     radius: float
+    stopped: tuple[int, ...] = ()
 
     @property
     def valid(self) -> bool:
@@ -387,4 +389,5 @@ def rollout(plan: Plan, hill: Hill | None = None, options: SwarmOptions | None =
                        end=end_all[0].copy(), particle_ends=end_all[1:].copy(), paths=pos,
                        quats=np.array(quats), heights_m=np.array(heights),
                        times=np.array(times), invalid=invalid, time_scale=k, wall_s=wall,
-                       simulated_s=o.settle_s + steps * dt_ctrl, radius=plan.radius)
+                       simulated_s=o.settle_s + steps * dt_ctrl, radius=plan.radius,
+                       stopped=tuple(np.flatnonzero(robot.stopped).tolist()))
