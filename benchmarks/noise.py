@@ -7,6 +7,10 @@ median physics log E_a minus the median kinematic one. Plans whose ideal kinemat
 lies below the physics floor (--floor) are left out: there physics cannot follow any model.
 
     .venv/bin/python benchmarks/noise.py DIR [--trials 8] [--seeds 3] [--particles 8]
+        [--timestep 0.005]
+
+--timestep 0.00125 runs at the default physics step (~4x slower, lower floor: pass
+--floor -7.31, the default configuration's, as a bound).
 """
 
 from __future__ import annotations
@@ -35,10 +39,12 @@ def main() -> None:
     ap.add_argument("--particles", type=int, default=8)
     ap.add_argument("--floor", type=float, default=-6.34,
                     help="physics floor log E_a (5 ms, 12 robots: -6.34)")
+    ap.add_argument("--timestep", type=float, default=FAST_TIMESTEP_S,
+                    help="physics step [s] (0.005; the default step is 0.00125)")
     args = ap.parse_args()
     t0 = time.perf_counter()
-    print(f"physics at 5 ms with {args.particles} robots + nominal, {args.seeds} seeds; "
-          "kinematic: 20 realizations")
+    print(f"physics at {1e3 * args.timestep:g} ms with {args.particles} robots + nominal, "
+          f"{args.seeds} seeds; kinematic: 20 realizations")
     print(f"{'plan':10} {'level':24} {'ideal kin':>9} {'phys med':>9} {'kin med':>9} "
           f"{'diff':>7}")
     diffs: dict[str, list[float]] = {}
@@ -57,7 +63,7 @@ def main() -> None:
                 name = "noise 10 deg" if imp.heading_noise_deg else "walk 5 deg/sqrt(s)"
                 phys = [rollout(plan, hill, at_timestep(SwarmOptions(
                     particles=args.particles, imperfections=replace(imp, seed=s)),
-                    FAST_TIMESTEP_S)) for s in range(args.seeds)]
+                    args.timestep)) for s in range(args.seeds)]
                 kin = noisy_kinematic(plan, hill, imp, phys[0].time_scale,
                                       particles=args.particles)
                 med = float(np.median([p.log_E_a for p in phys]))
