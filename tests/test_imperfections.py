@@ -6,11 +6,13 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from convnav.errors import InvalidParameterError
 from convnav.planfile import read_plan
 from convnav.simulate import simulate
 from tests.problems import FAST_FLAGS, fast_swarm
@@ -131,6 +133,28 @@ def test_the_sweep_writes_its_tables_and_resumes(tmp_path: Path) -> None:
     assert {p.name: p.stat().st_mtime_ns for p in (out / "rows").iterdir()} == stamps
     with pytest.raises(Exception, match="other settings"):
         run_sweep(src, "tilt_bias_deg", [3.0], base, out)
+
+
+def test_a_second_axis_reuses_the_first_sweeps_ideal_rows(tmp_path: Path) -> None:
+    """--ideal: the ideal robot is the same rollout on every axis, so a friction sweep takes
+    the tilt-bias sweep's level-0 rows (the same figures, marked reused) and rolls out only
+    its own level; a sweep of other options is refused as a source."""
+    base = fast_swarm(particles=3, target_speed_mps=0.6)
+    src = [("straight", "plan", DATA / "straight_p2.json")]
+    first = tmp_path / "tilt"
+    run_sweep(src, "tilt_bias_deg", [2.0], base, first)
+    ran: list[str] = []
+    out = tmp_path / "friction"
+    run_sweep(src, "friction", [0.5], base, out, ideal_from=first,
+              on_row=lambda u, row, fresh: ran.append(f"{u.key} {fresh}"))
+    assert ran == ["straight@nan False", "straight@0.5 True"]
+    ideal = json.loads((first / "rows" / "straight@0.json").read_text())
+    reused = json.loads((out / "rows" / "straight@nan.json").read_text())
+    assert reused["phys_log_Ea"] == ideal["phys_log_Ea"] and reused["axis"] == "friction"
+    assert reused["reused_from"] == str(first)
+    with pytest.raises(InvalidParameterError, match=r"--ideal: .* other options"):
+        run_sweep(src, "tilt_noise_deg", [1.0], replace(base, particles=4),
+                  tmp_path / "noise", ideal_from=first)
 
 
 def test_bad_values_are_one_line_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]

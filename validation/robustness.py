@@ -152,8 +152,11 @@ def summarize(rows: list[dict[str, Any]], levels: list[float],
 
 def run_sweep(sources: list[tuple[str, str, Path]], axis: str, levels: list[float],
               base: SwarmOptions, out: Path, *, jobs: int = 1, executor: str = "process",
-              scheduler: str | None = None, on_row: Any = None) -> dict[str, Any]:
-    """Sweep ``axis`` over ``levels`` for every plan; resumable; returns the summary."""
+              scheduler: str | None = None, on_row: Any = None,
+              ideal_from: Path | None = None) -> dict[str, Any]:
+    """Sweep ``axis`` over ``levels`` for every plan; resumable; returns the summary.
+    ``ideal_from``: the folder of an earlier sweep (any axis) with the same options, whose
+    ideal-robot rows (level 0) are taken instead of rolled out again."""
     from convnav.planfile import read_json_file
 
     if axis not in AXES:
@@ -195,6 +198,12 @@ def run_sweep(sources: list[tuple[str, str, Path]], axis: str, levels: list[floa
                 done[u.key] = row
                 if on_row is not None:
                     on_row(u, row, False)
+    if ideal_from is not None:
+        for u, row in _ideal_rows(ideal_from, _config(base), units, done):
+            atomic_write_text(rows_dir / f"{u.key}.json", json.dumps(row))
+            done[u.key] = row
+            if on_row is not None:
+                on_row(u, row, False)
     todo = [u for u in units if u.key not in done]
     for u, row in map_units(run_unit, todo, jobs=jobs, executor=executor,
                             scheduler=scheduler, key=lambda u: f"robust-{u.key}"):
@@ -211,6 +220,36 @@ def run_sweep(sources: list[tuple[str, str, Path]], axis: str, levels: list[floa
                "methods": summarize(rows, ref)}
     _write_outputs(out, rows, axis, lv, summary)
     return summary
+
+
+def _ideal_rows(folder: Path, base: dict[str, Any], units: list[RobustUnit],
+                done: dict[str, dict[str, Any]]) -> list[tuple[RobustUnit, dict[str, Any]]]:
+    """The ideal-robot rows of ``units`` not yet ``done`` that the sweep in ``folder`` holds
+    (same options, same plan file contents), relabelled for this sweep's axis. The ideal
+    robot is the same rollout on every axis: every imperfection zero, friction the model's."""
+    from convnav.planfile import read_json_file
+
+    cfg = folder / "config.json"
+    if not cfg.is_file():
+        raise InvalidParameterError(f"--ideal: {folder} holds no robustness sweep")
+    have = read_json_file(cfg, "robustness config")
+    if not isinstance(have, dict) or have.get("base") != base:
+        raise InvalidParameterError(
+            f"--ideal: {folder} is a sweep with other options (robots, step, speed, sensing "
+            "or seed); its ideal rows do not apply")
+    ideal_key = "nan" if have.get("axis") == "friction" else "0"
+    out = []
+    for u in units:
+        if u.key in done or not (u.level == 0.0 or math.isnan(u.level)):
+            continue
+        f = folder / "rows" / f"{u.label}@{ideal_key}.json"
+        if not f.is_file():
+            continue
+        row = read_json_file(f, "robustness row")
+        if isinstance(row, dict) and row.get("plan_sha256") == u.plan_sha256:
+            out.append((u, {**row, "axis": u.axis, "level": u.level,
+                            "reused_from": str(folder)}))
+    return out
 
 
 def _at(base: SwarmOptions, axis: str, level: float) -> SwarmOptions:
@@ -303,6 +342,9 @@ def add_robustness_parser(sub: Any) -> None:
                    help="physics time step [s] (0.00125)")
     p.add_argument("--imperfection-seed", dest="seed", type=int, default=0,
                    help="seed of the robots' draws (0)")
+    p.add_argument("--ideal", default=None, metavar="DIR",
+                   help="an earlier sweep's folder (any axis, the same options): its ideal "
+                        "robot's rows are reused instead of rolled out again")
     p.add_argument("--jobs", type=int, default=1, help="worker processes (1)")
     p.add_argument("--executor", choices=["process", "dask"], default="process",
                    help="process (default) or dask")
@@ -331,6 +373,7 @@ def robustness_command(args: argparse.Namespace) -> int:
     bar = Progress(totals)
     summary = run_sweep(sources, args.axis, levels, base, Path(args.out), jobs=args.jobs,
                         executor=args.executor, scheduler=args.scheduler,
+                        ideal_from=None if args.ideal is None else Path(args.ideal),
                         on_row=lambda u, row, fresh: bar.update(u.method, bool(row["valid"]),
                                                                  fresh))
     bar.close()
