@@ -26,6 +26,10 @@ class PlanFormatError(ConvnavError, ValueError):
     """A convnav-plan/1 file or object breaks a rule of PLAN_FORMAT.md."""
 
 
+class SimulationError(ConvnavError):
+    """The integration could not continue (e.g. a robot reached a point where grad h = 0)."""
+
+
 class HillError(ConvnavError, ValueError):
     """A hill cannot be built, or a query falls where the hill is not defined."""
 

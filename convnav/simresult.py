@@ -55,13 +55,26 @@ class Stall:
 
 @dataclass(frozen=True)
 class LinearizedPrediction:
-    """First-order prediction from the state transition matrix Phi (2, 2) of the nominal."""
+    """First-order prediction from the state transition matrix Phi (2, 2) of the nominal.
+    ``log_det``: log det(Phi) integrated as int tr J dt (Liouville), exact where the
+    entries' determinant cancels to round-off; None: taken from the entries."""
 
     phi: FloatArray
+    log_det: float | None = None
+
+    @property
+    def log_E_a(self) -> float:
+        """log det(Phi) (-inf or NaN when taken from entries whose determinant is <= 0)."""
+        if self.log_det is not None:
+            return self.log_det
+        d = float(np.linalg.det(self.phi))
+        return math.log(d) if d > 0 else (-math.inf if d == 0 else math.nan)
 
     @property
     def E_a(self) -> float:
         """det(Phi): the predicted area ratio."""
+        if self.log_det is not None:
+            return math.exp(self.log_det)
         return float(np.linalg.det(self.phi))
 
     @property

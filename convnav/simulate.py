@@ -29,8 +29,10 @@ Figures (PLAN_FORMAT.md; the result types are ``convnav.simresult``'s):
 Linearized prediction: the state transition matrix Phi of the variational equation
 dPhi/dt = (df/dq)(q_nominal(t)) Phi, Phi(0) = I, is integrated alongside. To first order
 the circle maps to the ellipse Phi (circle), so det(Phi) predicts E_a and the largest
-singular value of Phi predicts E_m; the particle figures depart from these where the
-uncertainty is too large for first order to hold.
+singular value of Phi predicts E_m. log det(Phi) is integrated as one more state, as
+int tr J dt (Liouville's formula), since det of the integrated entries cancels to noise
+where Phi is nearly singular (a strongly contracting direction). The particle figures
+depart from these where the uncertainty is too large for first order to hold.
 """
 
 from __future__ import annotations
@@ -42,10 +44,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.integrate import solve_ivp
 
-from convnav.errors import ConvnavError, InvalidParameterError
+from convnav.errors import InvalidParameterError, SimulationError
 from convnav.flat import min_slope
 from convnav.formulas import rotate
-from convnav.hill import Domain, Hill
+from convnav.hill import Hill
 from convnav.pathcheck import PROVEN, REFUTED, prove_segment, segment_max_dm
 from convnav.plan import Plan
 from convnav.simresult import (
@@ -58,6 +60,15 @@ from convnav.simresult import (
     convergence_ratios,
     log_ratio,
 )
+from convnav.stops import (
+    REACH_FRACTION,
+    flat_event,
+    leave_event,
+    point_text,
+    reach,
+    stop_flat,
+    stop_off_map,
+)
 
 __all__ = ["ConvergenceLogs", "LinearizedPrediction", "SimulationError", "SimulationResult",
            "Stall", "Trajectories", "circle_particles", "convergence_ratios", "log_ratio",
@@ -66,17 +77,14 @@ __all__ = ["ConvergenceLogs", "LinearizedPrediction", "SimulationError", "Simula
 FloatArray = NDArray[np.float64]
 
 
-class SimulationError(ConvnavError):
-    """The integration could not continue (e.g. a robot reached a point where grad h = 0)."""
-
-
 SegmentObserver = Callable[[int, FloatArray, FloatArray, FloatArray, FloatArray], None]
 
 
 def _segment_rhs(
     hill: Hill, npos: int, theta: float, p: float, alpha: float, moving: NDArray[np.bool_]
 ) -> Callable[[float, FloatArray], FloatArray]:
-    """The right-hand side for one segment: particle velocities, dPhi/dt, d(arc length)/dt.
+    """The right-hand side for one segment: particle velocities, dPhi/dt, d(arc length)/dt,
+    d(log det Phi)/dt.
     Robots where ``moving`` (n + 1,) is False stand still (they stopped on flat ground).
 
     Written for speed (it is called ~1000 times per plan): one vectorized gradient call for
@@ -102,7 +110,7 @@ def _segment_rhs(
         sc = alpha * (gx * gx + gy * gy) ** half_p
         if still is not None:
             sc = np.where(still, 0.0, sc)
-        out = np.empty(npos + 5)
+        out = np.empty(npos + 6)
         out[0:npos:2], out[1:npos:2] = rotate(c, s, sc * gx, sc * gy)
         g0x, g0y = float(gx[0]), float(gy[0])
         nn = g0x * g0x + g0y * g0y
@@ -121,21 +129,10 @@ def _segment_rhs(
         out[npos + 2] = j10 * f00 + j11 * f10
         out[npos + 3] = j10 * f01 + j11 * f11
         out[npos + 4] = math.hypot(out[0], out[1])
+        out[npos + 5] = j00 + j11  # d(log det Phi)/dt = tr J (Liouville)
         return out
 
     return rhs
-
-
-def _flat_event(hill: Hill, npos: int, slope: float,
-                moving: NDArray[np.bool_]) -> Callable[[float, FloatArray], float]:
-    """Terminal event: the smallest |grad h|^2 - slope^2 over the moving robots."""
-    def flat(_t: float, z: FloatArray) -> float:
-        g = hill.gradient(z[:npos].reshape(-1, 2)[moving])
-        return float(np.min(np.sum(g * g, axis=-1))) - slope * slope
-
-    flat.terminal = True  # type: ignore[attr-defined]
-    flat.direction = -1  # type: ignore[attr-defined]
-    return flat
 
 
 MAX_PARTICLES = 10_000
@@ -146,42 +143,6 @@ RADIUS_OVER_ATOL = 100.0
 # integrator cannot follow (e.g. p = -1e6, or a duration of 1e12 s on a slow field).
 EVALUATION_BUDGET_BASE = 50_000
 EVALUATION_BUDGET_PER_SEGMENT = 2_000
-
-
-REACH_FRACTION = 0.25
-
-
-def reach(hill: Hill) -> Domain:
-    """Where the simulated robots may go: the hill's domain grown on every side by
-    ``hill.reach_fraction`` (default 25%) of its smaller side (0.625 plan units on the
-    paper's map). Particle clouds of plans that hug the map's edge legitimately spill over
-    it; a particle that reaches this edge stops there (``stalled``, reason ``off_map``),
-    and the nominal robot reaching it ends the simulation (the plan does not stay on its
-    map). A DEM has no data beyond its edge, so its reach is its domain (fraction 0)."""
-    d = hill.domain
-    m = getattr(hill, "reach_fraction", REACH_FRACTION) * min(d.x_max - d.x_min,
-                                                              d.y_max - d.y_min)
-    return Domain(d.x_min - m, d.x_max + m, d.y_min - m, d.y_max + m)
-
-
-def _point_text(q: FloatArray) -> str:
-    return f"({float(q[0]):.6g}, {float(q[1]):.6g})"
-
-
-def _inside_margins(reach: Domain, pos: FloatArray) -> FloatArray:
-    """Per point (m, 2): the distance to the nearest edge of ``reach``, < 0 outside."""
-    return np.minimum(np.minimum(pos[:, 0] - reach.x_min, reach.x_max - pos[:, 0]),
-                      np.minimum(pos[:, 1] - reach.y_min, reach.y_max - pos[:, 1]))
-
-
-def _leave_event(reach: Domain, npos: int,
-                 moving: NDArray[np.bool_]) -> Callable[[float, FloatArray], float]:
-    def leave(_t: float, z: FloatArray) -> float:
-        return float(np.min(_inside_margins(reach, z[:npos].reshape(-1, 2)[moving])))
-
-    leave.terminal = True  # type: ignore[attr-defined]
-    leave.direction = -1  # type: ignore[attr-defined]
-    return leave
 
 
 def _budgeted(rhs: Callable[[float, FloatArray], FloatArray], left: int,
@@ -252,7 +213,7 @@ def simulate(
         raise InvalidParameterError(
             f"`uncertainty_radius` {r:g}: the particle circle around the start leaves the "
             f"hill's domain (grown by {REACH_FRACTION:g} of its smaller side) at "
-            f"{_point_text(q)}")
+            f"{point_text(q)}")
     budget = EVALUATION_BUDGET_BASE + EVALUATION_BUDGET_PER_SEGMENT * len(plan.segments)
     npos = 2 * (n + 1)
     slope = min_slope(hill)
@@ -260,12 +221,12 @@ def simulate(
     stalls: list[Stall] = []
     flat0 = np.sum(hill.gradient(np.vstack([start, starts])) ** 2, axis=-1) < slope**2
     if flat0[0]:
-        raise SimulationError(f"the start {_point_text(start)} lies on flat ground "
+        raise SimulationError(f"the start {point_text(start)} lies on flat ground "
                               f"(|grad h| < {slope:.3g}, convnav.flat): no slope to follow")
     for idx in np.flatnonzero(flat0).tolist():
         moving[idx] = False
         stalls.append(Stall(idx, 0.0, (float(starts[idx - 1, 0]), float(starts[idx - 1, 1]))))
-    y = np.concatenate([start, starts.reshape(-1), np.eye(2).reshape(-1), [0.0]])
+    y = np.concatenate([start, starts.reshape(-1), np.eye(2).reshape(-1), [0.0, 0.0]])
     seg = plan.segments
     boundaries = [start.copy()]
     record = keep_trajectories or observer is not None
@@ -285,8 +246,8 @@ def simulate(
         while True:  # until the segment's end; a robot that stops restarts the rest
             rhs = _budgeted(_segment_rhs(hill, npos, theta, p, alpha, moving.copy()),
                             budget - nfev, k)
-            events = [_leave_event(where, npos, moving.copy()),
-                      _flat_event(hill, npos, slope, moving.copy())]
+            events = [leave_event(where, npos, moving.copy()),
+                      flat_event(hill, npos, slope, moving.copy())]
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
                 sol = solve_ivp(rhs, (tk, t1), y, method="RK45", rtol=rtol, atol=atol,
                                 events=events)
@@ -306,9 +267,9 @@ def simulate(
             ts_parts.append(np.array([tk]))
             ys_parts.append(y[:, None].copy())
             if which == 0:
-                _stop_off_map(where, y, npos, moving, stalls, k, tk)
+                stop_off_map(where, y, npos, moving, stalls, k, tk)
             else:
-                _stop_flat(hill, y, npos, slope, moving, stalls, k, tk)
+                stop_flat(hill, y, npos, slope, moving, stalls, k, tk)
         ts, ys = np.concatenate(ts_parts), np.concatenate(ys_parts, axis=1)
         boundaries.append(y[:2].copy())
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
@@ -350,8 +311,8 @@ def simulate(
         particle_starts=starts,
         particle_ends=ends,
         radius=r,
-        path_length=float(y[-1]),
-        linearized=LinearizedPrediction(phi),
+        path_length=float(y[npos + 4]),
+        linearized=LinearizedPrediction(phi, float(y[npos + 5])),
         n_evaluations=nfev,
         trajectories=traj,
         path_max_D_m=path_dm,
@@ -360,38 +321,3 @@ def simulate(
         path_contraction=status if prove else "unchecked",
         path_D_m_bound=bound if status == PROVEN and prove else math.nan,
     )
-
-
-def _stop_flat(hill: Hill, y: FloatArray, npos: int, slope: float,
-               moving: NDArray[np.bool_], stalls: list[Stall], k: int, t: float) -> None:
-    """At a flat-ground event: stop the robots that reached it (the one the event found,
-    and any other on flat ground); the nominal among them is a SimulationError."""
-    pos = y[:npos].reshape(-1, 2)
-    g2 = np.sum(hill.gradient(pos) ** 2, axis=-1)
-    live = np.flatnonzero(moving)
-    hit = live[g2[live] <= slope * slope * (1.0 + 1e-6)]
-    if hit.size == 0:
-        hit = live[[int(np.argmin(g2[live]))]]
-    if 0 in hit:
-        raise SimulationError(
-            f"segment {k}: the nominal robot reaches flat ground at {_point_text(pos[0])}, "
-            f"t = {t:.6g} s (|grad h| = {math.sqrt(g2[0]):.3g} < {slope:.3g}, "
-            "convnav.flat): the plan crosses ground too flat to steer by")
-    for i in hit:
-        moving[i] = False
-        stalls.append(Stall(int(i), t, (float(pos[i, 0]), float(pos[i, 1]))))
-
-
-def _stop_off_map(where: Domain, y: FloatArray, npos: int, moving: NDArray[np.bool_],
-                  stalls: list[Stall], k: int, t: float) -> None:
-    """At a leave event: stop the robot that reached the edge of the map; the nominal is a
-    SimulationError (the plan does not stay on its map)."""
-    pos = y[:npos].reshape(-1, 2)
-    live = np.flatnonzero(moving)
-    j = int(live[np.argmin(_inside_margins(where, pos[live]))])
-    if j == 0:
-        raise SimulationError(f"segment {k}: the nominal robot leaves the hill's domain at "
-                              f"{_point_text(pos[0])}, t = {t:.6g} s (the plan does not stay "
-                              "on its map)")
-    moving[j] = False
-    stalls.append(Stall(j, t, (float(pos[j, 0]), float(pos[j, 1])), "off_map"))

@@ -46,6 +46,8 @@ def test_matches_independent_high_accuracy_integration(seed: int) -> None:
     assert np.max(np.abs(res.end - ends[0])) < 1e-6
     assert np.max(np.abs(res.particle_ends - ends[1:])) < 1e-6
     assert np.max(np.abs(res.linearized.phi - phi)) < 1e-6
+    # log det Phi integrated as int tr J dt (Liouville) against the reference's determinant
+    assert abs(res.linearized.log_E_a - math.log(np.linalg.det(phi))) < 1e-6
     assert res.trajectories is not None
     np.testing.assert_array_equal(res.trajectories.nominal[-1], res.end)
 
@@ -75,6 +77,25 @@ def test_linear_field_gives_the_exact_particle_ellipse() -> None:
     np.testing.assert_allclose(res.linearized.phi, phi, atol=1e-8)
     assert abs(res.E_a - np.linalg.det(phi) * _polygon_factor(n)) < 1e-7
     assert abs(res.E_m - np.max(np.linalg.norm(unit @ phi.T, axis=1))) < 1e-7
+
+
+def test_log_det_phi_holds_where_the_entries_determinant_cancels() -> None:
+    """Gradient descent (theta = pi, p = 0) on a quadratic hill with Hessian eigenvalues
+    0.01 and 5 along the diagonals: Phi = expm(-t A), whose entries stay near e^-0.1 / 2
+    while det Phi = e^-(0.01 + 5) t = e^-50.1 at t = 10. The entries' determinant cancels
+    to round-off there (the integrator's 1e-8 on entries of 0.45); log det Phi, integrated
+    as int tr J dt, is exact."""
+    v = np.array([[1.0, -1.0], [1.0, 1.0]]) / math.sqrt(2.0)
+    a = v @ np.diag([0.01, 5.0]) @ v.T
+    start = np.array([-5.0, -5.0])
+    hill = QuadraticHill(a, -a @ (start + 50.0 * v[:, 0]))  # the minimum 50 away, slow side
+    seg = Segments(theta=[math.pi], p=[0.0], alpha=[1.0], duration=[10.0])
+    plan = Plan(hill={"kind": "quadratic"}, start=tuple(start), goal=(0.0, 0.0),
+                segments=seg, uncertainty_radius=0.2)
+    lin = simulate(plan, hill, particles=8).linearized
+    assert abs(lin.log_E_a - (-50.1)) < 1e-9
+    assert abs(math.log(lin.E_a) - (-50.1)) < 1e-9
+    np.testing.assert_allclose(lin.phi, expm(-10.0 * a), atol=1e-7)
 
 
 def test_linearized_prediction_agrees_as_radius_shrinks() -> None:

@@ -275,7 +275,7 @@ def _compare(args: argparse.Namespace) -> int:
             print(f"kinematic: {len(k.stalled)} of {args.particles} particles stopped before the "
                   f"end (flat ground or the map's edge), so the hull, not the plan's contraction,"
                   f" sets E_a; linearized along the nominal: log E_a "
-                  f"{fmt(math.log(k.linearized.E_a) if k.linearized.E_a > 0 else math.nan)}, "
+                  f"{fmt(k.linearized.log_E_a)}, "
                   f"log E_m {fmt(math.log(k.linearized.E_m))}")
         if p.stopped:
             print("physics: robots stopped on flat ground for good: "

@@ -63,7 +63,7 @@ def main(out_dir: str = "logs", robots: int = 40, speed_mps: float = 0.15,
             continue
         res = simulate(plan, hill)
         j = acceleration_cost(plan, res.boundaries, hill)
-        lin = math.log(res.linearized.E_a) if res.linearized.E_a > 0 else -math.inf
+        lin = res.linearized.log_E_a
         print(f"{label:<10} {_f(res.log_E_a)} {_f(res.log_E_m)} {lin:>+11.3f} "
               f"{j:>9.3g} {res.path_length:>7.3f} {res.goal_reached!s:>5} {seconds:>7.3f}")
         write_plan(plan, out / f"demo_{label.split()[-1]}.json")
