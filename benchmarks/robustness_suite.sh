@@ -4,7 +4,8 @@
 #   bash benchmarks/robustness_suite.sh PLANS_DIR [OUT] [JOBS]
 #
 # PLANS_DIR: convnav experiment --trials 8 --seed 0 --methods m1,m2,m3,m8,m3s --no-extras \
-#            --no-figures --out PLANS_DIR
+#            --no-figures --out PLANS_DIR (the 2026-12-22 run's plans and trials.csv are kept
+#            in benchmarks/robustness_default_step/experiment: pass that folder to resume)
 # OUT (benchmarks/robustness_default_step): one folder per axis; the first axis rolls out the
 # ideal robot, the others reuse its rows (--ideal). 4 robots besides the nominal, levels
 # chosen around the tolerances the 5 ms sweeps found (docs/robustness.md). Each axis prints
@@ -26,7 +27,7 @@ sweep() {  # axis levels [extra flags]
     echo "suite: $axis took $((SECONDS - t0)) s"
 }
 sweep "$first" 0.05,0.2,1
-for spec in tilt_noise_deg:0.5,3 heading_walk_deg:1,5 wheel_spread_pct:0.25,1 \
-            map_relief_m:0.05,0.2 friction:0.6,0.3 wheel_mismatch_pct:4; do
+for spec in friction:0.6,0.3 wheel_spread_pct:0.25,1 tilt_noise_deg:0.5,3 heading_walk_deg:1,5 \
+            map_relief_m:0.05,0.2 wheel_mismatch_pct:4; do
     sweep "${spec%%:*}" "${spec#*:}" --ideal "$out/$first"
 done
