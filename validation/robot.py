@@ -232,7 +232,8 @@ class OnboardController:
         self.integral = np.minimum(np.maximum(self.integral + err * self.dt, -bound), bound)
         w = np.minimum(np.maximum(ff + g.heading_kp * err + g.heading_ki * self.integral,
                                   -g.max_turn_rate), g.max_turn_rate)
-        w = np.where(self.stopped, 0.0, w)
+        if self.flat_slope > 0.0:
+            w = np.where(self.stopped, 0.0, w)
         self.planned += v_h * self.dt
         r, b = g.wheel_radius_m, g.half_track_m
         return (v - w * b) / r, (v + w * b) / r
