@@ -170,25 +170,41 @@ def _with_proof(out: MethodOutcome, hill: Hill, *, required: bool) -> MethodOutc
 
 def solve_topt(solver: Any, start: ArrayLike, goal: ArrayLike, options: Any, *,
                seed: int = 0, method: str | None = None, **kwargs: Any) -> tuple[Any, dict]:
-    """T-OPT with these options; under the path-wise D_m rule with no initial guess
-    given, a failed solve that no certificate ended is retried once from a CR-RRT plan
-    (m6's search with the same power bounds and ``seed``, D_m < 0 along every action), a
-    guess inside the start's cell that meets the contracting headings. Returns the result
-    and what the fallback did ({} when it did not run; its time is ``rrt_time_s``)."""
+    """T-OPT with these options. With no initial guess given, a failed solve that no
+    certificate ended is retried once from an RRT plan of the same ``seed``:
+
+    * under the path-wise D_m rule, from a CR-RRT plan (m6's search with the same power
+      bounds, D_m < 0 along every action): a guess inside the start's cell that meets the
+      contracting headings;
+    * on ground that can be flat (grids, DEMs), from a B-RRT plan (m3's search): a path
+      that keeps off flat and too-steep ground action by action, where the traversable
+      lattice path (``convnav.cellpath``) led IPOPT nowhere. Measured on the Jacksboro
+      crop's 48 experiment pairs, m1 converged on 31 from the lattice path; see
+      docs/hills.md for what the retry adds.
+
+    Returns the result and what the fallback did ({} when it did not run; its search time
+    is ``rrt_time_s``, counted in the method's time, and the retry gets the solver's own
+    time limit again)."""
     from dataclasses import replace
 
+    from convnav.flat import planning_slope
     from convnav.planners.search import plan_rrt
     from convnav.topt.result import with_effort
 
     res = solver.solve(start, goal, options, method=method, **kwargs)
-    if (res.feasible or res.certificate is not None or kwargs.get("init") is not None
-            or not options.path_wise):
+    if res.feasible or res.certificate is not None or kwargs.get("init") is not None:
         return res, {}
-    rrt_opts = replace(RRT_PRESETS["m6"], p_min=options.p_min, p_max=options.p_max,
-                       p_fixed=options.p_fixed)
-    rrt = plan_rrt(solver.hill, start, goal, rrt_opts, seed=seed, method="m6",
+    if options.path_wise:
+        name, rrt_opts = "cr-rrt", replace(RRT_PRESETS["m6"], p_min=options.p_min,
+                                           p_max=options.p_max, p_fixed=options.p_fixed)
+        rrt_method = "m6"
+    elif planning_slope(solver.hill):
+        name, rrt_opts, rrt_method = "b-rrt", RRT_PRESETS["m3"], "m3"
+    else:
+        return res, {}
+    rrt = plan_rrt(solver.hill, start, goal, rrt_opts, seed=seed, method=rrt_method,
                    goal_half_width=kwargs.get("goal_half_width"))
-    info: dict[str, Any] = {"fallback": "cr-rrt", "rrt_time_s": rrt.solve_time_s,
+    info: dict[str, Any] = {"fallback": name, "rrt_time_s": rrt.solve_time_s,
                             "rrt_found": rrt.found, "first_status": res.status.value}
     if rrt.plan is None:
         return res, info

@@ -122,3 +122,39 @@ def test_a_cost_phase_cut_off_hands_back_its_best_feasible_iterate() -> None:
         assert res.status is first.status and np.array_equal(res.w, best)
         assert res.stats["cost_phase"]["objective_best"] == pytest.approx(fb)
         assert "best feasible iterate" in res.solver_status
+
+
+def test_a_failed_solve_on_rough_ground_is_retried_from_a_b_rrt_plan(hill: object) -> None:
+    """On ground that can be flat, a T-OPT solve that fails is solved again from B-RRT's
+    plan (same seed); on the paper hill no retry runs. The first solve is made to fail by
+    an iteration budget of 2, which only the solve without a guess gets."""
+    from dataclasses import replace
+
+    from convnav.hill import PaperHill
+    from convnav.methods import solve_topt
+    from convnav.topt.result import Status
+
+    class FirstFails:
+        def __init__(self, h: object) -> None:
+            self.inner = Topt(h)  # type: ignore[arg-type]
+            self.hill = self.inner.hill
+            self.inits: list[object] = []
+
+        def solve(self, start: object, goal: object, options: ToptOptions,
+                  **kw: object) -> object:
+            self.inits.append(kw.get("init"))
+            if kw.get("init") is None:
+                options = replace(options, max_iter=2)
+            return self.inner.solve(start, goal, options, **kw)  # type: ignore[arg-type]
+
+    solver = FirstFails(hill)
+    res, info = solve_topt(solver, START, GOAL, TOPT_PRESETS["m1"], seed=0, method="m1")
+    assert info["fallback"] == "b-rrt" and info["rrt_found"]
+    assert info["first_status"] == Status.ITERATION_LIMIT.value
+    assert isinstance(solver.inits[1], Plan) and solver.inits[1].method == "m3"
+    assert res.feasible, res.solver_status
+    assert res.stats["earlier_solves"][0]["status"] == Status.ITERATION_LIMIT.value
+    assert simulate(res.plan, hill, particles=3).goal_reached  # type: ignore[arg-type]
+    paper = FirstFails(PaperHill())
+    res, info = solve_topt(paper, (-1.0, 0.4), (1.2, 1.9), TOPT_PRESETS["m1"], method="m1")
+    assert info == {} and not res.feasible and paper.inits == [None]

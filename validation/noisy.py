@@ -6,17 +6,29 @@ gradient plus theta_k. Its gradient comes from the chassis tilt, turned into the
 with the robot's own heading, and low-passed (time constant ``filter_tau_s``, 0.3 s); its
 heading error is the sensed target minus the sensed yaw. A heading sensor error e(t) (a
 compass offset, a gyro's random walk, white noise) therefore enters both: the target moves
-by the low-passed error and the yaw by the error itself, so the robot's true heading
-relative to the true gradient is off by
+by the low-passed error and the yaw by the error itself, so the heading error the
+controller acts on is off by the high-passed error
 
-    delta(t) = LPF[e](t) - e(t),
+    u(t) = LPF[e](t) - e(t).
 
-a high-passed error. A constant offset cancels exactly (the controller needs the heading
-only relative to the slope it senses), and slow drift nearly so: that is what the physics
-measures, and what this model predicts. Each realization draws every particle's error
-sequence from the seed, per control step (10 ms of physics time, ``time_scale`` times that
-in plan time), and integrates the power field with theta_k + delta by Heun's method at the
-control step.
+The robot turns through its heading loop, which this model runs as the robot does, per
+control step: the turn rate is the target's rate (the feedforward, here d LPF[e] / dt) plus
+PI on the error (``heading_kp``, ``heading_ki`` of ``ControllerGains``, the integral
+bounded as the robot bounds it), so the true heading's offset from the true target is
+
+    d' = LPF[e]' + kp (u - d) + ki int (u - d) dt.
+
+The loop passes slow errors and smooths fast ones: white noise per 10 ms step reaches the
+heading at about a fifth of its size (kp dt = 0.08). A constant offset cancels exactly (the
+controller needs the heading only relative to the slope it senses), and slow drift nearly
+so: that is what the physics measures, and what this model predicts. Each realization draws
+every particle's error sequence from the seed, per control step (10 ms of physics time,
+``time_scale`` times that in plan time), and integrates the power field with theta_k + d by
+Heun's method at the control step.
+
+Until 2026-12-22 the model applied u to the heading directly (an infinitely fast heading
+loop); at the default physics step that predicted 0.3-0.4 more loss under 10 degrees of
+white noise than physics measured (``benchmarks/results_noise.txt``).
 """
 
 from __future__ import annotations
@@ -32,6 +44,7 @@ from convnav.hill import Hill
 from convnav.plan import Plan
 from convnav.simulate import circle_particles, convergence_ratios
 from validation.imperfections import Imperfections
+from validation.robot import ControllerGains
 
 FloatArray = NDArray[np.float64]
 CONTROL_PERIOD_S = 0.01
@@ -51,16 +64,42 @@ class NoisyPrediction:
         return float(np.median(self.log_E_a))
 
 
+class HeadingLoop:
+    """The heading offset d a heading sensor error e makes, one control step at a time: the
+    tilt filter (LPF[e]), the turn-rate feedforward and the PI loop of
+    ``validation.robot.OnboardController``, as in the module's docstring. ``e0``: the
+    settled error (the filter starts at it, d at 0)."""
+
+    def __init__(self, e0: FloatArray, gains: ControllerGains, dt: float) -> None:
+        self.g, self.dt = gains, dt
+        self.beta = dt / (gains.filter_tau_s + dt)
+        self.bound = gains.max_turn_rate / max(gains.heading_ki, 1e-9)  # as the robot's
+        self.lpf = np.array(e0, dtype=float)
+        self.d = np.zeros_like(self.lpf)
+        self.integral = np.zeros_like(self.lpf)
+
+    def step(self, e: FloatArray) -> FloatArray:
+        """d after one control step with sensor error ``e``."""
+        g = self.g
+        ff = self.beta * (e - self.lpf) / self.dt  # the target's rate: the feedforward
+        self.lpf = self.lpf + self.beta * (e - self.lpf)
+        err = (self.lpf - e) - self.d
+        self.integral = np.clip(self.integral + err * self.dt, -self.bound, self.bound)
+        self.d = self.d + self.dt * (ff + g.heading_kp * err + g.heading_ki * self.integral)
+        return self.d
+
+
 def noisy_kinematic(plan: Plan, hill: Hill, imp: Imperfections, time_scale: float,
                     particles: int = 40, realizations: int = 20,
-                    filter_tau_s: float = 0.3) -> NoisyPrediction:
+                    gains: ControllerGains | None = None) -> NoisyPrediction:
     """The stochastic kinematic prediction of ``plan`` under ``imp``'s heading errors (its
-    other levels are ignored here), ``realizations`` clouds of ``particles`` (+ nominal)."""
+    other levels are ignored here), ``realizations`` clouds of ``particles`` (+ nominal),
+    for a robot with these controller ``gains`` (default: ``ControllerGains()``)."""
+    g = gains if gains is not None else ControllerGains()
     rng = np.random.default_rng([imp.seed, 2])
     n = particles + 1
     dt_real = CONTROL_PERIOD_S
     h = dt_real * time_scale  # plan seconds per control step
-    beta = dt_real / (filter_tau_s + dt_real)
     start = np.asarray(plan.start, dtype=float)
     q0 = np.vstack([start[None], circle_particles(start, plan.radius, particles)])
     q = np.broadcast_to(q0, (realizations, n, 2)).copy()
@@ -68,7 +107,7 @@ def noisy_kinematic(plan: Plan, hill: Hill, imp: Imperfections, time_scale: floa
     bias = rng.normal(0.0, 1.0, (realizations, n)) * rad(imp.heading_bias_deg)
     walk = np.zeros((realizations, n))
     e = bias + walk
-    lpf = e.copy()  # the filter starts settled, as the robots do after their settle time
+    loop = HeadingLoop(e, g, dt_real)  # settled, as the robots are after their settle time
     seg = plan.segments
     ends = np.cumsum(seg.duration)
     t = 0.0
@@ -81,8 +120,7 @@ def noisy_kinematic(plan: Plan, hill: Hill, imp: Imperfections, time_scale: floa
         walk = walk + rng.normal(0.0, 1.0, walk.shape) * rad(imp.heading_walk_deg) * math.sqrt(
             dt_real)
         e = bias + walk + rng.normal(0.0, 1.0, walk.shape) * rad(imp.heading_noise_deg)
-        lpf = lpf + beta * (e - lpf)
-        theta = seg.theta[k] + (lpf - e)
+        theta = seg.theta[k] + loop.step(e)
         v1 = power_field(hill, q, theta, seg.p[k], seg.alpha[k])
         v2 = power_field(hill, q + step * v1, theta, seg.p[k], seg.alpha[k])
         q = q + 0.5 * step * (v1 + v2)
