@@ -3,7 +3,10 @@
 For T-OPT plans of a ``convnav experiment`` folder (m2 and m8, the first --trials trials),
 each heading error level is rolled out in physics with --seeds seeds (robots' draws) and
 predicted by the stochastic kinematic model with 20 realizations; the figure per plan is the
-median physics log E_a minus the median kinematic one. Plans whose ideal kinematic log E_a
+median physics log E_a minus the median kinematic one. Beside it, the ideal robot in physics
+(``phys ideal``, one rollout without imperfections): where it differs from the ideal
+kinematic figure, that part of the difference is the testbed's or the robot's, not the
+noise model's (``phys - kin`` against ``ideal diff``). Plans whose ideal kinematic log E_a
 lies below the physics floor (--floor) are left out: there physics cannot follow any model.
 
     .venv/bin/python benchmarks/noise.py DIR [--trials 8] [--seeds 3] [--particles 8]
@@ -45,8 +48,8 @@ def main() -> None:
     t0 = time.perf_counter()
     print(f"physics at {1e3 * args.timestep:g} ms with {args.particles} robots + nominal, "
           f"{args.seeds} seeds; kinematic: 20 realizations")
-    print(f"{'plan':10} {'level':24} {'ideal kin':>9} {'phys med':>9} {'kin med':>9} "
-          f"{'diff':>7}")
+    print(f"{'plan':10} {'level':24} {'ideal kin':>9} {'phys ideal':>10} {'phys med':>9} "
+          f"{'kin med':>9} {'diff':>7}")
     diffs: dict[str, list[float]] = {}
     for m in ("m2", "m8"):
         for t in range(args.trials):
@@ -59,6 +62,8 @@ def main() -> None:
             if ideal < args.floor:
                 print(f"{path.stem:10} (ideal kinematic {ideal:+.2f} below the floor: skipped)")
                 continue
+            base = rollout(plan, hill, at_timestep(SwarmOptions(particles=args.particles),
+                                                   args.timestep)).log_E_a
             for imp in LEVELS:
                 name = "noise 10 deg" if imp.heading_noise_deg else "walk 5 deg/sqrt(s)"
                 phys = [rollout(plan, hill, at_timestep(SwarmOptions(
@@ -69,7 +74,7 @@ def main() -> None:
                 med = float(np.median([p.log_E_a for p in phys]))
                 d = med - kin.median_log_E_a
                 diffs.setdefault(name, []).append(d)
-                print(f"{path.stem:10} {name:24} {ideal:>+9.3f} {med:>+9.3f} "
+                print(f"{path.stem:10} {name:24} {ideal:>+9.3f} {base:>+10.3f} {med:>+9.3f} "
                       f"{kin.median_log_E_a:>+9.3f} {d:>+7.3f}")
     for name, values in diffs.items():
         a = np.abs(values)

@@ -158,3 +158,23 @@ def test_a_failed_solve_on_rough_ground_is_retried_from_a_b_rrt_plan(hill: objec
     paper = FirstFails(PaperHill())
     res, info = solve_topt(paper, (-1.0, 0.4), (1.2, 1.9), TOPT_PRESETS["m1"], method="m1")
     assert info == {} and not res.feasible and paper.inits == [None]
+
+
+def test_a_plan_whose_executed_robot_misses_the_goal_is_a_failure(hill: object) -> None:
+    """The last check on rough ground runs the user's simulator from the start: a result
+    whose plan ends outside the goal square (here its last heading turned by 90 degrees) is
+    a failure that says so; the solved plan passes unchanged."""
+    from dataclasses import replace
+
+    from convnav.topt.result import Status
+    from convnav.topt.rough import executed_end_check
+
+    res = Topt(hill).solve(START, GOAL, TOPT_PRESETS["m1"], method="m1")  # type: ignore[arg-type]
+    assert res.feasible and executed_end_check(res, hill) is res  # type: ignore[arg-type]
+    seg = res.plan.segments
+    theta = seg.theta.copy()
+    theta[-3:] += np.pi / 2
+    bent = replace(res, plan=replace(res.plan, segments=replace(seg, theta=theta)))
+    out = executed_end_check(bent, hill)  # type: ignore[arg-type]
+    assert out.status is Status.FAILED and not out.feasible
+    assert "outside the goal square" in out.solver_status or "stops" in out.solver_status

@@ -22,6 +22,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from convnav.hill import Hill
 from convnav.topt.backend import BackendOutput
 from convnav.topt.nlp import ToptNlp
 from convnav.topt.problem import Guess, ToptOptions
@@ -70,6 +71,33 @@ def refine_until_followed(res: ToptResult, options: ToptOptions,
             f"units in segment {fix['failed_at']}: flat ground or a critical point between "
             "waypoints)"))
     return res
+
+
+def executed_end_check(res: ToptResult, hill: Hill) -> ToptResult:
+    """``res`` (in plan units), or a failure where ``convnav.simulate``'s nominal robot,
+    started at the start and run through the whole plan as a user's ``simulate`` runs it,
+    does not end in the goal square or stops on flat ground. ``reshoot`` chains its
+    segments in map units; a plan that amplifies a micrometre of difference (the unit
+    conversion's round-off) into the goal square's size passes that check and misses here:
+    measured on the Jacksboro crop, m1 pair 12 leaves its waypoints by 1 mm after 30
+    segments and by 77 m three segments later (1.25 km at the end)."""
+    from convnav.simulate import SimulationError, simulate
+
+    if not res.feasible:
+        return res
+    try:
+        sim = simulate(res.plan, hill, particles=3, prove=False)
+    except SimulationError as exc:
+        why = f"its executed robot stops: {exc}"
+    else:
+        if sim.goal_reached:
+            return res
+        miss = float(np.linalg.norm(sim.end - res.positions[-1]))
+        why = (f"its executed robot (convnav.simulate, from the start) ends {miss:.4g} plan "
+               "units from the last waypoint, outside the goal square: the plan amplifies "
+               "round-off into that")
+    return replace(res, status=Status.FAILED, solver_status=f"{res.solver_status}; {why}",
+                   stats={**res.stats, "executed_goal_reached": False})
 
 
 def best_cost_iterate(out: BackendOutput, nlp: ToptNlp, w0: np.ndarray, prm: np.ndarray,

@@ -123,7 +123,10 @@ class Topt:
         res = self._solve(np.asarray(start, dtype=float) / s, np.asarray(goal, dtype=float) / s,
                           options, backend=backend, method=method, goal_half_width=eta / s,
                           init=init_in_map_units(init, s, self.work.spec()))
-        return result_in_plan_units(res, s, self.hill.spec())
+        res = result_in_plan_units(res, s, self.hill.spec())
+        if planning_slope(self.work):  # rough terrain: the user's simulator must agree
+            res = rough.executed_end_check(res, self.hill)
+        return res
 
     def _solve(
         self,
