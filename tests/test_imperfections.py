@@ -194,16 +194,18 @@ def test_with_map_error_the_true_terrain_explains_physics() -> None:
     assert off_map > 0.02 and off_truth < 0.5 * off_map, (off_truth, off_map)
 
 
+@pytest.mark.parametrize("lag_free", [False, True])
 @pytest.mark.parametrize("omega", [0.5, 5.0, 30.0])
-def test_the_heading_loop_passes_a_sinusoid_as_its_transfer_function_says(omega: float) -> None:
+def test_the_heading_loop_passes_a_sinusoid_as_its_transfer_function_says(
+        omega: float, lag_free: bool) -> None:
     """The model's heading loop (validation.noisy.HeadingLoop) against the continuous-time
     transfer function from a heading sensor error e to the heading offset d, derived by hand
-    from the controller: L = 1/(1 + tau s), D/E = (s L + (kp + ki/s)(L - 1)) /
-    (s + kp + ki/s). The 10 ms step costs a few percent at 30 rad/s."""
+    from the controller: L = 1/(1 + tau s) (lag-free: 2 L1 - L1^2), D/E = (s L + (kp +
+    ki/s)(L - 1)) / (s + kp + ki/s). The 10 ms step costs a few percent at 30 rad/s."""
     from validation.noisy import CONTROL_PERIOD_S, HeadingLoop
-    from validation.robot import ControllerGains
+    from validation.robot import ControllerGains, Filter
 
-    g = ControllerGains()
+    g = ControllerGains(filter=Filter.LAG_FREE if lag_free else Filter.FIRST_ORDER)
     dt = CONTROL_PERIOD_S
     loop = HeadingLoop(np.zeros(1), g, dt)
     t = np.arange(1, int(60.0 / dt) + 1) * dt
@@ -212,7 +214,8 @@ def test_the_heading_loop_passes_a_sinusoid_as_its_transfer_function_says(omega:
     amplitude = np.hypot(2 * np.mean(d[tail] * np.sin(omega * t[tail])),
                          2 * np.mean(d[tail] * np.cos(omega * t[tail])))
     s = 1j * omega
-    lpf = 1.0 / (1.0 + g.filter_tau_s * s)
+    first = 1.0 / (1.0 + g.filter_tau_s * s)
+    lpf = 2.0 * first - first * first if lag_free else first
     pi = g.heading_kp + g.heading_ki / s
     expected = abs((s * lpf + pi * (lpf - 1.0)) / (s + pi))
     assert amplitude == pytest.approx(expected, rel=0.06)

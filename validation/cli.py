@@ -229,7 +229,7 @@ def _compare(args: argparse.Namespace) -> int:
         from validation.noisy import noisy_kinematic
 
         noisy = noisy_kinematic(plan, hill, imp, cmp.physics.time_scale,
-                                particles=args.particles)
+                                particles=args.particles, gains=options.gains)
     on_truth = None
     if imp.map_relief_m:
         from convnav.simulate import simulate

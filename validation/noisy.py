@@ -44,7 +44,7 @@ from convnav.hill import Hill
 from convnav.plan import Plan
 from convnav.simulate import circle_particles, convergence_ratios
 from validation.imperfections import Imperfections
-from validation.robot import ControllerGains
+from validation.robot import ControllerGains, Filter
 
 FloatArray = NDArray[np.float64]
 CONTROL_PERIOD_S = 0.01
@@ -66,7 +66,8 @@ class NoisyPrediction:
 
 class HeadingLoop:
     """The heading offset d a heading sensor error e makes, one control step at a time: the
-    tilt filter (LPF[e]), the turn-rate feedforward and the PI loop of
+    tilt filter (LPF[e]; the first-order stage, or the lag-free pair 2 y1 - y2 where
+    ``gains.filter`` says so), the turn-rate feedforward and the PI loop of
     ``validation.robot.OnboardController``, as in the module's docstring. ``e0``: the
     settled error (the filter starts at it, d at 0)."""
 
@@ -74,15 +75,21 @@ class HeadingLoop:
         self.g, self.dt = gains, dt
         self.beta = dt / (gains.filter_tau_s + dt)
         self.bound = gains.max_turn_rate / max(gains.heading_ki, 1e-9)  # as the robot's
-        self.lpf = np.array(e0, dtype=float)
+        self.lag_free = gains.filter is Filter.LAG_FREE
+        self.y1 = np.array(e0, dtype=float)
+        self.y2 = self.y1.copy()
+        self.lpf = self.y1.copy()
         self.d = np.zeros_like(self.lpf)
         self.integral = np.zeros_like(self.lpf)
 
     def step(self, e: FloatArray) -> FloatArray:
         """d after one control step with sensor error ``e``."""
         g = self.g
-        ff = self.beta * (e - self.lpf) / self.dt  # the target's rate: the feedforward
-        self.lpf = self.lpf + self.beta * (e - self.lpf)
+        self.y1 = self.y1 + self.beta * (e - self.y1)
+        self.y2 = self.y2 + self.beta * (self.y1 - self.y2)
+        lpf = 2.0 * self.y1 - self.y2 if self.lag_free else self.y1
+        ff = (lpf - self.lpf) / self.dt  # the target's rate: the feedforward
+        self.lpf = lpf
         err = (self.lpf - e) - self.d
         self.integral = np.clip(self.integral + err * self.dt, -self.bound, self.bound)
         self.d = self.d + self.dt * (ff + g.heading_kp * err + g.heading_ki * self.integral)

@@ -80,7 +80,7 @@ def executed_end_check(res: ToptResult, hill: Hill) -> ToptResult:
     segments in map units; a plan that amplifies a micrometre of difference (the unit
     conversion's round-off) into the goal square's size passes that check and misses here:
     measured on the Jacksboro crop, m1 pair 12 leaves its waypoints by 1 mm after 30
-    segments and by 77 m three segments later (1.25 km at the end)."""
+    segments and by 77 m three segments later (1.26 km at the end)."""
     from convnav.simulate import SimulationError, simulate
 
     if not res.feasible:
