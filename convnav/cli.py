@@ -87,8 +87,8 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--executor", choices=["process", "dask"], default="process",
                      help="process: local worker processes (default); dask: a Dask cluster")
     exp.add_argument("--scheduler", default=None,
-                     help="dask scheduler address, e.g. tcp://host:8786 (default: a local "
-                          "cluster of --jobs workers)")
+                     help="dask scheduler address, e.g. tcp://host:8786 (required with "
+                          "--executor dask)")
     exp.add_argument("--no-extras", action="store_true",
                      help="skip the path-weight sweep (price-of-convergence figure) and the "
                           "extra B-RRT runs of Fig. 2")

@@ -154,7 +154,7 @@ def test_the_dask_executor_gives_the_process_pool_rows(tmp_path: Path) -> None:
     cfg = ExperimentConfig(trials=2, seed=3, methods=("m1", "m3"), extras=False)
     run_experiment(cfg, tmp_path / "pool", jobs=2)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address=":0") as cluster:
         run_experiment(cfg, tmp_path / "dask", executor="dask",
                        scheduler=cluster.scheduler_address)
     assert _rows_without_time(tmp_path / "dask" / "trials.csv") == _rows_without_time(

@@ -107,7 +107,7 @@ def test_the_dask_executor_gives_the_process_pool_rows(folder: Path, tmp_path: P
         shutil.copytree(folder, d, ignore=shutil.ignore_patterns("physics"))
         if name == "dask":
             with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                                          dashboard_address=None) as cluster:
+                                          dashboard_address=":0") as cluster:
                 run_physics_experiment(d, methods=["m1"], trials=1, options=OPTIONS,
                                        executor="dask", scheduler=cluster.scheduler_address)
         else:
