@@ -3,7 +3,8 @@
 For T-OPT plans of a ``convnav experiment`` folder (m2 and m8, the first --trials trials),
 each heading error level is rolled out in physics with --seeds seeds (robots' draws) and
 predicted by the stochastic kinematic model with 20 realizations; the figure per plan is the
-median physics log E_a minus the median kinematic one. Beside it, the ideal robot in physics
+median physics log E_a minus the median kinematic one, with the seeds' range and the
+realizations' 10-90% band (the comparison's own resolution). Beside it, the ideal robot in physics
 (``phys ideal``, one rollout without imperfections): where it differs from the ideal
 kinematic figure, that part of the difference is the testbed's or the robot's, not the
 noise model's (``phys - kin`` against ``ideal diff``). Plans whose ideal kinematic log E_a
@@ -49,7 +50,7 @@ def main() -> None:
     print(f"physics at {1e3 * args.timestep:g} ms with {args.particles} robots + nominal, "
           f"{args.seeds} seeds; kinematic: 20 realizations")
     print(f"{'plan':10} {'level':24} {'ideal kin':>9} {'phys ideal':>10} {'phys med':>9} "
-          f"{'kin med':>9} {'diff':>7}")
+          f"{'kin med':>9} {'diff':>7}  {'phys seeds':>15}  {'kin 10-90%':>15}")
     diffs: dict[str, list[float]] = {}
     for m in ("m2", "m8"):
         for t in range(args.trials):
@@ -71,11 +72,14 @@ def main() -> None:
                     args.timestep)) for s in range(args.seeds)]
                 kin = noisy_kinematic(plan, hill, imp, phys[0].time_scale,
                                       particles=args.particles)
-                med = float(np.median([p.log_E_a for p in phys]))
+                values = [p.log_E_a for p in phys]
+                med = float(np.median(values))
                 d = med - kin.median_log_E_a
                 diffs.setdefault(name, []).append(d)
+                lo, hi = np.percentile(kin.log_E_a, [10, 90])
                 print(f"{path.stem:10} {name:24} {ideal:>+9.3f} {base:>+10.3f} {med:>+9.3f} "
-                      f"{kin.median_log_E_a:>+9.3f} {d:>+7.3f}")
+                      f"{kin.median_log_E_a:>+9.3f} {d:>+7.3f}  "
+                      f"[{min(values):+.2f}, {max(values):+.2f}]  [{lo:+.2f}, {hi:+.2f}]")
     for name, values in diffs.items():
         a = np.abs(values)
         print(f"{name}: |physics - kinematic| median {np.median(a):.3f}, max {a.max():.3f}, "

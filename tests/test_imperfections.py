@@ -201,15 +201,17 @@ def test_the_heading_loop_passes_a_sinusoid_as_its_transfer_function_says(
     """The model's heading loop (validation.noisy.HeadingLoop) against the continuous-time
     transfer function from a heading sensor error e to the heading offset d, derived by hand
     from the controller: L = 1/(1 + tau s) (lag-free: 2 L1 - L1^2), D/E = (s L + (kp +
-    ki/s)(L - 1)) / (s + kp + ki/s). The 10 ms step costs a few percent at 30 rad/s."""
+    ki/s)(L - 1)) / (s + kp + ki/s), a linearization: the error is 0.01 rad. The 10 ms step
+    costs a few percent at 30 rad/s."""
     from validation.noisy import CONTROL_PERIOD_S, HeadingLoop
     from validation.robot import ControllerGains, Filter
 
     g = ControllerGains(filter=Filter.LAG_FREE if lag_free else Filter.FIRST_ORDER)
     dt = CONTROL_PERIOD_S
     loop = HeadingLoop(np.zeros(1), g, dt)
+    amp = 0.01
     t = np.arange(1, int(60.0 / dt) + 1) * dt
-    d = np.array([loop.step(np.array([math.sin(omega * tk)]))[0] for tk in t])
+    d = np.array([loop.step(np.array([amp * math.sin(omega * tk)]))[0] for tk in t]) / amp
     tail = t > 40.0  # 20 s of steady state
     amplitude = np.hypot(2 * np.mean(d[tail] * np.sin(omega * t[tail])),
                          2 * np.mean(d[tail] * np.cos(omega * t[tail])))
@@ -221,3 +223,44 @@ def test_the_heading_loop_passes_a_sinusoid_as_its_transfer_function_says(
     assert amplitude == pytest.approx(expected, rel=0.06)
     if omega >= 30.0:  # fast errors reach the heading much reduced, unlike LPF[e] - e
         assert amplitude < 0.4 * abs(lpf - 1.0)
+
+
+@pytest.mark.parametrize("lag_free", [False, True])
+def test_the_model_filters_the_sensed_slope_as_the_robot_does(lag_free: bool) -> None:
+    """Under white heading noise the robot low-passes its up-axis, a vector: the sensed
+    slope turns by arg LPF[exp(i e)] and shrinks by |LPF[exp(i e)]|, about exp(-sigma^2/2)
+    (the mean of cos e). HeadingLoop's direction (e + u) and ``magnitude`` against the
+    robot's own controller (validation.robot.OnboardController) fed the sensed orientations
+    of validation.imperfections on a tilted chassis standing still."""
+    from types import SimpleNamespace
+
+    from validation.imperfections import _quat_mul, _rotation_quat
+    from validation.noisy import CONTROL_PERIOD_S, HeadingLoop
+    from validation.robot import ControllerGains, Filter, OnboardController, gradient_from_up
+
+    g = ControllerGains(filter=Filter.LAG_FREE if lag_free else Filter.FIRST_ORDER)
+    dt, n, sigma = CONTROL_PERIOD_S, 64, math.radians(10.0)
+    scale = SimpleNamespace(horizontal_m=10.0, vertical_m=0.5)
+    tilt = _rotation_quat(np.tile([0.05, -0.12, 0.0], (n, 1)))  # grad h along some direction
+    true = gradient_from_up(_up(tilt), 10.0, 0.5)
+    rng = np.random.default_rng(3)
+    ctrl = OnboardController(g, scale, dt, tilt, np.zeros((n, 3)), np.zeros(n))
+    loop = HeadingLoop(np.zeros(n), g, dt)
+    for _ in range(400):
+        e = rng.normal(0.0, sigma, n)
+        sensed = _quat_mul(_rotation_quat(np.column_stack([np.zeros((n, 2)), e])), tilt)
+        ctrl.command(sensed, np.zeros((n, 3)), np.zeros(n), 0.0, 2.0, 0.01)
+        loop.step(e)
+    est = gradient_from_up(ctrl.estimate, 10.0, 0.5)
+    turned = np.arctan2(est[:, 1], est[:, 0]) - np.arctan2(true[:, 1], true[:, 0])
+    shrunk = np.hypot(*est.T) / np.hypot(*true.T)
+    np.testing.assert_allclose(turned, loop.e + loop.u, atol=1e-9)
+    np.testing.assert_allclose(shrunk, loop.magnitude, rtol=1e-9)
+    assert np.mean(loop.magnitude) == pytest.approx(math.exp(-0.5 * sigma**2), abs=0.004)
+    assert np.mean(loop.magnitude) < 0.99  # a 1.5% slower (p = 0) or faster (p = 2) robot
+
+
+def _up(quat):
+    from validation.robot import up_from_quat
+
+    return up_from_quat(quat)

@@ -11,6 +11,11 @@ controller acts on is off by the high-passed error
 
     u(t) = LPF[e](t) - e(t).
 
+The filter runs on the up-axis, a vector, so LPF[e] is arg LPF[exp(i e)] and the sensed
+slope is |LPF[exp(i e)]| times the true one: white noise of std sigma makes the robot
+read the slope exp(-sigma^2 / 2) as steep (1.5% less at 10 degrees), which changes its
+speed alpha |grad h|^(1 - p) by a factor that wanders per robot. The model carries both.
+
 The robot turns through its heading loop, which this model runs as the robot does, per
 control step: the turn rate is the target's rate (the feedforward, here d LPF[e] / dt) plus
 PI on the error (``heading_kp``, ``heading_ki`` of ``ControllerGains``, the integral
@@ -28,7 +33,8 @@ Heun's method at the control step.
 
 Until 2026-12-22 the model applied u to the heading directly (an infinitely fast heading
 loop); at the default physics step that predicted 0.3-0.4 more loss under 10 degrees of
-white noise than physics measured (``benchmarks/results_noise.txt``).
+white noise than physics measured (``benchmarks/results_noise.txt``). Until the same day's
+later change it filtered the angle e and left the speed alone.
 """
 
 from __future__ import annotations
@@ -65,32 +71,41 @@ class NoisyPrediction:
 
 
 class HeadingLoop:
-    """The heading offset d a heading sensor error e makes, one control step at a time: the
-    tilt filter (LPF[e]; the first-order stage, or the lag-free pair 2 y1 - y2 where
-    ``gains.filter`` says so), the turn-rate feedforward and the PI loop of
-    ``validation.robot.OnboardController``, as in the module's docstring. ``e0``: the
-    settled error (the filter starts at it, d at 0)."""
+    """The heading offset d and the slope-magnitude factor m that a heading sensor error e
+    makes, one control step at a time: the tilt filter, the turn-rate feedforward and the PI
+    loop of ``validation.robot.OnboardController``, as in the module's docstring.
+
+    The robot filters the sensed up-axis, a vector, not an angle: its horizontal part is
+    the true one turned by e, so the filter (the first-order stage, or the lag-free pair
+    2 y1 - y2 where ``gains.filter`` says so) runs on z = exp(i e), the target moves by
+    arg LPF[z] and the sensed slope is |LPF[z]| times the true one (``magnitude``; the
+    mean of cos e, exp(-sigma^2 / 2) under white noise of std sigma). For small e this is
+    LPF[e] and 1. ``e0``: the settled error (the filter starts at it, d at 0)."""
 
     def __init__(self, e0: FloatArray, gains: ControllerGains, dt: float) -> None:
         self.g, self.dt = gains, dt
         self.beta = dt / (gains.filter_tau_s + dt)
         self.bound = gains.max_turn_rate / max(gains.heading_ki, 1e-9)  # as the robot's
         self.lag_free = gains.filter is Filter.LAG_FREE
-        self.y1 = np.array(e0, dtype=float)
+        self.e = np.array(e0, dtype=float)
+        self.y1 = np.exp(1j * self.e)
         self.y2 = self.y1.copy()
-        self.lpf = self.y1.copy()
-        self.d = np.zeros_like(self.lpf)
-        self.integral = np.zeros_like(self.lpf)
+        self.u = np.zeros_like(self.e)  # arg LPF[z] - e: the target's offset from e
+        self.magnitude = np.ones_like(self.e)
+        self.d = np.zeros_like(self.e)
+        self.integral = np.zeros_like(self.e)
 
     def step(self, e: FloatArray) -> FloatArray:
-        """d after one control step with sensor error ``e``."""
+        """d after one control step with sensor error ``e`` (``magnitude`` updated too)."""
         g = self.g
-        self.y1 = self.y1 + self.beta * (e - self.y1)
+        z = np.exp(1j * e)
+        self.y1 = self.y1 + self.beta * (z - self.y1)
         self.y2 = self.y2 + self.beta * (self.y1 - self.y2)
         lpf = 2.0 * self.y1 - self.y2 if self.lag_free else self.y1
-        ff = (lpf - self.lpf) / self.dt  # the target's rate: the feedforward
-        self.lpf = lpf
-        err = (self.lpf - e) - self.d
+        u = np.angle(lpf * np.conj(z))  # the filtered direction relative to e: small
+        ff = ((e - self.e) + (u - self.u)) / self.dt  # the target's rate: the feedforward
+        self.e, self.u, self.magnitude = np.array(e, dtype=float), u, np.abs(lpf)
+        err = u - self.d
         self.integral = np.clip(self.integral + err * self.dt, -self.bound, self.bound)
         self.d = self.d + self.dt * (ff + g.heading_kp * err + g.heading_ki * self.integral)
         return self.d
@@ -128,8 +143,10 @@ def noisy_kinematic(plan: Plan, hill: Hill, imp: Imperfections, time_scale: floa
             dt_real)
         e = bias + walk + rng.normal(0.0, 1.0, walk.shape) * rad(imp.heading_noise_deg)
         theta = seg.theta[k] + loop.step(e)
-        v1 = power_field(hill, q, theta, seg.p[k], seg.alpha[k])
-        v2 = power_field(hill, q + step * v1, theta, seg.p[k], seg.alpha[k])
+        # the robot's speed alpha |grad h|^(1 - p) with the sensed slope m |grad h|
+        alpha = seg.alpha[k] * loop.magnitude ** (1.0 - seg.p[k])
+        v1 = power_field(hill, q, theta, seg.p[k], alpha)
+        v2 = power_field(hill, q + step * v1, theta, seg.p[k], alpha)
         q = q + 0.5 * step * (v1 + v2)
         t += step
     la, lm = np.empty(realizations), np.empty(realizations)
