@@ -206,9 +206,10 @@ def solve_topt(solver: Any, start: ArrayLike, goal: ArrayLike, options: Any, *,
                    goal_half_width=kwargs.get("goal_half_width"))
     info: dict[str, Any] = {"fallback": name, "rrt_time_s": rrt.solve_time_s,
                             "rrt_found": rrt.found, "first_status": res.status.value}
-    if rrt.plan is None:
+    guess = rrt.plan if rrt.plan is not None else rrt.rejected_plan
+    if guess is None:
         return res, info
-    second = solver.solve(start, goal, options, method=method, init=rrt.plan, **kwargs)
+    second = solver.solve(start, goal, options, method=method, init=guess, **kwargs)
     return with_effort(second, [res]), info
 
 
@@ -221,11 +222,12 @@ def _smoothed_rrt(hill: Hill, start: ArrayLike, goal: ArrayLike, seed: int,
 
     rrt = plan_rrt(hill, start, goal, RRT_PRESETS["m3"], seed=seed, method="m3",
                    goal_half_width=eta)
-    if rrt.plan is None:
+    guess = rrt.plan if rrt.plan is not None else rrt.rejected_plan
+    if guess is None:
         return MethodOutcome("m3s", False, None, f"B-RRT found no path: {rrt.reason}",
                              rrt.solve_time_s, {"iterations": rrt.iterations})
     solver = topt if topt is not None else Topt(hill)
-    res = solver.solve(start, goal, TOPT_PRESETS["m2"], init=rrt.plan, method="m3s",
+    res = solver.solve(start, goal, TOPT_PRESETS["m2"], init=guess, method="m3s",
                        goal_half_width=eta)
     stats = {"rrt_time_s": rrt.solve_time_s, "rrt_tree_size": rrt.tree_size,
              "iterations": res.iterations, "objective": res.objective,

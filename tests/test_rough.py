@@ -178,3 +178,25 @@ def test_a_plan_whose_executed_robot_misses_the_goal_is_a_failure(hill: object) 
     out = executed_end_check(bent, hill)  # type: ignore[arg-type]
     assert out.status is Status.FAILED and not out.feasible
     assert "outside the goal square" in out.solver_status or "stops" in out.solver_status
+
+
+def test_a_b_rrt_path_whose_executed_robot_fails_is_not_found(hill: object) -> None:
+    """On rough ground B-RRT's found path is run through the user's simulator: a path that
+    passes is returned as found; the same path bent off course (its last headings turned)
+    is a failure that keeps it as ``rejected_plan`` (T-OPT's guess) and says why."""
+    from dataclasses import replace
+
+    from convnav.planners.presets import RRT_PRESETS
+    from convnav.planners.search import _executed_check, plan_rrt
+
+    res = plan_rrt(hill, START, GOAL, RRT_PRESETS["m3"], seed=0, method="m3")  # type: ignore[arg-type]
+    assert res.found and res.plan is not None and res.rejected_plan is None, res.reason
+    assert simulate(res.plan, hill, particles=3).goal_reached  # type: ignore[arg-type]
+    seg = res.plan.segments
+    theta = seg.theta.copy()
+    theta[-2:] += np.pi / 2
+    bent = replace(res, plan=replace(res.plan, segments=replace(seg, theta=theta)))
+    out = _executed_check(hill, bent)  # type: ignore[arg-type]
+    assert not out.found and out.plan is None and out.rejected_plan is bent.plan
+    assert "executed robot" in out.reason
+    assert out.solve_time_s > res.solve_time_s

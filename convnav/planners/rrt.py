@@ -138,7 +138,8 @@ class RrtOptions:
 @dataclass(frozen=True)
 class RrtResult:
     """Outcome of a search. ``plan`` is None when no path was found; the statistics are
-    there either way."""
+    there either way. ``rejected_plan``: a path the tree found whose executed robot failed
+    (``convnav.planners.search``), kept as a guess for other planners."""
 
     found: bool
     plan: Plan | None
@@ -153,6 +154,7 @@ class RrtResult:
     tree: Tree | None = None
     build_time_s: float = 0.0
     certificate: Certificate | None = None
+    rejected_plan: Plan | None = None
 
     def summary(self) -> dict[str, object]:
         """The search statistics as a JSON-ready object."""
