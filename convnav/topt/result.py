@@ -18,6 +18,8 @@ class Status(StrEnum):
 
     CONVERGED = "converged"
     ACCEPTABLE = "acceptable"  # the solver's relaxed ("acceptable") tolerances were met
+    # the solver converged to a point of least violation (IPOPT's local infeasibility): a
+    # solver's verdict, not a proof; a proof of infeasibility comes as ``certificate``
     INFEASIBLE = "infeasible"
     ITERATION_LIMIT = "iteration_limit"
     TIME_LIMIT = "time_limit"
