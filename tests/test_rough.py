@@ -200,3 +200,34 @@ def test_a_b_rrt_path_whose_executed_robot_fails_is_not_found(hill: object) -> N
     assert not out.found and out.plan is None and out.rejected_plan is bent.plan
     assert "executed robot" in out.reason
     assert out.solve_time_s > res.solve_time_s
+
+
+def test_b_rrt_searches_again_after_a_rejected_path(hill: object,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """A rejected path (here: the first one, by a check made to reject it) is searched for
+    again with the same generator and what is left of the budgets: the second path is
+    returned, the effort of both is counted, and the same seed gives the same result."""
+    import convnav.planners.search as search
+    from convnav.planners.presets import RRT_PRESETS
+
+    real = search._executed_check
+    calls: list[int] = []
+
+    def reject_first(h: object, res: object) -> object:
+        calls.append(1)
+        out = real(h, res)  # type: ignore[arg-type]
+        if len(calls) == 1 and out.plan is not None:
+            return search.replace(out, found=False, plan=None, rejected_plan=out.plan,
+                                  reason="rejected for the test")
+        return out
+
+    plain = search.plan_rrt(hill, START, GOAL, RRT_PRESETS["m3"], seed=0, method="m3")  # type: ignore[arg-type]
+    monkeypatch.setattr(search, "_executed_check", reject_first)
+    res = search.plan_rrt(hill, START, GOAL, RRT_PRESETS["m3"], seed=0, method="m3")  # type: ignore[arg-type]
+    assert res.found and res.restarts == 1 and res.rejected_plan is None, res.reason
+    assert res.iterations > plain.iterations and res.solve_time_s > plain.solve_time_s
+    assert not np.array_equal(res.plan.segments.theta, plain.plan.segments.theta)
+    calls.clear()
+    again = search.plan_rrt(hill, START, GOAL, RRT_PRESETS["m3"], seed=0, method="m3")  # type: ignore[arg-type]
+    np.testing.assert_array_equal(again.plan.segments.theta, res.plan.segments.theta)
+    assert simulate(res.plan, hill, particles=3).goal_reached  # type: ignore[arg-type]

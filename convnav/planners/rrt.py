@@ -139,7 +139,8 @@ class RrtOptions:
 class RrtResult:
     """Outcome of a search. ``plan`` is None when no path was found; the statistics are
     there either way. ``rejected_plan``: a path the tree found whose executed robot failed
-    (``convnav.planners.search``), kept as a guess for other planners."""
+    (``convnav.planners.search``), kept as a guess for other planners when no later search
+    found one that passes; ``restarts``: the searches run again after such a path."""
 
     found: bool
     plan: Plan | None
@@ -155,6 +156,7 @@ class RrtResult:
     build_time_s: float = 0.0
     certificate: Certificate | None = None
     rejected_plan: Plan | None = None
+    restarts: int = 0
 
     def summary(self) -> dict[str, object]:
         """The search statistics as a JSON-ready object."""
@@ -164,6 +166,7 @@ class RrtResult:
                 "best_cost": self.best_cost if math.isfinite(self.best_cost) else None,
                 "goal_nodes": self.goal_nodes,
                 "first_found_iteration": self.first_found_iteration,
+                "restarts": self.restarts,
                 "certificate": (self.certificate.to_json() if self.certificate is not None
                                 else None)}
 

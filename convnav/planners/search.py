@@ -94,13 +94,41 @@ def plan_rrt(
     (``convnav.scale``): the options' lengths (action size, rewire radius) are map units."""
     eta = default_goal_half_width(hill) if goal_half_width is None else goal_half_width
     PlanningProblem(hill, start, goal, eta)  # checked in the user's units
+    options = options or RrtOptions()
+    rng = _rng(seed)
+    res = _search_once(hill, start, goal, options, rng, method, keep_tree, kernels, eta)
+    # A path whose executed robot fails is searched for again, with the same generator and
+    # what is left of the budgets, until one passes or the budgets are spent.
+    restarts, rejected, why = 0, res.rejected_plan, res.reason
+    while res.rejected_plan is not None:
+        spent_s, spent_it = res.solve_time_s, res.iterations
+        left = replace(options, time_limit=options.time_limit - spent_s,
+                       max_iter=options.max_iter - spent_it)
+        if left.time_limit <= 0.0 or left.max_iter < 1:
+            break
+        restarts += 1
+        res = _search_once(hill, start, goal, left, rng, method, keep_tree, kernels, eta)
+        rejected = res.rejected_plan or rejected
+        res = replace(res, solve_time_s=spent_s + res.solve_time_s,
+                      iterations=spent_it + res.iterations)
+    if rejected is None or res.found:
+        return replace(res, restarts=restarts, rejected_plan=None)
+    if res.rejected_plan is None:  # the last search found nothing: say why the path failed
+        res = replace(res, reason=f"{res.reason} (after a rejected path: {why})")
+    return replace(res, restarts=restarts, rejected_plan=rejected)
+
+
+def _search_once(hill: Hill, start: ArrayLike, goal: ArrayLike, options: RrtOptions,
+                 rng: np.random.Generator, method: str | None, keep_tree: bool,
+                 kernels: CompiledKernels | None, eta: float) -> RrtResult:
+    """One search in map units, its result in the user's, its path's execution checked."""
     work, s = working_hill(hill)
     if s == 1.0:
         return _executed_check(hill, _search(
-            hill, start, goal, options, seed=seed, method=method, keep_tree=keep_tree,
+            hill, start, goal, options, seed=rng, method=method, keep_tree=keep_tree,
             kernels=kernels, goal_half_width=eta))
     res = _search(work, np.asarray(start, dtype=float) / s, np.asarray(goal, dtype=float) / s,
-                  options, seed=seed, method=method, keep_tree=keep_tree, kernels=kernels,
+                  options, seed=rng, method=method, keep_tree=keep_tree, kernels=kernels,
                   goal_half_width=eta / s)
     if res.tree is not None:
         res.tree.pos[:] *= s
@@ -116,7 +144,8 @@ def _executed_check(hill: Hill, res: RrtResult) -> RrtResult:
     ground where the tree integrates it, from its parent node, but a path that amplifies
     the difference between that and the chained run can still reach it (measured on a
     Jacksboro crop, 2 of 50 B-RRT paths stopped at segments 15 and 86). The path is kept as
-    ``rejected_plan``, a guess for T-OPT; its check's time counts in the search's."""
+    ``rejected_plan``, a guess for T-OPT, and ``plan_rrt`` searches again; the check's time
+    counts in the search's."""
     from convnav.simulate import SimulationError, simulate
 
     if res.plan is None or not planning_slope(hill):
