@@ -186,8 +186,9 @@ def test_a_b_rrt_path_whose_executed_robot_fails_is_not_found(hill: object) -> N
     is a failure that keeps it as ``rejected_plan`` (T-OPT's guess) and says why."""
     from dataclasses import replace
 
+    from convnav.planners.executed import executed_check
     from convnav.planners.presets import RRT_PRESETS
-    from convnav.planners.search import _executed_check, plan_rrt
+    from convnav.planners.search import plan_rrt
 
     res = plan_rrt(hill, START, GOAL, RRT_PRESETS["m3"], seed=0, method="m3")  # type: ignore[arg-type]
     assert res.found and res.plan is not None and res.rejected_plan is None, res.reason
@@ -196,10 +197,27 @@ def test_a_b_rrt_path_whose_executed_robot_fails_is_not_found(hill: object) -> N
     theta = seg.theta.copy()
     theta[-2:] += np.pi / 2
     bent = replace(res, plan=replace(res.plan, segments=replace(seg, theta=theta)))
-    out = _executed_check(hill, bent)  # type: ignore[arg-type]
+    out = executed_check(hill, bent, 30.0)  # type: ignore[arg-type]
     assert not out.found and out.plan is None and out.rejected_plan is bent.plan
-    assert "executed robot" in out.reason
+    assert "executed robot" in out.reason and "not checked" not in out.reason
     assert out.solve_time_s > res.solve_time_s
+
+
+def test_the_executed_check_stops_at_the_search_time_limit(hill: object) -> None:
+    """The check runs within what the search left of its time limit: with none left, the
+    path (which passes the check with time to spare) is kept but not found, the reason
+    names the segment reached, and the time counted stays near the limit."""
+    from convnav.planners.executed import executed_check
+    from convnav.planners.presets import RRT_PRESETS
+    from convnav.planners.search import plan_rrt
+
+    res = plan_rrt(hill, START, GOAL, RRT_PRESETS["m3"], seed=0, method="m3")  # type: ignore[arg-type]
+    assert res.found and res.plan is not None
+    assert executed_check(hill, res, res.solve_time_s + 60.0).found  # type: ignore[arg-type]
+    out = executed_check(hill, res, res.solve_time_s)  # type: ignore[arg-type]
+    assert not out.found and out.plan is None and out.rejected_plan is res.plan
+    assert "time budget exhausted" in out.reason and "segment 0 of" in out.reason
+    assert out.solve_time_s < res.solve_time_s + 0.5
 
 
 def test_b_rrt_searches_again_after_a_rejected_path(hill: object,
@@ -210,19 +228,19 @@ def test_b_rrt_searches_again_after_a_rejected_path(hill: object,
     import convnav.planners.search as search
     from convnav.planners.presets import RRT_PRESETS
 
-    real = search._executed_check
+    real = search.executed_check
     calls: list[int] = []
 
-    def reject_first(h: object, res: object) -> object:
+    def reject_first(h: object, res: object, limit: float) -> object:
         calls.append(1)
-        out = real(h, res)  # type: ignore[arg-type]
+        out = real(h, res, limit)  # type: ignore[arg-type]
         if len(calls) == 1 and out.plan is not None:
             return search.replace(out, found=False, plan=None, rejected_plan=out.plan,
                                   reason="rejected for the test")
         return out
 
     plain = search.plan_rrt(hill, START, GOAL, RRT_PRESETS["m3"], seed=0, method="m3")  # type: ignore[arg-type]
-    monkeypatch.setattr(search, "_executed_check", reject_first)
+    monkeypatch.setattr(search, "executed_check", reject_first)
     res = search.plan_rrt(hill, START, GOAL, RRT_PRESETS["m3"], seed=0, method="m3")  # type: ignore[arg-type]
     assert res.found and res.restarts == 1 and res.rejected_plan is None, res.reason
     assert res.iterations > plain.iterations and res.solve_time_s > plain.solve_time_s

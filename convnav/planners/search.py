@@ -16,6 +16,7 @@ from convnav.flat import max_slope, planning_slope
 from convnav.hill import Domain, Hill
 from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan, Segments
 from convnav.planners.compiled import CompiledKernels, kernel_code, kernels_for
+from convnav.planners.executed import executed_check
 from convnav.planners.rrt import (
     STAR_POWERS,
     Constraint,
@@ -124,9 +125,9 @@ def _search_once(hill: Hill, start: ArrayLike, goal: ArrayLike, options: RrtOpti
     """One search in map units, its result in the user's, its path's execution checked."""
     work, s = working_hill(hill)
     if s == 1.0:
-        return _executed_check(hill, _search(
+        return executed_check(hill, _search(
             hill, start, goal, options, seed=rng, method=method, keep_tree=keep_tree,
-            kernels=kernels, goal_half_width=eta))
+            kernels=kernels, goal_half_width=eta), options.time_limit)
     res = _search(work, np.asarray(start, dtype=float) / s, np.asarray(goal, dtype=float) / s,
                   options, seed=rng, method=method, keep_tree=keep_tree, kernels=kernels,
                   goal_half_width=eta / s)
@@ -134,33 +135,7 @@ def _search_once(hill: Hill, start: ArrayLike, goal: ArrayLike, options: RrtOpti
         res.tree.pos[:] *= s
     plan = None if res.plan is None else scale_plan(
         res.plan, s, hill.spec(), {**res.plan.meta, "map_units": {"scale": s}})
-    return _executed_check(hill, replace(res, plan=plan))
-
-
-def _executed_check(hill: Hill, res: RrtResult) -> RrtResult:
-    """``res``, or a failure where the found path's robot, run from the start through the
-    whole plan as a user's ``simulate`` runs it, stops on flat ground or ends outside the
-    goal square. Only on ground that can be flat (grids, DEMs): each action keeps off flat
-    ground where the tree integrates it, from its parent node, but a path that amplifies
-    the difference between that and the chained run can still reach it (measured on a
-    Jacksboro crop, 2 of 50 B-RRT paths stopped at segments 15 and 86). The path is kept as
-    ``rejected_plan``, a guess for T-OPT, and ``plan_rrt`` searches again; the check's time
-    counts in the search's."""
-    from convnav.simulate import SimulationError, simulate
-
-    if res.plan is None or not planning_slope(hill):
-        return res
-    t0 = time.perf_counter()
-    try:
-        sim = simulate(res.plan, hill, particles=3, prove=False)
-    except SimulationError as exc:
-        why = f"the found path's executed robot stops: {exc}"
-    else:
-        if sim.goal_reached:
-            return replace(res, solve_time_s=res.solve_time_s + time.perf_counter() - t0)
-        why = "the found path's executed robot (convnav.simulate) ends outside the goal square"
-    return replace(res, found=False, plan=None, rejected_plan=res.plan, reason=why,
-                   solve_time_s=res.solve_time_s + time.perf_counter() - t0)
+    return executed_check(hill, replace(res, plan=plan), options.time_limit)
 
 
 def _search(
