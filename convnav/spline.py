@@ -151,6 +151,9 @@ class UniformSpline:
         if self._ctable is not None:
             return self._compiled_table(flat, max_order).reshape(*a.shape[:-1], max_order + 1,
                                                                  max_order + 1)
+        if flat.shape[0] == 1 and np.all(np.isfinite(flat)):
+            return self._table_one(flat[0], max_order).reshape(*a.shape[:-1], max_order + 1,
+                                                               max_order + 1)
         k = self.degree
         u = (flat - self._origin) / self._step  # node coordinates (n, 2)
         m = np.clip(np.floor(u), self._m_low, self._m_high)
@@ -165,6 +168,21 @@ class UniformSpline:
         out = rows @ np.swapaxes(basis[:, 0], 1, 2)  # (n, y-order, x-order)
         out *= self._scale[:orders, :orders]
         return out.reshape(*a.shape[:-1], orders, orders)
+
+    def _table_one(self, p: FloatArray, max_order: int) -> FloatArray:
+        """``table`` at one point, with the same sums on 2-D arrays: an integrator's single
+        nominal state costs a tenth of the batched path's array bookkeeping there."""
+        k, orders = self.degree, max_order + 1
+        ux = (float(p[0]) - self.x0) / self.dx
+        uy = (float(p[1]) - self.y0) / self.dy
+        mx = min(max(math.floor(ux), self._m_low), int(self._m_high[0]))
+        my = min(max(math.floor(uy), self._m_low), int(self._m_high[1]))
+        stacked = _stacked(k, orders)
+        bx = ((ux - mx) ** self._exponents @ stacked).reshape(orders, k + 1)
+        by = ((uy - my) ** self._exponents @ stacked).reshape(orders, k + 1)
+        out = by @ self.coef[my:my + k + 1, mx:mx + k + 1] @ bx.T
+        out *= self._scale[:orders, :orders]
+        return out
 
     def _compiled_table(self, flat: FloatArray, max_order: int) -> FloatArray:
         """``table`` by the C loop of ``convnav.cspline`` (same basis matrices and sums)."""
@@ -266,6 +284,68 @@ class UniformSpline:
         expr = ca.bspline(q, ca.DM(self.coef.ravel(order="C")), [kx, ky],
                           [self.degree, self.degree], 1, {})
         return ca.Function(name, [q], [expr])
+
+
+    # -- CasADi, by cell (T-OPT's NLP) ----------------------------------------------------
+    @property
+    def cell_size(self) -> int:
+        """Entries of a cell's record (``cell_lookup``): its (k + 1)^2 polynomial
+        coefficients and its index (m_x, m_y)."""
+        return (self.degree + 1) ** 2 + 2
+
+    def power_patches(self) -> FloatArray:
+        """P (ny - 1, nx - 1, k + 1, k + 1): on knot interval (m_y, m_x) the surface is
+        h = sum_ab P[m_y, m_x, b, a] t_x^a t_y^b with t = (q - origin) / step - m, the same
+        pieces ``table`` sums basis by basis, here in the power basis."""
+        from numpy.lib.stride_tricks import sliding_window_view
+
+        k = self.degree
+        d0 = _derivative_matrices(k)[0]  # B_r(t) = sum_c d0[r, c] t^c
+        ny, nx = self.shape
+        win = sliding_window_view(self.coef, (k + 1, k + 1))[: ny - 1, : nx - 1]
+        return np.einsum("sb,...sr,ra->...ba", d0, win, d0)
+
+    def cell_lookup(self) -> Any:
+        """A callable q (SX, 2) -> the record (``cell_size``) of the knot interval that
+        ``table`` evaluates at q (the edge intervals beyond the grid): a linear interpolant
+        on the cell centres read at clip(floor(u)) + 1/2, so exactly a node's data. It is
+        piecewise constant; ``patch_height`` of it is the surface."""
+        import casadi as ca
+
+        ny, nx = self.shape
+        my, mx = np.mgrid[0:ny - 1, 0:nx - 1].astype(float)
+        records = np.concatenate([self.power_patches().reshape(ny - 1, nx - 1, -1),
+                                  mx[..., None], my[..., None]], axis=-1)
+        centres = [list(np.arange(nx - 1) + 0.5), list(np.arange(ny - 1) + 0.5)]
+        for axis, n in ((1, nx), (0, ny)):  # an interpolant needs two nodes per axis
+            if n == 2:
+                records = np.concatenate([records, records], axis=axis)
+                centres[1 - axis] = [0.5, 1.5]
+        table = ca.interpolant("cell_record", "linear", centres,
+                               np.ascontiguousarray(records).ravel())
+        high = (nx - 2, ny - 2)
+
+        def lookup(q: Any) -> Any:
+            u = ((q[0] - self.x0) / self.dx, (q[1] - self.y0) / self.dy)
+            at = [ca.fmin(ca.fmax(ca.floor(u[i]), 0), high[i]) + 0.5 for i in range(2)]
+            return table.call([ca.vertcat(*at)], False, True)[0]
+
+        return lookup
+
+    def patch_height(self, q: Any, c: Any) -> Any:
+        """h(q) as the polynomial of the cell whose record (``cell_lookup``) is c, an SX
+        expression (Horner's scheme in t_y over rows in t_x)."""
+        k = self.degree
+        n = (k + 1) ** 2
+        tx = (q[0] - self.x0) / self.dx - c[n]
+        ty = (q[1] - self.y0) / self.dy - c[n + 1]
+        out = 0.0
+        for b in range(k, -1, -1):
+            row = 0.0
+            for a in range(k, -1, -1):
+                row = row * tx + c[b * (k + 1) + a]
+            out = out * ty + row
+        return out
 
 
 def lattice_size(extent: float, spacing: float) -> int:

@@ -62,6 +62,62 @@ class HillFunctions:
         self.grad_hess = ca.Function("grad_hess_h", [q], [g, hs])
 
 
+class CellHillFunctions:
+    """HillFunctions of a grid hill (or its map-units form) for T-OPT's NLP, by cell. With
+    ``symbolic`` each evaluation's cell record (``UniformSpline.cell_lookup``: the cell's
+    polynomial coefficients and index) is a fresh symbol (``symbols``), so that h is a
+    polynomial of q with the record fixed; without, it is the lookup at q (``records``,
+    in the same order when the same expressions are built). The NLP differentiates the
+    symbolic form, which is exact (a record is constant on its cell), and evaluates the
+    result at the records of the other: AD never goes through a B-spline node, whose
+    second and third derivatives cost 20-50x the paper hill's per point."""
+
+    def __init__(self, hill: Hill, *, symbolic: bool) -> None:
+        factor = float(getattr(hill, "factor", 1.0))
+        inner = getattr(hill, "inner", hill)
+        if not isinstance(inner, GridHill):
+            raise InvalidParameterError(f"cell functions need a grid hill, got {inner!r}")
+        spline = inner.spline
+        self.size = spline.cell_size
+        q, c = ca.SX.sym("q", 2), ca.SX.sym("c", self.size)
+        h = spline.patch_height(q * factor, c) / factor
+        g = ca.gradient(h, q)
+        self._grad = ca.Function("grad_cell", [q, c], [g])
+        self._grad_hess = ca.Function("grad_hess_cell", [q, c], [g, ca.jacobian(g, q)])
+        self._lookup = spline.cell_lookup()
+        self._factor = factor
+        self.symbolic = symbolic
+        self.symbols: list[Sym] = []
+        self.records: list[Sym] = []
+
+    def _record(self, q: Sym) -> Sym:
+        if self.symbolic:
+            self.symbols.append(ca.SX.sym(f"cell{len(self.symbols)}", self.size))
+            return self.symbols[-1]
+        self.records.append(self._lookup(q * self._factor))
+        return self.records[-1]
+
+    def grad(self, q: Sym) -> Sym:
+        """grad h at q (SX), in the cell of a new record."""
+        return self._grad(q, self._record(q))
+
+    def grad_hess(self, q: Sym) -> tuple[Sym, Sym]:
+        """(grad h, Hessian) at q (SX), in the cell of a new record."""
+        g, hs = self._grad_hess(q, self._record(q))
+        return g, hs
+
+
+AnyHillFunctions = HillFunctions | CellHillFunctions
+
+
+def cell_functions(hill: Hill) -> tuple[CellHillFunctions, CellHillFunctions] | None:
+    """The symbolic and the lookup CellHillFunctions of a grid hill or its map-units form,
+    else None."""
+    if not isinstance(getattr(hill, "inner", hill), GridHill):
+        return None
+    return CellHillFunctions(hill, symbolic=True), CellHillFunctions(hill, symbolic=False)
+
+
 def rotation_matrix(theta: Sym) -> Sym:
     """R(theta) as a 2 x 2 CasADi matrix."""
     c, s = ca.cos(theta), ca.sin(theta)
@@ -75,7 +131,7 @@ def m_matrix(v: Sym, g: Sym) -> Sym:
     return ca.vertcat(ca.horzcat(dot, -crs), ca.horzcat(crs, dot))
 
 
-def velocity_jacobian(fun: HillFunctions, q: Sym, v: Sym, p: Sym) -> Sym:
+def velocity_jacobian(fun: AnyHillFunctions, q: Sym, v: Sym, p: Sym) -> Sym:
     """W(q, v, p) = df/dq of the controller whose velocity at q is v (2 x 2)."""
     g, hs = fun.grad_hess(q)
     s = ca.dot(g, g)
@@ -83,7 +139,7 @@ def velocity_jacobian(fun: HillFunctions, q: Sym, v: Sym, p: Sym) -> Sym:
     return m_matrix(v, g) @ n @ hs
 
 
-def unit_speed_jacobian(fun: HillFunctions, q: Sym, theta: Sym, p: Sym) -> Sym:
+def unit_speed_jacobian(fun: AnyHillFunctions, q: Sym, theta: Sym, p: Sym) -> Sym:
     """W of the action (theta, p) at unit speed, alpha |g|^(1-p) = 1:
     W = R(theta) (I - p g g^T / |g|^2) H / |g| [1 / plan unit]."""
     g, hs = fun.grad_hess(q)
@@ -97,13 +153,13 @@ def sym_entries(w: Sym) -> tuple[Sym, Sym, Sym]:
 
 
 def segment_flow(
-    fun: HillFunctions, q: Sym, v: Sym, p: Sym, dt: float, substeps: int
+    fun: AnyHillFunctions, q: Sym, v: Sym, p: Sym, dt: float, substeps: int
 ) -> Sym:
     """q(dt) under segment i's controller from q, by ``substeps`` classical RK4 steps."""
     return segment_substeps(fun, q, v, p, dt, substeps)[-1]
 
 
-def segment_field(fun: HillFunctions, q: Sym, v: Sym, p: Sym) -> Sym:
+def segment_field(fun: AnyHillFunctions, q: Sym, v: Sym, p: Sym) -> Sym:
     """m = M(v, g(q)) |g(q)|^(p - 2), so that segment i's field is f(z) = m g(z) |g(z)|^-p
     (alpha R(theta) = m: the heading and speed fixed by the velocity v at q)."""
     g0 = fun.grad(q)
@@ -111,7 +167,7 @@ def segment_field(fun: HillFunctions, q: Sym, v: Sym, p: Sym) -> Sym:
 
 
 def segment_substeps(
-    fun: HillFunctions, q: Sym, v: Sym, p: Sym, dt: float, substeps: int
+    fun: AnyHillFunctions, q: Sym, v: Sym, p: Sym, dt: float, substeps: int
 ) -> list[Sym]:
     """The states after each of the ``substeps`` RK4 steps of segment i's controller from
     q over dt (the last is q(dt))."""
@@ -128,7 +184,7 @@ def segment_substeps(
     return out
 
 
-def transition_function(fun: HillFunctions, dt: float, substeps: int) -> ca.Function:
+def transition_function(fun: AnyHillFunctions, dt: float, substeps: int) -> ca.Function:
     """(q, m (2 x 2), p) -> J = d q(dt) / d q(0) of segment i's RK4 map with its controller
     m = alpha R(theta) held fixed (``segment_field``): the discrete variational equation,
     whose product over the segments is the plan's state transition matrix Phi."""
@@ -142,7 +198,7 @@ def transition_function(fun: HillFunctions, dt: float, substeps: int) -> ca.Func
     return ca.Function("transition", [z0, m, p], [ca.jacobian(end, z0)])
 
 
-def segment_jacobian(fun: HillFunctions, m: Sym, z: Sym, p: Sym) -> tuple[Sym, Sym]:
+def segment_jacobian(fun: AnyHillFunctions, m: Sym, z: Sym, p: Sym) -> tuple[Sym, Sym]:
     """W = df/dq at z of the segment field f = m g |g|^-p (``segment_field``), and the
     speed |f(z)|."""
     g, hs = fun.grad_hess(z)
@@ -153,7 +209,7 @@ def segment_jacobian(fun: HillFunctions, m: Sym, z: Sym, p: Sym) -> tuple[Sym, S
     return w, ca.sqrt(ca.sumsqr(vel))
 
 
-def arc_flow(fun: HillFunctions, q: Sym, theta: Sym, p: Sym, length: Sym,
+def arc_flow(fun: AnyHillFunctions, q: Sym, theta: Sym, p: Sym, length: Sym,
              substeps: int) -> tuple[Sym, Sym]:
     """The action (theta, p) from q by arc length: dq/ds = R(theta) g / |g| for ``length``
     plan units (RK4, ``substeps`` steps), and I = int |g|^(p - 1) ds on the way

@@ -125,8 +125,8 @@ def solve_ipopt(
 
     def build() -> Any:
         watch = BestFeasible(nlp.nw, nlp.lbg.size)
-        opts = {**ipopt_options(o), "iteration_callback": watch}
-        if where is None:
+        opts = {**ipopt_options(o), "iteration_callback": watch, **(nlp.derivatives or {})}
+        if where is None or nlp.derivatives is not None:  # by cell: interpreted only
             return ca.nlpsol("topt", "ipopt", nlp.nlp, opts), watch
         return compiled_nlpsol("topt", nlp.nlp, opts, where), watch
 

@@ -33,6 +33,7 @@ bounds, also per solve. The D constraints are written per unit of path length (F
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -42,7 +43,8 @@ from convnav.divergence import divergence_velocity
 from convnav.hill import Hill
 from convnav.planning import PlanningProblem
 from convnav.symbolic import (
-    HillFunctions,
+    AnyHillFunctions,
+    CellHillFunctions,
     segment_field,
     segment_jacobian,
     segment_substeps,
@@ -79,7 +81,8 @@ class ConstraintBlock:
 class ToptNlp:
     """Symbolic NLP of one problem shape, with CasADi functions for every backend."""
 
-    def __init__(self, hill_funs: HillFunctions, options: ToptOptions) -> None:
+    def __init__(self, hill_funs: AnyHillFunctions | tuple[CellHillFunctions, ...],
+                 options: ToptOptions) -> None:
         n = options.grid.n
         dt = options.grid.dt
         k = n - 1
@@ -100,138 +103,182 @@ class ToptNlp:
         s = w[NZ * n:self.phi_start] / horizon if self.has_slack else None
         t1, t2 = horizon, horizon**2
 
-        g_parts: list[ca.SX] = []
-        lbg: list[NDArray[np.float64]] = []
-        ubg: list[NDArray[np.float64]] = []
-        blocks: list[ConstraintBlock] = []
-        offset = 0
+        def build(hill_funs: AnyHillFunctions) -> tuple[Any, ...]:
+            """Every expression of the NLP, with the hill evaluated by ``hill_funs``."""
+            g_parts: list[ca.SX] = []
+            lbg: list[NDArray[np.float64]] = []
+            ubg: list[NDArray[np.float64]] = []
+            blocks: list[ConstraintBlock] = []
+            offset = 0
 
-        def add(name: str, expr: ca.SX, lo: float, hi: float) -> None:
-            nonlocal offset
-            size = expr.numel()
-            g_parts.append(ca.vec(expr))
-            lbg.append(np.full(size, lo))
-            ubg.append(np.full(size, hi))
-            blocks.append(ConstraintBlock(name, offset, offset + size))
-            offset += size
+            def add(name: str, expr: ca.SX, lo: float, hi: float) -> None:
+                nonlocal offset
+                size = expr.numel()
+                g_parts.append(ca.vec(expr))
+                lbg.append(np.full(size, lo))
+                ubg.append(np.full(size, hi))
+                blocks.append(ConstraintBlock(name, offset, offset + size))
+                offset += size
 
-        # Dynamics: the executed flow (exact) or the paper's Euler step (20).
-        nxt = []
-        inner: list[list[ca.SX]] = []  # RK4 substep states inside each segment (exact)
-        for i in range(k):
-            if options.transcription is Transcription.EXACT:
-                pts = segment_substeps(hill_funs, q[:, i], v[:, i], p[i], dt,
-                                       options.rk4_substeps)
-                nxt.append(q[:, i + 1] - pts[-1])
-                inner.append(pts[:-1])
-            else:
-                nxt.append(q[:, i + 1] - q[:, i] - v[:, i] * dt)
-                inner.append([])
-        add("dynamics", ca.horzcat(*nxt), 0.0, 0.0)
-        ceiling = options.max_slope or 0.0
-        steep = 0.0 < ceiling < np.inf
-        if options.min_slope or steep:
-            # off flat ground (convnav.flat): |grad h| >= min_slope at every waypoint and RK4
-            # substep state, as log(|grad h|^2 / min_slope^2) >= 0 (rows of O(1) where the
-            # slope is far from the floor, as on the paper hill's grid, where it is inactive);
-            # and off steep ground: log(max_slope^2 / |grad h|^2) >= 0
-            pts_all = [q[:, i] for i in range(n)] + [z for st in inner for z in st]
-            slopes = ca.vertcat(*[ca.sumsqr(hill_funs.grad(z)) for z in pts_all])
-            if options.min_slope:
-                add("slope", ca.log(slopes / options.min_slope**2), 0.0, np.inf)
-            if steep:
-                add("steep", ca.log(ceiling**2 / slopes), 0.0, np.inf)
-
-        da_terms, e1, e2, m1, m2 = [], [], [], [], []
-        for i in range(k):
-            a, b, c = sym_entries(velocity_jacobian(hill_funs, q[:, i], v[:, i], p[i]))
-            da_terms.append(0.5 * (a + b))
-            if s is not None:
-                e1.append(t1 * (2.0 * s[i] - a - b))
-                e2.append(t2 * ((s[i] - a) * (s[i] - b) - c * c))
-            if options.mode is not Mode.NONE:
-                # Per unit of path length: F / |v| has O(1) entries whatever the speed,
-                # and D <= -margin |v| keeps a fixed contraction rate per unit length.
-                speed = ca.sqrt(ca.sumsqr(v[:, i]) + SPEED_FLOOR**2)
-                an, bn, cn = a / speed, b / speed, c / speed
-                if options.mode is Mode.DM:
-                    m1.append(an + bn + 2.0 * margin)
-                    m2.append((an + margin) * (bn + margin) - cn * cn)
+            # Dynamics: the executed flow (exact) or the paper's Euler step (20).
+            nxt = []
+            inner: list[list[ca.SX]] = []  # RK4 substep states inside each segment (exact)
+            for i in range(k):
+                if options.transcription is Transcription.EXACT:
+                    pts = segment_substeps(hill_funs, q[:, i], v[:, i], p[i], dt,
+                                           options.rk4_substeps)
+                    nxt.append(q[:, i + 1] - pts[-1])
+                    inner.append(pts[:-1])
                 else:
-                    m1.append(0.5 * (an + bn) + margin)
-        inf = np.inf
-        if s is not None:
-            add("epigraph_trace", ca.vertcat(*e1), 0.0, inf)
-            add("epigraph_det", ca.vertcat(*e2), 0.0, inf)
-        if options.path_wise:
-            # D_m < 0 inside every segment too, under that segment's own controller: at
-            # its RK4 substep states and at its end q_{i+1} (a segment that crosses a
-            # zero-curvature curve breaks it at its end, whatever happens at waypoints).
+                    nxt.append(q[:, i + 1] - q[:, i] - v[:, i] * dt)
+                    inner.append([])
+            add("dynamics", ca.horzcat(*nxt), 0.0, 0.0)
+            ceiling = options.max_slope or 0.0
+            steep = 0.0 < ceiling < np.inf
+            if options.min_slope or steep:
+                # off flat ground (convnav.flat): |grad h| >= min_slope at every waypoint and RK4
+                # substep state, as log(|grad h|^2 / min_slope^2) >= 0 (rows of O(1) where the
+                # slope is far from the floor, as on the paper hill's grid, where it is inactive);
+                # and off steep ground: log(max_slope^2 / |grad h|^2) >= 0
+                pts_all = [q[:, i] for i in range(n)] + [z for st in inner for z in st]
+                slopes = ca.vertcat(*[ca.sumsqr(hill_funs.grad(z)) for z in pts_all])
+                if options.min_slope:
+                    add("slope", ca.log(slopes / options.min_slope**2), 0.0, np.inf)
+                if steep:
+                    add("steep", ca.log(ceiling**2 / slopes), 0.0, np.inf)
+
+            da_terms, e1, e2, m1, m2 = [], [], [], [], []
             for i in range(k):
-                m = segment_field(hill_funs, q[:, i], v[:, i], p[i])
-                for z in [*inner[i], q[:, i + 1]]:
-                    w_z, speed = segment_jacobian(hill_funs, m, z, p[i])
-                    a, b, c = sym_entries(w_z)
-                    speed = ca.sqrt(speed**2 + SPEED_FLOOR**2)
+                a, b, c = sym_entries(velocity_jacobian(hill_funs, q[:, i], v[:, i], p[i]))
+                da_terms.append(0.5 * (a + b))
+                if s is not None:
+                    e1.append(t1 * (2.0 * s[i] - a - b))
+                    e2.append(t2 * ((s[i] - a) * (s[i] - b) - c * c))
+                if options.mode is not Mode.NONE:
+                    # Per unit of path length: F / |v| has O(1) entries whatever the speed,
+                    # and D <= -margin |v| keeps a fixed contraction rate per unit length.
+                    speed = ca.sqrt(ca.sumsqr(v[:, i]) + SPEED_FLOOR**2)
                     an, bn, cn = a / speed, b / speed, c / speed
-                    m1.append(an + bn + 2.0 * margin)
-                    m2.append((an + margin) * (bn + margin) - cn * cn)
-        if options.mode is Mode.DM:
-            add("dm_trace", ca.vertcat(*m1), -inf, 0.0)
-            add("dm_det", ca.vertcat(*m2), 0.0, inf)
-        elif options.mode is Mode.DA:
-            add("da", ca.vertcat(*m1), -inf, 0.0)
+                    if options.mode is Mode.DM:
+                        m1.append(an + bn + 2.0 * margin)
+                        m2.append((an + margin) * (bn + margin) - cn * cn)
+                    else:
+                        m1.append(0.5 * (an + bn) + margin)
+            inf = np.inf
+            if s is not None:
+                add("epigraph_trace", ca.vertcat(*e1), 0.0, inf)
+                add("epigraph_det", ca.vertcat(*e2), 0.0, inf)
+            if options.path_wise:
+                # D_m < 0 inside every segment too, under that segment's own controller: at
+                # its RK4 substep states and at its end q_{i+1} (a segment that crosses a
+                # zero-curvature curve breaks it at its end, whatever happens at waypoints).
+                for i in range(k):
+                    m = segment_field(hill_funs, q[:, i], v[:, i], p[i])
+                    for z in [*inner[i], q[:, i + 1]]:
+                        w_z, speed = segment_jacobian(hill_funs, m, z, p[i])
+                        a, b, c = sym_entries(w_z)
+                        speed = ca.sqrt(speed**2 + SPEED_FLOOR**2)
+                        an, bn, cn = a / speed, b / speed, c / speed
+                        m1.append(an + bn + 2.0 * margin)
+                        m2.append((an + margin) * (bn + margin) - cn * cn)
+            if options.mode is Mode.DM:
+                add("dm_trace", ca.vertcat(*m1), -inf, 0.0)
+                add("dm_det", ca.vertcat(*m2), 0.0, inf)
+            elif options.mode is Mode.DA:
+                add("da", ca.vertcat(*m1), -inf, 0.0)
 
-        jacs: list[ca.SX] = []
-        if self.has_phi:
-            transition = transition_function(hill_funs, dt, options.rk4_substeps)
-            phis = [ca.reshape(w[self.phi_start + 4 * i:self.phi_start + 4 * i + 4], 2, 2)
-                    for i in range(k)]  # phis[i] = Phi after segment i
-            prev = ca.SX.eye(2)
-            chain = []
-            for i in range(k):
-                jac = transition(q[:, i], segment_field(hill_funs, q[:, i], v[:, i], p[i]),
-                                 p[i])
-                jacs.append(jac)
-                chain.append(ca.vec(phis[i] - jac @ prev))
-                prev = phis[i]
-            add("variational", ca.vertcat(*chain), 0.0, 0.0)
+            jacs: list[ca.SX] = []
+            if self.has_phi:
+                transition = transition_function(hill_funs, dt, options.rk4_substeps)
+                phis = [ca.reshape(w[self.phi_start + 4 * i:self.phi_start + 4 * i + 4], 2, 2)
+                        for i in range(k)]  # phis[i] = Phi after segment i
+                prev = ca.SX.eye(2)
+                chain = []
+                for i in range(k):
+                    jac = transition(q[:, i], segment_field(hill_funs, q[:, i], v[:, i], p[i]),
+                                     p[i])
+                    jacs.append(jac)
+                    chain.append(ca.vec(phis[i] - jac @ prev))
+                    prev = phis[i]
+                add("variational", ca.vertcat(*chain), 0.0, 0.0)
 
-        dv = v[:, 1:] - v[:, :-1]
-        j_accel = gamma * ca.sumsqr(dv) / k
-        j_path = rho * ca.sumsqr(v[:, :-1]) / k
-        if self.has_phi:
-            log_det = ca.sum1(ca.vertcat(*[ca.log(ca.det(j)) for j in jacs]))
-            j_da = w_det * log_det
-            j_dm = w_max * log_sigma_max(phis[-1])
-            f = j_da + j_dm + j_accel + j_path
-        elif options.objective is Objective.CONVERGENT:
-            j_da = sigma * ca.sum1(ca.vertcat(*da_terms)) / k
-            assert s is not None
-            j_dm = nu * ca.sum1(s) / k
-            f = j_da + j_dm + j_accel + j_path
-        else:
-            j_da = ca.SX(0.0)
-            j_dm = ca.SX(0.0)
-            j_accel = ca.SX(0.0)
-            f = j_path
-        terms = ca.vertcat(j_da, j_dm, j_accel, j_path)
-        gvec = ca.vertcat(*g_parts)
+            dv = v[:, 1:] - v[:, :-1]
+            j_accel = gamma * ca.sumsqr(dv) / k
+            j_path = rho * ca.sumsqr(v[:, :-1]) / k
+            if self.has_phi:
+                log_det = ca.sum1(ca.vertcat(*[ca.log(ca.det(j)) for j in jacs]))
+                j_da = w_det * log_det
+                j_dm = w_max * log_sigma_max(phis[-1])
+                f = j_da + j_dm + j_accel + j_path
+            elif options.objective is Objective.CONVERGENT:
+                j_da = sigma * ca.sum1(ca.vertcat(*da_terms)) / k
+                assert s is not None
+                j_dm = nu * ca.sum1(s) / k
+                f = j_da + j_dm + j_accel + j_path
+            else:
+                j_da = ca.SX(0.0)
+                j_dm = ca.SX(0.0)
+                j_accel = ca.SX(0.0)
+                f = j_path
+            terms = ca.vertcat(j_da, j_dm, j_accel, j_path)
+            gvec = ca.vertcat(*g_parts)
+            return f, gvec, terms, da_terms, jacs, lbg, ubg, blocks
+
+        # a grid hill by cell (``CellHillFunctions``): derivatives of the symbolic form,
+        # evaluated at the lookups' records; IPOPT gets them as its derivative functions
+        # (``derivatives``) instead of differentiating the lookups
+        self.derivatives: dict[str, ca.Function] | None = None
+        self._lagrangian: tuple[ca.SX, ca.SX, ca.SX] | None = None
+        cells = hill_funs if isinstance(hill_funs, tuple) else None
+        f, gvec, terms, da_terms, jacs, lbg, ubg, blocks = build(
+            cells[0] if cells else hill_funs)  # type: ignore[arg-type]
+        grad_f, jac_g = ca.gradient(f, w), ca.jacobian(gvec, w)
+        da = ca.vertcat(*da_terms)
+        trans = ca.horzcat(*[ca.vec(j) for j in jacs]) if self.has_phi else ca.SX(0, 1)
+        if cells:
+            build(cells[1])  # the same expressions, for the records in the same order
+            lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", gvec.numel())
+            upper = ca.triu(ca.hessian(lam_f * f + ca.dot(lam_g, gvec), w)[0])
+            self._lagrangian = (upper, lam_f, lam_g)
+            records = ca.Function("records", [w], [ca.vertcat(*cells[1].records)])
+            sym = ca.vertcat(*cells[0].symbols)
+            wm, pm = ca.MX.sym("w", nw), ca.MX.sym("prm", N_PRM)
+            lfm, lgm = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", gvec.numel())
+            at = records(wm)
+
+            def by_cell(name: str, outs: list[ca.SX], lam: bool = False) -> ca.Function:
+                extra, extra_mx = ([lam_f, lam_g], [lfm, lgm]) if lam else ([], [])
+                inner = ca.Function(f"{name}_by_cell", [w, prm, sym, *extra], outs)
+                return ca.Function(name, [wm, pm, *extra_mx],
+                                   inner.call([wm, pm, at, *extra_mx]))
+
+            self.derivatives = {"grad_f": by_cell("grad_f", [f, grad_f]),
+                                "jac_g": by_cell("jac_g", [gvec, jac_g]),
+                                "hess_lag": by_cell("hess_lag", [upper], lam=True)}
+            self._by_cell = by_cell
         self.lbg = np.concatenate(lbg)
         self.ubg = np.concatenate(ubg)
         self.blocks = tuple(blocks)
-        self.nlp = {"x": w, "p": prm, "f": f, "g": gvec}
-        self.f_terms = ca.Function("terms", [w, prm], [terms])
-        self.f_obj = ca.Function("obj", [w, prm], [f, ca.gradient(f, w)])
-        self.f_g = ca.Function("g", [w, prm], [gvec])
-        self.f_jac_g = ca.Function("jac_g", [w, prm], [gvec, ca.jacobian(gvec, w)])
-        self.f_da = ca.Function("da", [w], [ca.vertcat(*da_terms)])
-        self.f_transitions = (ca.Function("transitions", [w], [ca.horzcat(*[ca.vec(j)
-                                                                             for j in jacs])])
+        d = self.derivatives
+        if d is None:
+            self.nlp = {"x": w, "p": prm, "f": f, "g": gvec}
+            self.f_terms = ca.Function("terms", [w, prm], [terms])
+            self.f_obj = ca.Function("obj", [w, prm], [f, grad_f])
+            self.f_g = ca.Function("g", [w, prm], [gvec])
+            self.f_jac_g = ca.Function("jac_g", [w, prm], [gvec, jac_g])
+            self.f_da = ca.Function("da", [w], [da])
+        else:
+            f_mx, g_mx = by_cell("fg", [f, gvec]).call([wm, pm])
+            self.nlp = {"x": wm, "p": pm, "f": f_mx, "g": g_mx}
+            self.f_terms = by_cell("terms", [terms])
+            self.f_obj, self.f_jac_g = d["grad_f"], d["jac_g"]
+            self.f_g = by_cell("g", [gvec])
+            da_p = by_cell("da", [da])
+            self.f_da = ca.Function("da", [wm], da_p.call([wm, ca.DM.zeros(N_PRM)]))
+        self.f_transitions = (ca.Function("transitions", [w], [trans])
                               if self.has_phi else None)
         self._hess_lagrangian: ca.Function | None = None
-        jac_sp = ca.jacobian(gvec, w).sparsity()
-        rows, cols = jac_sp.get_triplet()
+        rows, cols = jac_g.sparsity().get_triplet()
         self.jac_pattern = (np.asarray(rows, dtype=int), np.asarray(cols, dtype=int))
 
     def waypoint_blocks(self) -> list[NDArray[np.int_]]:
@@ -251,8 +298,13 @@ class ToptNlp:
         """(w, prm, lambda) -> Hessian of f + lambda^T g with respect to w (built on use)."""
         if self._hess_lagrangian is None:
             w, prm, f, g = (self.nlp[k] for k in ("x", "p", "f", "g"))
-            lam = ca.SX.sym("lam", g.numel())
-            hess = ca.hessian(f + ca.dot(lam, g), w)[0]
+            if self.derivatives is not None:  # by cell: lambda_f = 1, both triangles
+                lam = ca.MX.sym("lam", g.numel())
+                upper = self.derivatives["hess_lag"].call([w, prm, 1.0, lam])[0]
+                hess = upper + ca.tril(upper.T, False)
+            else:
+                lam = ca.SX.sym("lam", g.numel())  # type: ignore[assignment]
+                hess = ca.hessian(f + ca.dot(lam, g), w)[0]
             self._hess_lagrangian = ca.Function("hess_l", [w, prm, lam], [hess])
         return self._hess_lagrangian
 

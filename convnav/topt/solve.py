@@ -26,7 +26,7 @@ from convnav.hill import Hill
 from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan
 from convnav.planning import PlanningProblem
 from convnav.scale import default_goal_half_width, working_hill
-from convnav.symbolic import HillFunctions
+from convnav.symbolic import HillFunctions, cell_functions
 from convnav.topt import rough
 from convnav.topt.assess import proven_path
 from convnav.topt.backend import Backend, BackendOutput
@@ -86,7 +86,8 @@ class Topt:
         t = time.perf_counter()
         if self._funs is None:
             self._funs = HillFunctions(self.work)
-        nlp = ToptNlp(self._funs, options)
+        nlp = ToptNlp(self._funs if options.objective is Objective.ENDPOINT  # by cell on grids
+                      else cell_functions(self.work) or self._funs, options)
         self._nlps[key] = nlp
         return nlp, time.perf_counter() - t
 
