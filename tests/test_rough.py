@@ -249,3 +249,31 @@ def test_b_rrt_searches_again_after_a_rejected_path(hill: object,
     again = search.plan_rrt(hill, START, GOAL, RRT_PRESETS["m3"], seed=0, method="m3")  # type: ignore[arg-type]
     np.testing.assert_array_equal(again.plan.segments.theta, res.plan.segments.theta)
     assert simulate(res.plan, hill, particles=3).goal_reached  # type: ignore[arg-type]
+
+
+def test_a_shortest_solve_cut_off_keeps_its_best_feasible_iterate_on_rough_ground(
+        hill: object) -> None:
+    """On ground that can be flat, the path term stopped at its iteration limit after
+    passing a feasible iterate returns that iterate as a plan, status ``feasible`` (every
+    constraint met, not proven optimal), whose executed robot ends in its goal square; cut
+    off before any feasible iterate it stays ``iteration_limit``. On the paper hill the
+    rule does not apply: a cut-off solve is never a plan there (this one has passed a
+    feasible iterate, at iteration 5 of the 6 it needs)."""
+    from dataclasses import replace
+
+    from convnav.hill import PaperHill
+    from convnav.topt.result import Status
+
+    solver = Topt(hill)  # type: ignore[arg-type]
+    full = solver.solve(START, GOAL, TOPT_PRESETS["m1"])
+    assert full.status is Status.CONVERGED and full.iterations > 10
+    cut = solver.solve(START, GOAL, replace(TOPT_PRESETS["m1"], max_iter=10))
+    assert cut.status is Status.FEASIBLE and cut.feasible and not cut.converged
+    assert "best feasible iterate" in cut.solver_status and cut.max_violation <= 1e-6
+    assert cut.plan.meta["solve"]["feasible"] is True
+    assert simulate(cut.plan, hill, particles=3).goal_reached  # type: ignore[arg-type]
+    early = solver.solve(START, GOAL, replace(TOPT_PRESETS["m1"], max_iter=6))
+    assert early.status is Status.ITERATION_LIMIT and not early.feasible
+    paper = Topt(PaperHill()).solve((-1.5, 0.3), (1.2, 2.0),
+                                    replace(TOPT_PRESETS["m1"], max_iter=5))
+    assert paper.status is Status.ITERATION_LIMIT and not paper.feasible

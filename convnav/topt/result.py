@@ -24,11 +24,20 @@ class Status(StrEnum):
     ITERATION_LIMIT = "iteration_limit"
     TIME_LIMIT = "time_limit"
     FAILED = "failed"
+    # the path term on ground that can be flat, stopped before its optimality test: the
+    # plan is the solver's best iterate that meets every constraint (``rough.best_iterate``)
+    FEASIBLE = "feasible"
 
     @property
     def converged(self) -> bool:
         """True for the statuses that mean the solver met its optimality test."""
         return self in (Status.CONVERGED, Status.ACCEPTABLE)
+
+    @property
+    def usable(self) -> bool:
+        """Converged, or a feasible iterate kept (FEASIBLE): a plan, if its violation is
+        within FEASIBILITY_TOL."""
+        return self.converged or self is Status.FEASIBLE
 
 
 # Largest constraint violation (bounds, dynamics, divergence constraints) still counted as
@@ -67,8 +76,9 @@ class ToptResult:
 
     @property
     def feasible(self) -> bool:
-        """Converged, with every constraint and bound met to FEASIBILITY_TOL."""
-        return self.converged and self.max_violation <= FEASIBILITY_TOL
+        """Converged (or a feasible iterate kept, status FEASIBLE), with every constraint
+        and bound met to FEASIBILITY_TOL."""
+        return self.status.usable and self.max_violation <= FEASIBILITY_TOL
 
 
 def solve_summary(
@@ -83,7 +93,7 @@ def solve_summary(
         "status": status.value,
         "solver_status": solver_status,
         "backend": backend,
-        "feasible": status.converged and max_violation <= FEASIBILITY_TOL,
+        "feasible": status.usable and max_violation <= FEASIBILITY_TOL,
         "objective": objective,
         "terms": dict(terms),
         "max_violation": max_violation,

@@ -22,10 +22,11 @@ from dataclasses import replace
 
 import numpy as np
 
+from convnav.flat import planning_slope
 from convnav.hill import Hill
 from convnav.topt.backend import BackendOutput
 from convnav.topt.nlp import ToptNlp
-from convnav.topt.problem import Guess, ToptOptions
+from convnav.topt.problem import Guess, Objective, ToptOptions
 from convnav.topt.result import Status, ToptResult, with_effort
 
 MAX_RK4_SUBSTEPS = 8
@@ -123,3 +124,24 @@ def best_cost_iterate(out: BackendOutput, nlp: ToptNlp, w0: np.ndarray, prm: np.
                        f"), so the plan is its best feasible iterate (iteration "
                        f"{out.best_iteration}, objective {f_best:.4g} against the "
                        f"feasibility phase's {f_start:.4g})"))
+
+
+def best_iterate(out: BackendOutput, nlp: ToptNlp, w0: np.ndarray, prm: np.ndarray,
+                 phase1: ToptResult | None, options: ToptOptions, hill: Hill) -> BackendOutput:
+    """``out``, or the best feasible iterate it passed through where it stopped without
+    converging: for a cost phase, ``best_cost_iterate``; for the path term alone (m1, and
+    every mode's feasibility phase) on ground that can be flat, that iterate with status
+    FEASIBLE, its ``solver_status`` saying so. A feasibility phase needs no more than a
+    feasible point to start its cost phase from, and an m1 plan so found meets every
+    constraint but is not proven shortest. Measured on the Jacksboro crop: m8's feasibility
+    phase ended at the time limit on pairs 1-3 after passing feasible iterates at
+    iterations 18-494."""
+    if phase1 is not None:
+        return best_cost_iterate(out, nlp, w0, prm, phase1)
+    best = out.best_feasible
+    if (out.status.converged or best is None or options.objective is not Objective.SHORTEST
+            or not planning_slope(hill)):
+        return out
+    return replace(out, w=best, status=Status.FEASIBLE, solver_status=(
+        f"{out.solver_status}; the plan is its best feasible iterate (iteration "
+        f"{out.best_iteration}): every constraint met, not proven optimal"))

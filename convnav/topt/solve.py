@@ -292,7 +292,7 @@ class Topt:
         skip = None
         if not first.feasible:
             # No feasible path: report phase 1's ending, evaluated on the full problem.
-            status = Status.FAILED if first.status.converged else first.status
+            status = Status.FAILED if first.status.usable else first.status
             skip = (status, f"feasibility phase ended {first.status.value}: "
                             f"{first.solver_status}")
         left = options.time_limit - rough.spent(first)
@@ -342,8 +342,7 @@ class Topt:
             t = time.perf_counter()
             out = run(self, nlp, options, w0, lbx, ubx, prm)
             solve_time = time.perf_counter() - t - out.build_time_s
-            if phase1 is not None:
-                out = rough.best_cost_iterate(out, nlp, w0, prm, phase1)
+            out = rough.best_iterate(out, nlp, w0, prm, phase1, options, self.work)
         build_time += out.build_time_s
         if phase1 is not None:
             digest = {"status": phase1.status.value, "iterations": phase1.iterations,
@@ -372,7 +371,7 @@ class Topt:
         pos, vel, powers = nlp.unpack(w)
         seg = segments_from_waypoints(self.work, pos, vel, powers, options.grid.dt)
         stats = out.stats
-        if (planning_slope(self.work) and out.status.converged
+        if (planning_slope(self.work) and out.status.usable
                 and max(violations.values()) <= FEASIBILITY_TOL):
             # rough terrain: the executed robot must pass through the optimized waypoints
             t = time.perf_counter()
