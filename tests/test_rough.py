@@ -277,3 +277,24 @@ def test_a_shortest_solve_cut_off_keeps_its_best_feasible_iterate_on_rough_groun
     paper = Topt(PaperHill()).solve((-1.5, 0.3), (1.2, 2.0),
                                     replace(TOPT_PRESETS["m1"], max_iter=5))
     assert paper.status is Status.ITERATION_LIMIT and not paper.feasible
+
+
+def test_a_path_rejected_after_the_whole_time_limit_ends_the_search(
+        hill: object, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A rejected path whose search and check used the whole time limit (or more: the
+    check's last segment can end past it) ends the search as not found with the path kept,
+    not in an error (seen in a T-OPT retry on the Jacksboro crop: `time_limit` must be > 0,
+    got -0.013)."""
+    import convnav.planners.search as search
+    from convnav.planners.presets import RRT_PRESETS
+
+    options = RRT_PRESETS["m3"]
+
+    def over_time(h: object, res: object, limit: float) -> object:
+        return search.replace(res, found=False, plan=None, rejected_plan=res.plan,  # type: ignore[attr-defined]
+                              reason="rejected for the test", solve_time_s=limit + 0.01)
+
+    monkeypatch.setattr(search, "executed_check", over_time)
+    res = search.plan_rrt(hill, START, GOAL, options, seed=0, method="m3")  # type: ignore[arg-type]
+    assert not res.found and res.plan is None and res.rejected_plan is not None
+    assert res.restarts == 0 and "rejected for the test" in res.reason

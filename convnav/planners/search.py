@@ -103,10 +103,10 @@ def plan_rrt(
     restarts, rejected, why = 0, res.rejected_plan, res.reason
     while res.rejected_plan is not None:
         spent_s, spent_it = res.solve_time_s, res.iterations
+        if options.time_limit - spent_s <= 0.0 or options.max_iter - spent_it < 1:
+            break  # (checked before the options: a spent budget is not a valid one)
         left = replace(options, time_limit=options.time_limit - spent_s,
                        max_iter=options.max_iter - spent_it)
-        if left.time_limit <= 0.0 or left.max_iter < 1:
-            break
         restarts += 1
         res = _search_once(hill, start, goal, left, rng, method, keep_tree, kernels, eta)
         rejected = res.rejected_plan or rejected
