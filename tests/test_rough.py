@@ -239,14 +239,17 @@ def test_b_rrt_searches_again_after_a_rejected_path(hill: object,
                                   reason="rejected for the test")
         return out
 
-    plain = search.plan_rrt(hill, START, GOAL, RRT_PRESETS["m3"], seed=0, method="m3")  # type: ignore[arg-type]
+    # a time limit that never binds, so that a loaded machine cannot change the searches
+    options = search.replace(RRT_PRESETS["m3"], time_limit=600.0)
+    plain = search.plan_rrt(hill, START, GOAL, options, seed=0, method="m3")  # type: ignore[arg-type]
     monkeypatch.setattr(search, "executed_check", reject_first)
-    res = search.plan_rrt(hill, START, GOAL, RRT_PRESETS["m3"], seed=0, method="m3")  # type: ignore[arg-type]
+    res = search.plan_rrt(hill, START, GOAL, options, seed=0, method="m3")  # type: ignore[arg-type]
     assert res.found and res.restarts == 1 and res.rejected_plan is None, res.reason
     assert res.iterations > plain.iterations and res.solve_time_s > plain.solve_time_s
     assert not np.array_equal(res.plan.segments.theta, plain.plan.segments.theta)
     calls.clear()
-    again = search.plan_rrt(hill, START, GOAL, RRT_PRESETS["m3"], seed=0, method="m3")  # type: ignore[arg-type]
+    again = search.plan_rrt(hill, START, GOAL, options, seed=0, method="m3")  # type: ignore[arg-type]
+    assert again.found and again.plan is not None, again.reason
     np.testing.assert_array_equal(again.plan.segments.theta, res.plan.segments.theta)
     assert simulate(res.plan, hill, particles=3).goal_reached  # type: ignore[arg-type]
 
