@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -180,17 +181,25 @@ def test_a_plan_whose_executed_robot_misses_the_goal_is_a_failure(hill: object) 
     assert "outside the goal square" in out.solver_status or "stops" in out.solver_status
 
 
-def test_a_b_rrt_path_whose_executed_robot_fails_is_not_found(hill: object) -> None:
+@pytest.fixture(scope="module")
+def m3_found(hill: object) -> Any:
+    """B-RRT m3's search on the small DEM (seed 0), shared by the checks' tests."""
+    from convnav.planners.presets import RRT_PRESETS
+    from convnav.planners.search import plan_rrt
+
+    return plan_rrt(hill, START, GOAL, RRT_PRESETS["m3"], seed=0, method="m3")  # type: ignore[arg-type]
+
+
+def test_a_b_rrt_path_whose_executed_robot_fails_is_not_found(hill: object,
+                                                              m3_found: Any) -> None:
     """On rough ground B-RRT's found path is run through the user's simulator: a path that
     passes is returned as found; the same path bent off course (its last headings turned)
     is a failure that keeps it as ``rejected_plan`` (T-OPT's guess) and says why."""
     from dataclasses import replace
 
     from convnav.planners.executed import executed_check
-    from convnav.planners.presets import RRT_PRESETS
-    from convnav.planners.search import plan_rrt
 
-    res = plan_rrt(hill, START, GOAL, RRT_PRESETS["m3"], seed=0, method="m3")  # type: ignore[arg-type]
+    res = m3_found
     assert res.found and res.plan is not None and res.rejected_plan is None, res.reason
     assert simulate(res.plan, hill, particles=3).goal_reached  # type: ignore[arg-type]
     seg = res.plan.segments
@@ -203,15 +212,14 @@ def test_a_b_rrt_path_whose_executed_robot_fails_is_not_found(hill: object) -> N
     assert out.solve_time_s > res.solve_time_s
 
 
-def test_the_executed_check_stops_at_the_search_time_limit(hill: object) -> None:
+def test_the_executed_check_stops_at_the_search_time_limit(hill: object,
+                                                          m3_found: Any) -> None:
     """The check runs within what the search left of its time limit: with none left, the
     path (which passes the check with time to spare) is kept but not found, the reason
     names the segment reached, and the time counted stays near the limit."""
     from convnav.planners.executed import executed_check
-    from convnav.planners.presets import RRT_PRESETS
-    from convnav.planners.search import plan_rrt
 
-    res = plan_rrt(hill, START, GOAL, RRT_PRESETS["m3"], seed=0, method="m3")  # type: ignore[arg-type]
+    res = m3_found
     assert res.found and res.plan is not None
     assert executed_check(hill, res, res.solve_time_s + 60.0).found  # type: ignore[arg-type]
     out = executed_check(hill, res, res.solve_time_s)  # type: ignore[arg-type]

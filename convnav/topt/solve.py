@@ -32,7 +32,7 @@ from convnav.topt.assess import proven_path
 from convnav.topt.backend import Backend, BackendOutput
 from convnav.topt.backends import REGISTRY
 from convnav.topt.codegen import codegen_dir
-from convnav.topt.nlp import TERM_NAMES, ToptNlp, violation_report
+from convnav.topt.nlp import TERM_NAMES, ToptNlp, shared_nlps, violation_report
 from convnav.topt.problem import (
     Guess,
     Mode,
@@ -75,7 +75,7 @@ class Topt:
         self.work, self.scale = working_hill(hill)
         self.codegen_dir = codegen_dir(codegen)
         self._funs: HillFunctions | None = None
-        self._nlps: dict[tuple[object, ...], ToptNlp] = {}
+        self._nlps = shared_nlps(hill)  # per hill object and process
         self._solvers: dict[tuple[object, ...], Any] = {}
 
     def nlp(self, options: ToptOptions) -> tuple[ToptNlp, float]:
