@@ -32,7 +32,6 @@ bounds, also per solve. The D constraints are written per unit of path length (F
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass
 from typing import Any
 
@@ -68,20 +67,6 @@ def log_sigma_max(phi: ca.SX) -> ca.SX:
     d = phi[0, 0] * phi[1, 1] - phi[0, 1] * phi[1, 0]
     disc = ca.sqrt(f * f - 4.0 * d * d + (SIGMA_SMOOTHING * f) ** 2)
     return 0.5 * ca.log(0.5 * (f + disc))
-
-
-_SHARED: weakref.WeakKeyDictionary[Any, dict[tuple[object, ...], ToptNlp]] = (
-    weakref.WeakKeyDictionary())
-
-
-def shared_nlps(hill: object) -> dict[tuple[object, ...], ToptNlp]:
-    """The NLPs built on this hill object, by shape, shared by every ``Topt`` on it in this
-    process (an NLP depends on the hill and the shape alone): built once, not once per
-    ``Topt``. A hill that cannot be weakly referenced gets a private dict."""
-    try:
-        return _SHARED.setdefault(hill, {})
-    except TypeError:
-        return {}
 
 
 @dataclass(frozen=True)

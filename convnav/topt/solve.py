@@ -32,7 +32,7 @@ from convnav.topt.assess import proven_path
 from convnav.topt.backend import Backend, BackendOutput
 from convnav.topt.backends import REGISTRY
 from convnav.topt.codegen import codegen_dir
-from convnav.topt.nlp import TERM_NAMES, ToptNlp, shared_nlps, violation_report
+from convnav.topt.nlp import TERM_NAMES, ToptNlp, violation_report
 from convnav.topt.problem import (
     Guess,
     Mode,
@@ -49,6 +49,7 @@ from convnav.topt.problem import (
 )
 from convnav.topt.reshoot import EXECUTION_FACTOR, reshoot
 from convnav.topt.result import FEASIBILITY_TOL, Status, ToptResult, solve_summary, with_effort
+from convnav.topt.shared import shared_nlps
 from convnav.topt.units import init_in_map_units, result_in_plan_units
 from convnav.waypoints import segments_from_waypoints
 
