@@ -20,7 +20,7 @@ which equals v_i at q_i.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Protocol
 
 import casadi as ca
 
@@ -107,7 +107,17 @@ class CellHillFunctions:
         return g, hs
 
 
-AnyHillFunctions = HillFunctions | CellHillFunctions
+class HillCalls(Protocol):
+    """What the formulas below call: the gradient, and the gradient with the Hessian."""
+
+    def grad(self, q: Sym) -> Sym:
+        """grad h at q (2,)."""
+
+    def grad_hess(self, q: Sym) -> Any:
+        """(grad h, Hessian of h) at q."""
+
+
+AnyHillFunctions = HillFunctions | CellHillFunctions | HillCalls
 
 
 def cell_functions(hill: Hill) -> tuple[CellHillFunctions, CellHillFunctions] | None:

@@ -11,9 +11,10 @@ An example is a fenced block tagged ``console`` or ``python``:
 * ``python``: executed in order, the file's blocks sharing one namespace and folder.
 
 A block preceded by ``<!-- example: ci -->`` runs only where CONVNAV_DOCS_CI=1 (the CI step
-in .ci/run, since physics on a DEM takes half a minute). Untagged blocks are not examples:
-command synopses, formats, and the long runs (hours) that printed the stored results, each
-listed in docs/results.md with its date and machine.
+in .ci/run): the physics examples, 10-40 s each, which would take make test past its time
+budget, and which test_compare.py and test_imperfections.py check in the suite. Untagged
+blocks are not examples: command synopses, formats, and the long runs (hours) that printed
+the stored results, each listed in docs/results.md with its date and machine.
 """
 
 from __future__ import annotations

@@ -25,6 +25,10 @@ from convnav.topt.solve import Topt
 from tests.problems import write_small_dem
 
 START, GOAL = (2.0, 16.0), (16.0, 2.0)  # metres: the straight line crosses the flat floor
+# A nearer goal for the tests of B-RRT's checks, its restarts and T-OPT's retry: its m3
+# search (seed 0) takes 1,362 iterations against 10,633 to GOAL, and what those tests check
+# does not need the floor.
+NEAR = (8.0, 6.0)
 
 
 @pytest.fixture(scope="module")
@@ -149,7 +153,7 @@ def test_a_failed_solve_on_rough_ground_is_retried_from_a_b_rrt_plan(hill: objec
             return self.inner.solve(start, goal, options, **kw)  # type: ignore[arg-type]
 
     solver = FirstFails(hill)
-    res, info = solve_topt(solver, START, GOAL, TOPT_PRESETS["m1"], seed=0, method="m1")
+    res, info = solve_topt(solver, START, NEAR, TOPT_PRESETS["m1"], seed=0, method="m1")
     assert info["fallback"] == "b-rrt" and info["rrt_found"]
     assert info["first_status"] == Status.ITERATION_LIMIT.value
     assert isinstance(solver.inits[1], Plan) and solver.inits[1].method == "m3"
@@ -183,11 +187,15 @@ def test_a_plan_whose_executed_robot_misses_the_goal_is_a_failure(hill: object) 
 
 @pytest.fixture(scope="module")
 def m3_found(hill: object) -> Any:
-    """B-RRT m3's search on the small DEM (seed 0), shared by the checks' tests."""
+    """B-RRT m3's search on the small DEM (seed 0), shared by the checks' and the restart's
+    tests, under a time limit that never binds, so that a loaded machine cannot change it."""
+    from dataclasses import replace
+
     from convnav.planners.presets import RRT_PRESETS
     from convnav.planners.search import plan_rrt
 
-    return plan_rrt(hill, START, GOAL, RRT_PRESETS["m3"], seed=0, method="m3")  # type: ignore[arg-type]
+    options = replace(RRT_PRESETS["m3"], time_limit=600.0)
+    return plan_rrt(hill, START, NEAR, options, seed=0, method="m3")  # type: ignore[arg-type]
 
 
 def test_a_b_rrt_path_whose_executed_robot_fails_is_not_found(hill: object,
@@ -204,7 +212,7 @@ def test_a_b_rrt_path_whose_executed_robot_fails_is_not_found(hill: object,
     assert simulate(res.plan, hill, particles=3).goal_reached  # type: ignore[arg-type]
     seg = res.plan.segments
     theta = seg.theta.copy()
-    theta[-2:] += np.pi / 2
+    theta[-6:] += np.pi / 2
     bent = replace(res, plan=replace(res.plan, segments=replace(seg, theta=theta)))
     out = executed_check(hill, bent, 30.0)  # type: ignore[arg-type]
     assert not out.found and out.plan is None and out.rejected_plan is bent.plan
@@ -228,7 +236,7 @@ def test_the_executed_check_stops_at_the_search_time_limit(hill: object,
     assert out.solve_time_s < res.solve_time_s + 0.5
 
 
-def test_b_rrt_searches_again_after_a_rejected_path(hill: object,
+def test_b_rrt_searches_again_after_a_rejected_path(hill: object, m3_found: Any,
                                                    monkeypatch: pytest.MonkeyPatch) -> None:
     """A rejected path (here: the first one, by a check made to reject it) is searched for
     again with the same generator and what is left of the budgets: the second path is
@@ -247,16 +255,16 @@ def test_b_rrt_searches_again_after_a_rejected_path(hill: object,
                                   reason="rejected for the test")
         return out
 
-    # a time limit that never binds, so that a loaded machine cannot change the searches
+    # the fixture's options: a time limit that never binds
     options = search.replace(RRT_PRESETS["m3"], time_limit=600.0)
-    plain = search.plan_rrt(hill, START, GOAL, options, seed=0, method="m3")  # type: ignore[arg-type]
+    plain = m3_found
     monkeypatch.setattr(search, "executed_check", reject_first)
-    res = search.plan_rrt(hill, START, GOAL, options, seed=0, method="m3")  # type: ignore[arg-type]
+    res = search.plan_rrt(hill, START, NEAR, options, seed=0, method="m3")  # type: ignore[arg-type]
     assert res.found and res.restarts == 1 and res.rejected_plan is None, res.reason
     assert res.iterations > plain.iterations and res.solve_time_s > plain.solve_time_s
     assert not np.array_equal(res.plan.segments.theta, plain.plan.segments.theta)
     calls.clear()
-    again = search.plan_rrt(hill, START, GOAL, options, seed=0, method="m3")  # type: ignore[arg-type]
+    again = search.plan_rrt(hill, START, NEAR, options, seed=0, method="m3")  # type: ignore[arg-type]
     assert again.found and again.plan is not None, again.reason
     np.testing.assert_array_equal(again.plan.segments.theta, res.plan.segments.theta)
     assert simulate(res.plan, hill, particles=3).goal_reached  # type: ignore[arg-type]
@@ -306,6 +314,6 @@ def test_a_path_rejected_after_the_whole_time_limit_ends_the_search(
                               reason="rejected for the test", solve_time_s=limit + 0.01)
 
     monkeypatch.setattr(search, "executed_check", over_time)
-    res = search.plan_rrt(hill, START, GOAL, options, seed=0, method="m3")  # type: ignore[arg-type]
+    res = search.plan_rrt(hill, START, NEAR, options, seed=0, method="m3")  # type: ignore[arg-type]
     assert not res.found and res.plan is None and res.rejected_plan is not None
     assert res.restarts == 0 and "rejected for the test" in res.reason

@@ -130,10 +130,11 @@ def test_three_backends_reach_the_same_objective(topt: Topt) -> None:
     """Same problem, three solvers. On this pair all three converge, and their objectives
     agree to 1e-6 relative: IPOPT stops at tol 1e-8, SLSQP at an objective change of 1e-12
     (after scaling by 100), SCP at a step of 1e-9, so the agreement is limited by the
-    solvers' stopping rules, not by the problem (measured: 7 significant digits)."""
+    solvers' stopping rules, not by the problem (measured on this grid of 30 segments: 9
+    significant digits; on 50 segments 7, at four times the solve time)."""
     # The wall-clock limit is lifted (600 s instead of 60): this test is about where the
     # solvers end, not how fast; SCP hit 60 s once when the machine was shared.
-    opts = replace(topt_preset("m2"), max_iter=400, grid=Discretization(50, 40.0),
+    opts = replace(topt_preset("m2"), max_iter=400, grid=Discretization(30, 40.0),
                    time_limit=600.0)
     pair = ((0.548, 0.102), (-0.921, 0.041))
     results = {b: topt.solve(*pair, opts, backend=b) for b in ("ipopt", "scp", "slsqp")}

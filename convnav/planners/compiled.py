@@ -35,6 +35,7 @@ import hashlib
 import json
 import time
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -99,10 +100,67 @@ def _padded(buf: NDArray[np.float64], start: int, values: NDArray[np.float64], s
     return start + size * row
 
 
-def _unit_divergences(fun: HillFunctions, z: ca.SX, th: ca.SX, p: ca.SX) -> tuple[ca.SX, ...]:
+def _unit_divergences(fun: Any, z: ca.SX, th: ca.SX, p: ca.SX) -> tuple[ca.SX, ...]:
     """(D_a, D_m) at z of the action (theta, p) at unit speed."""
     w = unit_speed_jacobian(fun, z, th, p)
     return divergences(w[0, 0], w[0, 1], w[1, 0], w[1, 1])
+
+
+class _Shared:
+    """HillFunctions whose calls at the same point (the same SX object) are made once. An
+    SX graph does not merge two calls of a function with the same argument; ``ca.cse``
+    would, at a cost that grows with the function's data (a grid hill's coefficients: 14 s
+    for one set of kernels on the Jacksboro crop, against 1 s on the paper hill), so the
+    kernels share their hill evaluations by construction instead. ``known`` seeds the
+    start's gradient and Hessian (inputs of the per-action function, computed once per
+    call for all candidates)."""
+
+    def __init__(self, fun: HillFunctions, known: tuple[ca.SX, ca.SX, ca.SX] | None = None
+                 ) -> None:
+        self._fun = fun
+        self._grad: dict[int, tuple[ca.SX, ca.SX]] = {}
+        self._both: dict[int, tuple[ca.SX, tuple[ca.SX, ca.SX]]] = {}
+        if known is not None:
+            z, g, hs = known
+            self._both[id(z)] = (z, (g, hs))
+
+    def grad(self, z: ca.SX) -> ca.SX:
+        if id(z) in self._both:
+            return self._both[id(z)][1][0]
+        if id(z) not in self._grad:  # z is kept with its result, so that its id stays its own
+            self._grad[id(z)] = (z, self._fun.grad(z))
+        return self._grad[id(z)][1]
+
+    def grad_hess(self, z: ca.SX) -> tuple[ca.SX, ca.SX]:
+        if id(z) not in self._both:
+            g, hs = self._fun.grad_hess(z)
+            self._both[id(z)] = (z, (g, hs))
+        return self._both[id(z)][1]
+
+
+def _action(fun: HillFunctions, q: ca.SX, th: ca.SX, powers: ca.SX, a: ca.SX,
+            known: tuple[ca.SX, ca.SX] | None = None) -> tuple[ca.SX, ...]:
+    """The action (theta, length a) from q at each of ``powers`` (k,): its end (2,), and
+    (k,) each of I, D_a and D_m at q, the path-wise D_m, then the smallest and largest
+    |grad h|^2 on the way (scalars: the flow does not depend on p). The flow and the hill's
+    evaluations are built once for all k powers; ``known``: (g, H) at q."""
+    shared = _Shared(fun, None if known is None else (q, *known))
+    assert SUBSTEPS == 2  # the midpoint below is the state after the first RK4 step
+    mid, i1 = arc_flow(shared, q, th, powers, a / 2, 1)
+    shared.grad_hess(mid)  # first, so that the flow's gradient there is this call's
+    end, i2 = arc_flow(shared, mid, th, powers, a / 2, 1)
+    shared.grad_hess(end)
+    da, dm, dm_path = [], [], []
+    for j in range(powers.shape[0]):
+        da_j, dm_j = _unit_divergences(shared, q, th, powers[j])
+        da.append(da_j)
+        dm.append(dm_j)
+        dm_path.append(ca.fmax(dm_j, ca.fmax(_unit_divergences(shared, mid, th, powers[j])[1],
+                                             _unit_divergences(shared, end, th, powers[j])[1])))
+    # the smallest |grad h|^2 on the way (midpoint and end; the start is a node)
+    mid2, end2 = ca.sumsqr(shared.grad(mid)), ca.sumsqr(shared.grad(end))
+    return (end, i1 + i2, ca.vertcat(*da), ca.vertcat(*dm), ca.vertcat(*dm_path),
+            ca.fmin(mid2, end2), ca.fmax(mid2, end2))
 
 
 ENV = RRT_ENV
@@ -136,22 +194,19 @@ class CompiledKernels:
         self._tag = hashlib.sha256(json.dumps(hill.spec(), sort_keys=True).encode()
                                    ).hexdigest()[:12]
         fun = HillFunctions(hill)
+        self._fun = fun
+        # ca.cse on the whole kernels where the hill is closed-form (it finds ~7% more to
+        # share on the paper hill, in under a second); not where h calls a function with
+        # data (a grid's B-spline), whose cost there grows with the data (see _Shared)
+        gh = fun.grad_hess
+        self._cse = all(gh.instruction_id(i) != ca.OP_CALL for i in range(gh.n_instructions()))
         q = ca.SX.sym("q", 2)
         th, p, a = ca.SX.sym("theta"), ca.SX.sym("p"), ca.SX.sym("a")
-        assert SUBSTEPS == 2  # the midpoint below is the state after the first RK4 step
-        mid, i1 = arc_flow(fun, q, th, p, a / 2, 1)
-        end, i2 = arc_flow(fun, mid, th, p, a / 2, 1)
-        integral = i1 + i2
-        da, dm = _unit_divergences(fun, q, th, p)
-        dm_path = ca.fmax(dm, ca.fmax(_unit_divergences(fun, mid, th, p)[1],
-                                      _unit_divergences(fun, end, th, p)[1]))
-        # the smallest |grad h|^2 on the way (midpoint and end; the start is a node)
-        mid2, end2 = ca.sumsqr(fun.grad(mid)), ca.sumsqr(fun.grad(end))
-        slope2 = ca.fmin(mid2, end2)
-        steep2 = ca.fmax(mid2, end2)
-        one = ca.Function("cand", [q, th, p, a],
-                          [end, integral, da, dm, dm_path, slope2, steep2])
-        self._one = one
+        g0, h0 = ca.SX.sym("g0", 2), ca.SX.sym("h0", 2, 2)
+        self._one = ca.Function("cand", [q, th, p, a, g0, h0],
+                                list(_action(fun, q, th, p, a, known=(g0, h0))))
+        pw = ca.SX.sym("powers", len(STAR_BRANCH_POWERS))
+        self._one_powers = ca.Function("branch", [q, th, pw, a], list(_action(fun, q, th, pw, a)))
         self._maps: dict[int, _Buffered] = {}
         # Steering: Newton on (theta, length) so that the flow from q ends at the target.
         tgt = ca.SX.sym("t", 2)
@@ -230,7 +285,8 @@ class CompiledKernels:
         rest = x[3 + 2 * c:]
         sample, bias, box, mode = rest[0:2], rest[2], rest[3:7], rest[7]
         floor2, ceiling2 = rest[8], rest[9]
-        end, integral, da, dm, dm_path, slope2, steep2 = self._one.map(c)(q, th, p, a)
+        g0, h0 = self._fun.grad_hess(q)  # once for all candidates (they share the start)
+        end, integral, da, dm, dm_path, slope2, steep2 = self._one.map(c)(q, th, p, a, g0, h0)
         dist = ca.sqrt((end[0, :] - sample[0]) ** 2 + (end[1, :] - sample[1]) ** 2)
         score = dist * ca.exp(bias * da)
         inside = (end[0, :] >= box[0]) * (end[0, :] <= box[1]) * (end[1, :] >= box[2]) \
@@ -241,7 +297,7 @@ class CompiledKernels:
         score = ca.if_else(inside * allowed * (slope2 >= floor2) * (steep2 <= ceiling2), score,
                            np.inf)
         out = ca.vertcat(ca.vec(end), integral.T, da.T, dm.T, score.T)
-        return self._buffered(f"cand{c}", [x], ca.cse(out))
+        return self._buffered(f"cand{c}", [x], ca.cse(out) if self._cse else out)
 
     def branches(
         self, nodes: NDArray[np.float64], theta: NDArray[np.float64],
@@ -262,13 +318,15 @@ class CompiledKernels:
             x = ca.SX.sym("x", 4 * size + 3)
             qs = ca.reshape(x[: 2 * size], 2, size)
             th, ln, pw = x[2 * size:3 * size].T, x[3 * size:4 * size].T, x[4 * size:]
+            _, integral, da, dm, dm_path, slope2, steep2 = self._one_powers.map(size)(
+                qs, th, pw, ln)
             outs = []
-            for k in range(3):
-                _, integral, da, dm, dm_path, slope2, steep2 = self._one.map(size)(
-                    qs, th, pw[k], ln)
-                outs += [da.T, dm.T, dm_path.T, integral.T, slope2.T, steep2.T]
+            for k in range(len(STAR_BRANCH_POWERS)):
+                outs += [da[k, :].T, dm[k, :].T, dm_path[k, :].T, integral[k, :].T, slope2.T,
+                         steep2.T]
+            out = ca.vertcat(*outs)
             f = self._branch_maps[size] = self._buffered(f"branch{size}", [x],
-                                                         ca.cse(ca.vertcat(*outs)))
+                                                         ca.cse(out) if self._cse else out)
         at = _padded(f.x, 0, nodes, size, nodes[0])  # the padding repeats the first node
         at = _padded(f.x, at, theta, size, 0.0)
         at = _padded(f.x, at, length, size, 1e-3)
