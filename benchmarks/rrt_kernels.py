@@ -1,13 +1,13 @@
-"""The RRT kernels' build and call times, with the hill's evaluations shared by
-construction (the default, ``convnav.planners.compiled._Shared``) against CasADi's
-common-subexpression elimination over the whole kernels (the baseline: ``ca.cse`` on
-each of the same kernels; before, every kernel was built so, and each power's flow of a
-branch separately, which took 13-14 s to build on the crop), side by side in one run, on the paper hill and
-on the Jacksboro crop. Prints per hill and way the seconds to build one search's set
-(``warm``: 40 candidates, every steering and branch size) and the best of 7 timings of 100
-calls of the candidate and branch kernels, then the ratios. The outputs of both ways are
-compared too (they are the same numbers). On closed-form hills the default keeps ``ca.cse``
-on top of the sharing (it costs under a second there); the row "shared" leaves it out.
+"""The RRT kernels' build and call times, with the hill's evaluations shared by construction
+(the default, ``convnav.planners.compiled._Shared``) against CasADi's common-subexpression
+elimination over the whole kernels (the baseline: ``ca.cse`` on each of the same kernels;
+before, every kernel was built so, and each power's flow of a branch separately, which
+took 13-14 s to build on the crop), side by side in one run, on the paper hill and on the
+Jacksboro crop. Prints per hill and way the seconds to build one search's set (``warm``:
+40 candidates, every steering and branch size) and the best of 7 timings of 100 calls of
+the candidate and branch kernels, then the ratios. The outputs of both ways are compared
+too (they are the same numbers). On closed-form hills the default keeps ``ca.cse`` on top
+of the sharing (it costs under a second there); the row "shared" leaves it out.
 
     .venv/bin/python benchmarks/rrt_kernels.py
 """
