@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import warnings
 import shutil
 import stat
 import subprocess
@@ -167,30 +168,69 @@ def _built_library(cache: Path) -> tuple[Path, float]:
     return library, res.objective
 
 
-@pytest.mark.parametrize("damage", ["planted", "empty", "no_manifest", "foreign_owner",
-                                    "group_writable"])
-def test_a_cached_library_that_is_not_provably_ours_is_rebuilt_not_loaded(
-        damage: str, tmp_path: Path, quick_flags: None) -> None:
-    library, objective = _built_library(tmp_path)
+def _tiny_library(cache: Path) -> Path | None:
+    """A one-line CasADi function through the cache T-OPT and the RRT kernels use
+    (``convnav.ccache.compiled_library``): the trust rule at a compile of well under a
+    second, where T-OPT's library takes seconds."""
+    import casadi as ca
+
+    from convnav.ccache import compiled_library
+
+    x = ca.SX.sym("x")
+    f = ca.Function("tiny_sq", [x], [x * x])
+    return compiled_library(lambda c: f.generate(c, {"with_header": False}), "tiny_sq.c",
+                            "tiny", cache, ("-O0", "-fPIC", "-shared"), "tiny")
+
+
+def _damage(library: Path, damage: str) -> None:
     good = library.read_bytes()
-    manifest = library.with_name(library.name + ".sha256")
     if damage == "planted":  # another build (or anyone's bytes) under the digest's name
         library.write_bytes(good[: len(good) // 2] + b"\0" * (len(good) - len(good) // 2))
     elif damage == "empty":
         library.write_bytes(b"")
     elif damage == "no_manifest":
-        manifest.unlink()
+        library.with_name(library.name + ".sha256").unlink()
     elif damage == "foreign_owner":
         if os.geteuid() != 0:
             pytest.skip("changing a file's owner needs root")
         os.chown(library, 12345, -1)
     else:
         library.chmod(0o770)
+
+
+def _rebuilt_as_before(library: Path, good: bytes) -> None:
+    manifest = library.with_name(library.name + ".sha256")
+    assert library.read_bytes() == good and library.stat().st_uid == os.geteuid()
+    assert manifest.read_text().strip() == hashlib.sha256(good).hexdigest()
+
+
+def test_a_planted_topt_library_is_rebuilt_not_loaded(tmp_path: Path, quick_flags: None
+                                                      ) -> None:
+    """End to end through T-OPT: bytes planted under the digest's name are not loaded; the
+    library is rebuilt and gives the same solution."""
+    library, objective = _built_library(tmp_path)
+    good = library.read_bytes()
+    _damage(library, "planted")
     with pytest.warns(CodegenWarning, match="is not loaded .*; rebuilding it"):
         again = Topt(PAPER, codegen=tmp_path).solve(*PAIR, SMALL)
     assert again.objective == pytest.approx(objective, rel=1e-10)
-    assert library.read_bytes() == good and library.stat().st_uid == os.geteuid()
-    assert manifest.read_text().strip() == hashlib.sha256(good).hexdigest()
+    _rebuilt_as_before(library, good)
+
+
+@pytest.mark.parametrize("damage", ["planted", "empty", "no_manifest", "foreign_owner",
+                                    "group_writable"])
+def test_a_cached_library_that_is_not_provably_ours_is_rebuilt_not_loaded(
+        damage: str, tmp_path: Path, quick_flags: None) -> None:
+    library = _tiny_library(tmp_path)
+    assert library is not None and library.exists()
+    good = library.read_bytes()
+    _damage(library, damage)
+    with pytest.warns(CodegenWarning, match="is not loaded .*; rebuilding it"):
+        assert _tiny_library(tmp_path) == library
+    _rebuilt_as_before(library, good)
+    with warnings.catch_warnings():  # now it is ours again: loaded without a word
+        warnings.simplefilter("error")
+        assert _tiny_library(tmp_path) == library
 
 
 def test_a_cache_directory_others_can_write_is_refused_with_one_line(
