@@ -14,7 +14,11 @@ settle time perturbed to 1.37 s | the diagnostic exact-slope sensing, settle 1.0
 | convergent_topt_m8 | -7.719 | +0.087 / +0.364 / -0.061 | +0.005 / +0.006 / +0.000 | 0.0009 |
 
 so |d log E_a| <= 0.1, |d log E_m| <= 0.05 and nominal end within 0.03 plan units (0.3 m
-on a 10 to 50 m path) are 1.5-3x the worst measured on the first four. A controller that
+on a 10 to 50 m path) are 1.5-3x the worst measured on the first four. For the suite's time
+the first three run at 0.3 m/s, twice the default speed, a third to half the wall time; there
+they measured d log E_a +0.013 / -0.025 / +0.004, d log E_m +0.016 / -0.031 / +0.006 and
+nominal ends 0.0067 / 0.0068 / 0.0030, within the same margins. straight_p2 stays at the
+default: at 0.3 m/s its nominal end measured 0.0244, too near the 0.03 to tell. A controller that
 ignores theta, drives at the wrong speed or reads the slope in the wrong frame breaks all
 three (the first version, with a caster that dragged, was off by 0.35 in end point and 0.44
 in log E_a; with the caster fixed but the filter at 0.1 s instead of 0.3 s, jagged_rrt_m3
@@ -42,11 +46,13 @@ from validation.verdict import Verdict
 DATA = Path(__file__).resolve().parent / "data"
 PLANS = ["convergent_topt_m2", "divergent_straight", "jagged_rrt_m3", "straight_p2"]
 OPTIONS = fast_swarm(particles=12)
+FASTER = ("convergent_topt_m2", "divergent_straight", "jagged_rrt_m3")  # at 0.3 m/s
 
 
 @pytest.mark.parametrize("name", PLANS)
 def test_physics_agrees_with_the_kinematic_prediction(name: str) -> None:
-    c = compare(read_plan(DATA / f"{name}.json"), options=OPTIONS)
+    options = replace(OPTIONS, target_speed_mps=0.3) if name in FASTER else OPTIONS
+    c = compare(read_plan(DATA / f"{name}.json"), options=options)
     assert c.physics.valid, c.physics.invalid
     k, p = c.kinematic, c.physics
     if abs(k.log_E_a) > 0.5:
