@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import hashlib
 import os
-import warnings
 import shutil
 import stat
 import subprocess
+import warnings
 from dataclasses import replace
 from pathlib import Path
 from typing import ClassVar
