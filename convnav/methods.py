@@ -183,14 +183,19 @@ def solve_topt(solver: Any, start: ArrayLike, goal: ArrayLike, options: Any, *,
       docs/hills.md for what the retry adds.
 
     Returns the result and what the fallback did ({} when it did not run; its search time
-    is ``rrt_time_s``, counted in the method's time, and the retry gets the solver's own
-    time limit again)."""
+    is ``rrt_time_s``, counted in the method's time). The search and the retry run within
+    what the first solve left of the time limit (``convnav.topt.deadline``): with under
+    REFINE_MIN_TIME left there is no retry, and ``fallback_skipped`` says so."""
+    import time
     from dataclasses import replace
 
     from convnav.flat import planning_slope
     from convnav.planners.search import plan_rrt
+    from convnav.topt.deadline import capped_limit
     from convnav.topt.result import with_effort
+    from convnav.topt.rough import REFINE_MIN_TIME
 
+    t0 = time.perf_counter()
     res = solver.solve(start, goal, options, method=method, **kwargs)
     if res.feasible or res.certificate is not None or kwargs.get("init") is not None:
         return res, {}
@@ -202,14 +207,26 @@ def solve_topt(solver: Any, start: ArrayLike, goal: ArrayLike, options: Any, *,
         name, rrt_opts, rrt_method = "b-rrt", RRT_PRESETS["m3"], "m3"
     else:
         return res, {}
-    rrt = plan_rrt(solver.hill, start, goal, rrt_opts, seed=seed, method=rrt_method,
-                   goal_half_width=kwargs.get("goal_half_width"))
+    left = options.time_limit - (time.perf_counter() - t0)
+    if left < REFINE_MIN_TIME:
+        return res, {"fallback": name, "first_status": res.status.value,
+                     "fallback_skipped": f"{max(left, 0.0):.1f} s left of the "
+                                         f"{options.time_limit:g} s limit"}
+    rrt = plan_rrt(solver.hill, start, goal,
+                   replace(rrt_opts, time_limit=min(rrt_opts.time_limit, left)), seed=seed,
+                   method=rrt_method, goal_half_width=kwargs.get("goal_half_width"))
     info: dict[str, Any] = {"fallback": name, "rrt_time_s": rrt.solve_time_s,
                             "rrt_found": rrt.found, "first_status": res.status.value}
     guess = rrt.plan if rrt.plan is not None else rrt.rejected_plan
-    if guess is None:
+    left = options.time_limit - (time.perf_counter() - t0)
+    if guess is None or left < REFINE_MIN_TIME:
+        if guess is not None:
+            info["fallback_skipped"] = f"{max(left, 0.0):.1f} s left after the search"
         return res, info
-    second = solver.solve(start, goal, options, method=method, init=guess, **kwargs)
+    # in whole steps, like every limit that a solver object is cached by
+    limit = capped_limit(options.time_limit, left) or options.time_limit
+    second = solver.solve(start, goal, replace(options, time_limit=limit), method=method,
+                          init=guess, **kwargs)
     return with_effort(second, [res]), info
 
 

@@ -49,6 +49,15 @@ TOPT_DESCRIPTIONS = {
     "m8e": "T-OPT with D_a < 0, end-point spread objective, p in [0, 2]",
 }
 
+# Iterations of the paper-cost solve that seeds the end-point objective when no divergence
+# constraint applies (mode none). Median m2e time on 60 pairs (seed 5): 0.380 s converged,
+# 0.314 s capped at 20, mean log E_m -0.256 / -0.265, 60 of 60 successes each; on the
+# experiment's 200 trials, m2e's median time / m2's 3.44 -> 2.99. Under D_a < 0 the cut-off
+# iterate is a worse guess: m8e lower than m10 in 60.3% (Wilcoxon p 0.032) of paired trials
+# converged, 59.3% (p 0.062) capped; so m8e's guess solve runs to convergence.
+ENDPOINT_GUESS_ITERATIONS = 20
+PHASE1_MAX_ITER = 400
+
 
 def topt_preset(name: str) -> ToptOptions:
     """The options of a paper method preset."""

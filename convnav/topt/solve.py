@@ -32,7 +32,9 @@ from convnav.topt.assess import proven_path
 from convnav.topt.backend import Backend, BackendOutput
 from convnav.topt.backends import REGISTRY
 from convnav.topt.codegen import codegen_dir
+from convnav.topt.deadline import Clock
 from convnav.topt.nlp import TERM_NAMES, ToptNlp, violation_report
+from convnav.topt.presets import ENDPOINT_GUESS_ITERATIONS, PHASE1_MAX_ITER
 from convnav.topt.problem import (
     Guess,
     Mode,
@@ -55,14 +57,6 @@ from convnav.waypoints import segments_from_waypoints
 
 BACKENDS = tuple(REGISTRY)
 
-# Iterations of the paper-cost solve that seeds the end-point objective when no divergence
-# constraint applies (mode none). Median m2e time on 60 pairs (seed 5): 0.380 s converged,
-# 0.314 s capped at 20, mean log E_m -0.256 / -0.265, 60 of 60 successes each; on the
-# experiment's 200 trials, m2e's median time / m2's 3.44 -> 2.99. Under D_a < 0 the cut-off
-# iterate is a worse guess: m8e lower than m10 in 60.3% (Wilcoxon p 0.032) of paired trials
-# converged, 59.3% (p 0.062) capped; so m8e's guess solve runs to convergence.
-ENDPOINT_GUESS_ITERATIONS = 20
-PHASE1_MAX_ITER = 400
 
 
 class Topt:
@@ -78,6 +72,7 @@ class Topt:
         self._funs: HillFunctions | None = None
         self._nlps = shared_nlps(hill)  # per hill object and process
         self._solvers: dict[tuple[object, ...], Any] = {}
+        self._clock = Clock()  # the deadline of the solve in progress (convnav.topt.deadline)
 
     def nlp(self, options: ToptOptions) -> tuple[ToptNlp, float]:
         """The NLP for this shape, and the seconds spent building it now (0 if cached)."""
@@ -122,9 +117,11 @@ class Topt:
         eta = default_goal_half_width(self.hill) if goal_half_width is None else goal_half_width
         PlanningProblem(self.hill, start, goal, eta)  # checked in the user's units
         s = self.scale
-        res = self._solve(np.asarray(start, dtype=float) / s, np.asarray(goal, dtype=float) / s,
-                          options, backend=backend, method=method, goal_half_width=eta / s,
-                          init=init_in_map_units(init, s, self.work.spec()))
+        with self._clock.running((options or ToptOptions()).time_limit):
+            res = self._solve(np.asarray(start, dtype=float) / s,
+                              np.asarray(goal, dtype=float) / s, options, backend=backend,
+                              method=method, goal_half_width=eta / s,
+                              init=init_in_map_units(init, s, self.work.spec()))
         res = result_in_plan_units(res, s, self.hill.spec())
         if planning_slope(self.work):  # rough terrain: the user's simulator must agree
             res = rough.executed_end_check(res, self.hill)
@@ -331,6 +328,7 @@ class Topt:
         cell map's construction)."""
         nlp, build_time = self.nlp(options)
         build_time += extra_time[1]
+        options, skip = self._clock.within(options, skip)
         lbx, ubx = nlp.bounds(problem, options)
         w0 = np.clip(nlp.pack(self.work, guess, options), lbx, ubx)
         prm = nlp.parameters(options)

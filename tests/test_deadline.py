@@ -1,0 +1,86 @@
+"""One wall-clock deadline for a T-OPT method (convnav.topt.deadline): NLP builds, every
+backend run and the retry from B-RRT all within the method's time limit."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from types import SimpleNamespace
+from typing import Any
+
+import pytest
+
+from convnav.hill import PaperHill
+from convnav.topt.deadline import MIN_RUN_S, capped_limit
+from convnav.topt.presets import TOPT_PRESETS
+from convnav.topt.result import Status
+from convnav.topt.solve import Topt
+
+
+def test_a_run_gets_what_is_left_in_whole_steps() -> None:
+    assert capped_limit(60.0, 100.0) == 60.0
+    assert capped_limit(60.0, 47.9) == 45.0
+    assert capped_limit(60.0, 4.7) == 4.0
+    assert capped_limit(60.0, MIN_RUN_S - 0.01) is None
+    assert capped_limit(60.0, -3.0) is None
+    assert capped_limit(2.0, 3.0) == 2.0
+
+
+def test_a_slow_nlp_build_counts_against_the_time_limit(monkeypatch: pytest.MonkeyPatch
+                                                        ) -> None:
+    """An NLP build that takes most of the limit leaves its solve too little to start: the
+    result is ``time_limit`` and the whole call ends within the limit, where before the
+    solve ran after the build with the whole limit again (here it converges in 0.1 s)."""
+    solver = Topt(PaperHill())
+    real = solver.nlp
+
+    def slow(options: Any) -> Any:
+        nlp, built = real(options)
+        time.sleep(2.5)
+        return nlp, built + 2.5
+
+    pair = ((-1.5, 0.3), (1.2, 2.0))
+    options = replace(TOPT_PRESETS["m1"], time_limit=3.0)
+    assert solver.solve(*pair, options).converged  # builds it, unhurried
+    monkeypatch.setattr(solver, "nlp", slow)
+    t = time.perf_counter()
+    res = solver.solve(*pair, options)
+    assert time.perf_counter() - t < 3.0 + 0.5
+    assert res.status is Status.TIME_LIMIT and res.iterations == 0
+    assert "time limit ran out before this run" in res.solver_status
+    # a limit that leaves time after the build: the solve runs, given what is left
+    res = solver.solve(*pair, replace(options, time_limit=10.0))
+    assert res.converged
+
+
+def test_no_retry_from_b_rrt_starts_without_time_left(monkeypatch: pytest.MonkeyPatch
+                                                      ) -> None:
+    """On ground that can be flat a failed solve is retried from B-RRT's plan only with
+    REFINE_MIN_TIME of the limit left; a first solve that used the limit ends the method,
+    the search never starts, and the fallback says why."""
+    import convnav.planners.search as search
+    from convnav.grid_hill import GridHill
+    from convnav.methods import solve_topt
+
+    def never(*_a: Any, **_k: Any) -> Any:
+        raise AssertionError("the search ran")
+
+    monkeypatch.setattr(search, "plan_rrt", never)
+    import numpy as np
+
+    xs, ys = np.meshgrid(np.linspace(0, 2, 11), np.linspace(0, 1, 6))
+    hill = GridHill(0.3 * xs + 0.2 * ys, (0, 2), (0, 1))
+
+    class UsesItAll:
+        def __init__(self) -> None:
+            self.hill = hill
+
+        def solve(self, start: Any, goal: Any, options: Any, **kw: Any) -> Any:
+            time.sleep(options.time_limit - 1.0)
+            return SimpleNamespace(feasible=False, certificate=None,
+                                   status=Status.ITERATION_LIMIT)
+
+    options = replace(TOPT_PRESETS["m1"], time_limit=2.0)
+    res, info = solve_topt(UsesItAll(), (0.2, 0.2), (1.5, 0.8), options, method="m1")
+    assert res.status is Status.ITERATION_LIMIT
+    assert info["fallback"] == "b-rrt" and "left of the 2 s limit" in info["fallback_skipped"]
