@@ -84,3 +84,35 @@ def test_no_retry_from_b_rrt_starts_without_time_left(monkeypatch: pytest.Monkey
     res, info = solve_topt(UsesItAll(), (0.2, 0.2), (1.5, 0.8), options, method="m1")
     assert res.status is Status.ITERATION_LIMIT
     assert info["fallback"] == "b-rrt" and "left of the 2 s limit" in info["fallback_skipped"]
+
+
+def test_a_refinement_whose_nlp_build_would_outlast_the_deadline_is_not_started() -> None:
+    """The clock predicts a build from the slowest so far per waypoint and substep; finer
+    shooting that it cannot afford is not started, and the failure says so."""
+    from convnav.topt import rough
+    from convnav.topt.deadline import Clock
+
+    options = TOPT_PRESETS["m1"]
+    clock = Clock()
+    units = options.grid.n * options.rk4_substeps ** 2
+    assert clock.built(0.01 * units, options) == 0.01 * units  # 0.01 s per unit
+    finer = replace(options, rk4_substeps=2 * options.rk4_substeps)
+    assert clock.affords(finer, cached=False)  # no deadline open
+    with clock.running(0.03 * units):
+        assert not clock.affords(finer, cached=False)  # predicted: 4x the build
+        assert clock.affords(finer, cached=True) and clock.affords(options, cached=False)
+
+    res = Topt(PaperHill()).solve((-1.5, 0.3), (1.2, 2.0), options)
+    assert res.converged
+    unfollowed = replace(res, stats={**res.stats, "reshoot": {"reached": False,
+                                                             "max_miss": 0.1, "failed_at": 3}})
+
+    def never(o: Any, g: Any) -> Any:
+        raise AssertionError("a refinement ran")
+
+    out = rough.refine_until_followed(unfollowed, options, never, lambda o: False)
+    assert out.status is Status.FAILED and "no time left to build and solve" in out.solver_status
+    ran: list[int] = []
+    rough.refine_until_followed(unfollowed, options,
+                                lambda o, g: ran.append(o.rk4_substeps) or res, lambda o: True)
+    assert ran == [2 * options.rk4_substeps]

@@ -15,9 +15,8 @@ from convnav.methods import EXTRA_METHODS, METHODS
 from convnav.simulate import simulate
 from convnav.topt import Topt
 from convnav.topt.nlp import SIGMA_SMOOTHING, log_sigma_max
-from convnav.topt.presets import topt_preset
+from convnav.topt.presets import ENDPOINT_GUESS_ITERATIONS, topt_preset
 from convnav.topt.problem import Guess, Mode, Objective
-from convnav.topt.solve import ENDPOINT_GUESS_ITERATIONS
 from tests.problems import PAPER
 
 PAIR = ((-1.5, 0.3), (1.2, 2.0))  # the principal direction rotates along m2's plan

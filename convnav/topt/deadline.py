@@ -51,6 +51,13 @@ def capped_limit(limit: float, left: float) -> float | None:
     return step * math.floor(left / step)
 
 
+def build_units(options: ToptOptions) -> int:
+    """What an NLP's build time grows with: waypoints times RK4 substeps squared. On the
+    Jacksboro crop (NLP by cell, N = 50) m8's two NLPs built in 5.2 and 9.5 s at 2
+    substeps and 20.3 and 21.7 s at 4 (3.9x and 2.3x): squared is the safe side."""
+    return options.grid.n * options.rk4_substeps ** 2
+
+
 class Clock:
     """The deadline of the solve in progress on one ``Topt``: ``running(seconds)`` opens it
     for the outermost solve (a solve inside another keeps the outer one's), ``within``
@@ -58,6 +65,21 @@ class Clock:
 
     def __init__(self) -> None:
         self.deadline: Deadline | None = None
+        self.build_rate = 0.0  # s per unit (build_units): the slowest NLP build so far
+
+    def built(self, seconds: float, options: ToptOptions) -> float:
+        """Note an NLP build of ``seconds`` for ``options``' shape; returns ``seconds``."""
+        self.build_rate = max(self.build_rate, seconds / build_units(options))
+        return seconds
+
+    def affords(self, options: ToptOptions, cached: bool) -> bool:
+        """Whether what is left of the deadline covers building ``options``' NLP (none when
+        ``cached``; predicted from the slowest build so far, by ``build_units``) and
+        MIN_RUN_S of running it. Without a deadline, True."""
+        if self.deadline is None:
+            return True
+        build = 0.0 if cached else self.build_rate * build_units(options)
+        return self.deadline.left() - build >= MIN_RUN_S
 
     @contextlib.contextmanager
     def running(self, seconds: float) -> Iterator[None]:

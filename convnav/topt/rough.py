@@ -54,14 +54,21 @@ def followed(res: ToptResult) -> bool:
 
 
 def refine_until_followed(res: ToptResult, options: ToptOptions,
-                          solve: Callable[[ToptOptions, Guess], ToptResult]) -> ToptResult:
+                          solve: Callable[[ToptOptions, Guess], ToptResult],
+                          affords: Callable[[ToptOptions], bool] = lambda o: True
+                          ) -> ToptResult:
     """``res``, or the solve with finer shooting from it (module docstring); ``solve``
-    runs one solve with the given options from a guess."""
-    limit = options.time_limit
+    runs one solve with the given options from a guess; ``affords`` says whether the time
+    left covers one (its NLP's build included: ``convnav.topt.deadline.Clock.affords``)."""
+    limit, short = options.time_limit, ""
     while (res.feasible and not followed(res) and options.rk4_substeps < MAX_RK4_SUBSTEPS
            and limit - spent(res) >= REFINE_MIN_TIME):
-        options = replace(options, rk4_substeps=2 * options.rk4_substeps,
-                          time_limit=time_left(limit, spent(res)))
+        finer = replace(options, rk4_substeps=2 * options.rk4_substeps,
+                        time_limit=time_left(limit, spent(res)))
+        if not affords(finer):
+            short = f"; no time left to build and solve it at {finer.rk4_substeps} substeps"
+            break
+        options = finer
         point = Guess(res.positions, res.velocities, res.powers, "coarser shooting")
         res = with_effort(solve(options, point), [res])
     if res.feasible and not followed(res):
@@ -70,7 +77,7 @@ def refine_until_followed(res: ToptResult, options: ToptOptions,
             f"{res.solver_status}; the executed robot cannot follow the optimized path at "
             f"{options.rk4_substeps} RK4 substeps (it leaves it by {fix['max_miss']:.3g} map "
             f"units in segment {fix['failed_at']}: flat ground or a critical point between "
-            "waypoints)"))
+            f"waypoints){short}"))
     return res
 
 

@@ -33,8 +33,9 @@ from convnav.topt.backend import Backend, BackendOutput
 from convnav.topt.backends import REGISTRY
 from convnav.topt.codegen import codegen_dir
 from convnav.topt.deadline import Clock
+from convnav.topt.endpoint_solve import solve_endpoint
 from convnav.topt.nlp import TERM_NAMES, ToptNlp, violation_report
-from convnav.topt.presets import ENDPOINT_GUESS_ITERATIONS, PHASE1_MAX_ITER
+from convnav.topt.presets import PHASE1_MAX_ITER
 from convnav.topt.problem import (
     Guess,
     Mode,
@@ -85,7 +86,10 @@ class Topt:
         nlp = ToptNlp(self._funs if options.objective is Objective.ENDPOINT  # by cell on grids
                       else cell_functions(self.work) or self._funs, options)
         self._nlps[key] = nlp
-        return nlp, time.perf_counter() - t
+        return nlp, self._clock.built(time.perf_counter() - t, options)
+
+    def _affords(self, options: ToptOptions) -> bool:  # time left to build and run it?
+        return self._clock.affords(options, options.shape_key in self._nlps)
 
     def cached_solver(
         self, key: tuple[object, ...], build: Callable[[], Any]
@@ -145,8 +149,8 @@ class Topt:
             floor = planning_slope(self.work) if options.min_slope is None else options.min_slope
             options = replace(options, min_slope=floor, max_slope=ceiling or 0.0)
         if options.objective is Objective.ENDPOINT and init is None:
-            return self._solve_endpoint(start, goal, options, backend, method,
-                                        goal_half_width)
+            return solve_endpoint(self, start, goal, options, backend, method,
+                                  goal_half_width)
         if backend not in BACKENDS:
             raise InvalidParameterError(f"`backend` must be one of {list(BACKENDS)}, "
                                         f"got {backend!r}")
@@ -202,7 +206,8 @@ class Topt:
                 res = self._from_feasible_point(problem, options, backend, res, method)
         res = replace(res, solve_time_s=res.solve_time_s + before)
         res = rough.refine_until_followed(
-            res, options, lambda o, g: self._solve_once(problem, o, backend, g, method))
+            res, options, lambda o, g: self._solve_once(problem, o, backend, g, method),
+            self._affords)
         return proven_path(res, options, self.work)
 
     def _from_feasible_point(self, problem: PlanningProblem, options: ToptOptions,
@@ -217,43 +222,6 @@ class Topt:
                       "feasible iterate of a claimed infeasibility")
         again = self._solve_once(problem, options, backend, point, method)
         return with_effort(again, [claimed])
-
-    def _solve_endpoint(self, start: ArrayLike, goal: ArrayLike, options: ToptOptions,
-                        backend: str, method: str | None,
-                        goal_half_width: float) -> ToptResult:
-        """The end-point objective from the paper cost's solution (same mode and bounds):
-        a good guess of the geometry, from which IPOPT converges where it often does not
-        from the straight line (measured on 12 pairs at w_max 0.03: 12 of 12 against 8).
-        Without divergence constraints the guess solve stops after
-        ENDPOINT_GUESS_ITERATIONS; an iterate cut off there is used as it is (only its
-        geometry matters). When the guess or the solve from it
-        fails, once more from the straight line. The time is all solves'."""
-        cap = ENDPOINT_GUESS_ITERATIONS if options.mode is Mode.NONE else options.max_iter
-        guess_options = replace(options, objective=Objective.CONVERGENT,
-                                max_iter=min(options.max_iter, cap))
-        paper = self._solve(start, goal, guess_options, backend=backend, method=method,
-                           goal_half_width=goal_half_width)
-        usable = paper.feasible or (paper.status is Status.ITERATION_LIMIT
-                                    and bool(np.all(np.isfinite(paper.positions))))
-        if paper.certificate is not None or not usable:
-            return paper if paper.certificate is not None else self._endpoint_retry(
-                start, goal, options, backend, method, goal_half_width, [paper])
-        warm = Guess(paper.positions, paper.velocities, paper.powers, "paper_cost_solution")
-        res = self._solve(start, goal, options, backend=backend, init=warm, method=method,
-                         goal_half_width=goal_half_width)
-        if res.feasible:
-            return with_effort(res, [paper])
-        return self._endpoint_retry(start, goal, options, backend, method, goal_half_width,
-                                    [paper, res])
-
-    def _endpoint_retry(self, start: ArrayLike, goal: ArrayLike, options: ToptOptions,
-                        backend: str, method: str | None, goal_half_width: float,
-                        before: list[ToptResult]) -> ToptResult:
-        problem = PlanningProblem(self.work, start, goal, goal_half_width)
-        res = self._solve(start, goal, options, backend=backend, method=method,
-                          init=straight_line_guess(problem, options),
-                         goal_half_width=goal_half_width)
-        return with_effort(res, before)
 
     def _solve_two_phase(
         self, problem: PlanningProblem, options: ToptOptions, backend: str, guess: Guess,
@@ -284,7 +252,7 @@ class Topt:
                          else clip_power(1.0, options.p_bounds))
         first = rough.refine_until_followed(
             self._solve_once(problem, phase1, backend, guess, method), phase1,
-            lambda o, g: self._solve_once(problem, o, backend, g, method))
+            lambda o, g: self._solve_once(problem, o, backend, g, method), self._affords)
         options = replace(options, rk4_substeps=first.plan.meta["options"]["rk4_substeps"])
         found = Guess(first.positions, first.velocities, first.powers, "dm_feasibility_phase")
         skip = None
@@ -297,6 +265,9 @@ class Topt:
         if skip is None and left < rough.REFINE_MIN_TIME:
             skip = (Status.TIME_LIMIT, f"the feasibility phase used {rough.spent(first):.1f} "
                                        f"s of the {options.time_limit:g} s limit")
+        if skip is None and first.feasible and not self._affords(options):  # not its build
+            return replace(first, solver_status=f"{first.solver_status}; no time left to build "
+                           "and run the cost phase, so the plan is the feasibility phase's")
         # the cost phase gets what is left of the limit
         second = self._solve_once(
             problem, replace(options, time_limit=rough.time_left(
