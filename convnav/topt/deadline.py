@@ -82,11 +82,12 @@ class Clock:
         return self.deadline.left() - build >= MIN_RUN_S
 
     @contextlib.contextmanager
-    def running(self, seconds: float) -> Iterator[None]:
-        """The deadline ``seconds`` from now, for the body (unless one is open already)."""
+    def running(self, seconds: float, reserve: float = 0.0) -> Iterator[None]:
+        """The deadline ``seconds`` from now less ``reserve`` (kept for what follows the
+        last run), for the body (unless one is open already)."""
         outer = self.deadline is None
         if outer:
-            self.deadline = Deadline(seconds)
+            self.deadline = Deadline(seconds - reserve)
         try:
             yield
         finally:

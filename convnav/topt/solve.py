@@ -121,7 +121,9 @@ class Topt:
         eta = default_goal_half_width(self.hill) if goal_half_width is None else goal_half_width
         PlanningProblem(self.hill, start, goal, eta)  # checked in the user's units
         s = self.scale
-        with self._clock.running((options or ToptOptions()).time_limit):
+        # on rough ground the re-aiming after the last run and the executed-end check follow
+        reserve = rough.FINISH_RESERVE if planning_slope(self.work) else 0.0
+        with self._clock.running((options or ToptOptions()).time_limit, reserve):
             res = self._solve(np.asarray(start, dtype=float) / s,
                               np.asarray(goal, dtype=float) / s, options, backend=backend,
                               method=method, goal_half_width=eta / s,
