@@ -35,7 +35,6 @@ import hashlib
 import json
 import time
 from pathlib import Path
-from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -46,7 +45,7 @@ from convnav.formulas import divergences
 from convnav.hill import Hill
 from convnav.planners.propagate import SUBSTEPS
 from convnav.planners.rrt import Constraint
-from convnav.symbolic import HillFunctions, arc_flow, unit_speed_jacobian
+from convnav.symbolic import HillCalls, HillFunctions, arc_flow, unit_speed_jacobian
 
 # Newton steps of the compiled steering, from the chord guess: on 3000 random branches of the
 # paper hill, 3 steps brought every branch up to 0.025 long (the presets' r) below the 1e-9
@@ -100,7 +99,7 @@ def _padded(buf: NDArray[np.float64], start: int, values: NDArray[np.float64], s
     return start + size * row
 
 
-def _unit_divergences(fun: Any, z: ca.SX, th: ca.SX, p: ca.SX) -> tuple[ca.SX, ...]:
+def _unit_divergences(fun: HillCalls, z: ca.SX, th: ca.SX, p: ca.SX) -> tuple[ca.SX, ...]:
     """(D_a, D_m) at z of the action (theta, p) at unit speed."""
     w = unit_speed_jacobian(fun, z, th, p)
     return divergences(w[0, 0], w[0, 1], w[1, 0], w[1, 1])
