@@ -4,9 +4,11 @@ The DEM is matplotlib's Jacksboro SRTM crop (docs/hills.md) unless --hill SPEC.j
 another. Pairs: the experiment's (``convnav.trials.experiment_pairs``, seed 0) on each hill.
 
 * simulate: the straight-line plan (49 segments, N = 50) of each pair, simulated with 40
-  particles; median wall time per hill and the ratio (target: DEM at most 2x the paper's),
-  with the DEM's spline evaluated by numpy and by the compiled loop (``convnav.cspline``,
-  built in a fresh private cache folder);
+  particles; median wall time and mean evaluations per hill and the ratio (target: DEM at
+  most 2x the paper's), with the DEM's spline evaluated by numpy and by the compiled loop
+  (``convnav.cspline``, built in a fresh private cache folder); beside them the paper hill
+  sampled on a grid of the DEM's shape (compiled spline, the paper's pairs), which tells
+  the spline's cost from the terrain's;
 * methods: m1, m2, m8 (T-OPT) and m3 (B-RRT) on the first --method-pairs pairs of each hill:
   success, plans that end in their goal square, median time, and the longest run against the
   method's own time limit; the ratio of T-OPT m2's median solve (target: at most 3x).
@@ -23,8 +25,11 @@ import tempfile
 import time
 from typing import Any
 
+import numpy as np
+
 from convnav.ccache import SPLINE_ENV
 from convnav.dem import jacksboro_spec
+from convnav.grid_hill import GridHill
 from convnav.hill import Hill, PaperHill, hill_from_spec
 from convnav.methods import plan_method
 from convnav.plancmd import load_hill
@@ -36,20 +41,29 @@ METHODS = ("m1", "m2", "m8", "m3")
 CROP = [20, 71, 220, 271]
 
 
-def _simulate_times(hill: Hill, pairs: Any) -> tuple[list[float], int]:
-    """Simulation times of the straight lines that stay off flat ground, and how many
-    reach it (those end in an error, and are left out of the times)."""
-    out, flat = [], 0
+def _paper_grid(shape: tuple[int, int]) -> GridHill:
+    """The paper hill sampled on a grid of ``shape`` (ny, nx) over its own domain."""
+    paper, d = PaperHill(), PaperHill().domain
+    xs, ys = np.meshgrid(np.linspace(d.x_min, d.x_max, shape[1]),
+                         np.linspace(d.y_min, d.y_max, shape[0]))
+    return GridHill(paper.height(np.stack([xs, ys], -1)), (d.x_min, d.x_max),
+                    (d.y_min, d.y_max))
+
+
+def _simulate_times(hill: Hill, pairs: Any) -> tuple[list[float], int, list[int]]:
+    """Simulation times of the straight lines that stay off flat ground, how many reach it
+    (those end in an error, and are left out of the times), and the evaluations."""
+    out, flat, evaluations = [], 0, []
     for start, goal in pairs:
         plan = straight_line_plan(hill, start, goal)
         t = time.perf_counter()
         try:
-            simulate(plan, hill)
+            evaluations.append(simulate(plan, hill).n_evaluations)
         except SimulationError:
             flat += 1
             continue
         out.append(time.perf_counter() - t)
-    return out, flat
+    return out, flat, evaluations
 
 
 def _methods(hill: Hill, pairs: Any) -> dict[str, dict[str, Any]]:
@@ -88,16 +102,25 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as cache:
         os.environ[SPLINE_ENV] = cache
         compiled = dem_hill()
+        if not isinstance(compiled, GridHill):
+            raise SystemExit(f"--hill: a grid or DEM hill, got {type(compiled).__name__}")
+        grid = _paper_grid(compiled.shape)
         del os.environ[SPLINE_ENV]
         runs = {k: _simulate_times(h, pairs[k]) for k, h in hills.items()}
         runs["dem compiled"] = _simulate_times(compiled, pairs["dem"])
-    sim = {k: statistics.median(times) for k, (times, _) in runs.items()}
+        runs["paper grid"] = _simulate_times(grid, pairs["paper"])
+    sim = {k: statistics.median(times) for k, (times, _, _) in runs.items()}
+    ev = {k: statistics.mean(e) for k, (_, _, e) in runs.items()}
     print(f"simulate, straight line (49 segments, 40 particles), {args.pairs} pairs: median "
           f"paper {sim['paper']:.3f} s, DEM {sim['dem']:.3f} s (ratio "
           f"{sim['dem'] / sim['paper']:.2f}), DEM with the compiled spline "
           f"{sim['dem compiled']:.3f} s (ratio {sim['dem compiled'] / sim['paper']:.2f}; "
           f"target <= 2); straight lines that reach flat ground, left out: paper "
           f"{runs['paper'][1]}, DEM {runs['dem'][1]}")
+    print(f"evaluations per plan: paper {ev['paper']:.0f}, DEM {ev['dem compiled']:.0f} (ratio "
+          f"{ev['dem compiled'] / ev['paper']:.2f}); the paper hill as a {grid.shape[0]} x "
+          f"{grid.shape[1]} grid (compiled spline): {sim['paper grid']:.3f} s (ratio "
+          f"{sim['paper grid'] / sim['paper']:.2f}), {ev['paper grid']:.0f} evaluations")
     if args.method_pairs <= 0:
         return
     res = {k: _methods(h, pairs[k][:args.method_pairs]) for k, h in hills.items()}

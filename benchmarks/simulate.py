@@ -1,8 +1,10 @@
 """Benchmark: kinematic simulation of a 49-segment plan with 40 particles at rtol 1e-8.
 
-Prints, in one run on the same plans, the median time of ``convnav.simulate`` and of a
-naive baseline that integrates each particle separately with ``solve_ivp`` per segment,
-and their ratio. Target (issue 2): <= 50 ms per plan.
+Prints, in one run on the same plans, the median time of ``convnav.simulate``, of the same
+call with every integration's first step chosen afresh by scipy (``carry_step=False``, the
+simulator before 2026-12-22) and of a naive baseline that integrates each particle
+separately with ``solve_ivp`` per segment, with the evaluations per plan and the ratios.
+Target (issue 2): <= 50 ms per plan.
 
     .venv/bin/python benchmarks/simulate.py [--plans 10] [--repeats 3]
 """
@@ -51,21 +53,29 @@ def main() -> None:
     for _ in range(args.plans):
         a, b = hill.domain.sample(rng, 2)
         plans.append(straight_line_plan(hill, a, b))
-    fast, slow = [], []
+    fast: list[float] = []
+    fresh: list[float] = []
+    slow: list[float] = []
+    evaluations: dict[bool, list[int]] = {True: [], False: []}
     for plan in plans:
         for _ in range(args.repeats):
-            t = time.perf_counter()
-            res = simulate(plan, hill)
-            fast.append(time.perf_counter() - t)
+            for carry, times in ((True, fast), (False, fresh)):
+                t = time.perf_counter()
+                res = simulate(plan, hill, carry_step=carry)
+                times.append(time.perf_counter() - t)
+                evaluations[carry].append(res.n_evaluations)
         t = time.perf_counter()
         ends = naive(plan, hill)
         slow.append(time.perf_counter() - t)
         assert np.max(np.abs(ends[1:] - res.particle_ends)) < 1e-5
-    mf, ms = statistics.median(fast), statistics.median(slow)
+    mf, mr, ms = statistics.median(fast), statistics.median(fresh), statistics.median(slow)
+    ef, er = (statistics.mean(evaluations[c]) for c in (True, False))
     print(f"plans: {len(plans)} x {len(plans[0].segments)} segments, 40 particles, rtol 1e-8")
-    print(f"convnav.simulate  median {mf * 1e3:8.1f} ms per plan   (target <= 50 ms)")
+    print(f"convnav.simulate  median {mf * 1e3:8.1f} ms per plan, {ef:6.0f} evaluations "
+          "(target <= 50 ms)")
+    print(f"fresh first steps median {mr * 1e3:8.1f} ms per plan, {er:6.0f} evaluations")
     print(f"naive per-particle median {ms * 1e3:8.1f} ms per plan")
-    print(f"speed-up (naive / convnav): {ms / mf:.1f}x")
+    print(f"speed-up (fresh / convnav): {mr / mf:.2f}x; (naive / convnav): {ms / mf:.1f}x")
 
 
 if __name__ == "__main__":

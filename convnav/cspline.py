@@ -2,7 +2,7 @@
 
 The numpy evaluation costs ~60 us per call whatever the number of points (it is a dozen
 array operations, each with its own overhead), against ~13 us for the paper hill's closed
-form; the simulator calls it ~1000 times per plan. With a cache directory
+form; the simulator calls it ~700-3000 times per plan. With a cache directory
 (``$CONVNAV_SPLINE_CODEGEN=DIR``) the same arithmetic runs as a small C loop, compiled once
 per machine with the system's C compiler and kept as ``DIR/spline-<digest>.so`` under the
 compile cache's trust rule (``convnav.ccache``: only a library provably this user's own

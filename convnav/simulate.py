@@ -87,7 +87,7 @@ def _segment_rhs(
     d(log det Phi)/dt.
     Robots where ``moving`` (n + 1,) is False stand still (they stopped on flat ground).
 
-    Written for speed (it is called ~1000 times per plan): one vectorized gradient call for
+    Written for speed (it is called ~700-3000 times per plan): one vectorized gradient call for
     all robots (with the nominal's Hessian in the same pass where the hill offers
     ``gradient_and_hessian``), and scalar arithmetic for the nominal's 2 x 2 Jacobian (the
     same formula as ``controller.normalized_gradient_jacobian``, which the tests compare it
@@ -138,9 +138,10 @@ def _segment_rhs(
 MAX_PARTICLES = 10_000
 # r >= 100 atol (1e-8): a particle's offset errs by <= 1% per accepted step of the integrator
 RADIUS_OVER_ATOL = 100.0
-# Evaluations of the right-hand side a simulation may spend: a smooth plan needs ~20 per
-# segment (measured: ~1000 for the 49-segment grid), so this bound is only met by a plan the
-# integrator cannot follow (e.g. p = -1e6, or a duration of 1e12 s on a slow field).
+# Evaluations of the right-hand side a simulation may spend: a smooth plan needs ~15-60 per
+# segment (measured: ~660 on the paper hill, ~2900 on the DEM crop, 49 segments), so this
+# bound is only met by a plan the integrator cannot follow (e.g. p = -1e6, or a duration of
+# 1e12 s on a slow field).
 EVALUATION_BUDGET_BASE = 50_000
 EVALUATION_BUDGET_PER_SEGMENT = 2_000
 
@@ -166,6 +167,12 @@ def _budgeted(rhs: Callable[[float, FloatArray], FloatArray], left: int,
     return f
 
 
+def _last_whole_step(t: FloatArray) -> float | None:
+    """The step before an integration's last (which the span's end or an event may have
+    cut short); None when it took fewer than two."""
+    return float(t[-2] - t[-3]) if t.size >= 3 else None
+
+
 def simulate(
     plan: Plan,
     hill: Hill | None = None,
@@ -177,6 +184,7 @@ def simulate(
     keep_trajectories: bool = False,
     observer: SegmentObserver | None = None,
     prove: bool = True,
+    carry_step: bool = True,
 ) -> SimulationResult:
     """Run the nominal robot and ``particles`` perturbed copies through the plan.
 
@@ -185,7 +193,11 @@ def simulate(
     if given, is called after each segment k with (k, t (T,), nominal (T, 2),
     particles (T, n, 2), phi (T, 2, 2)) at that segment's accepted steps. ``prove``: prove
     D_m < 0 between the nominal's samples where every sample is negative
-    (``convnav.pathcheck``; ``path_contraction`` "unchecked" when off).
+    (``convnav.pathcheck``; ``path_contraction`` "unchecked" when off). ``carry_step``:
+    each integration (a segment, or its rest after a robot stops) starts with the previous
+    one's last whole step, which error control shrinks where the new dynamics need it;
+    False lets scipy choose every first step afresh, as before 2026-12-22 (about twice the
+    evaluations on the paper hill: ``benchmarks/simulate.py``).
     """
     if isinstance(particles, bool) or not isinstance(particles, int) or particles < 3:
         raise InvalidParameterError(f"`particles` must be an integer >= 3, got {particles!r}")
@@ -238,6 +250,7 @@ def simulate(
     path_dm = -math.inf
     steepest = 0.0
     status, bound = PROVEN, -math.inf
+    step: float | None = None
     for k in range(len(seg)):
         theta, p, alpha = float(seg.theta[k]), float(seg.p[k]), float(seg.alpha[k])
         t1 = t0 + float(seg.duration[k])
@@ -248,10 +261,12 @@ def simulate(
                             budget - nfev, k)
             events = [leave_event(where, npos, moving.copy()),
                       flat_event(hill, npos, slope, moving.copy())]
+            first = {} if step is None or not tk < t1 else {"first_step": min(step, t1 - tk)}
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
                 sol = solve_ivp(rhs, (tk, t1), y, method="RK45", rtol=rtol, atol=atol,
-                                events=events)
+                                events=events, **first)
             nfev += int(sol.nfev)
+            step = _last_whole_step(sol.t) if carry_step else None
             if sol.status not in (0, 1) or not np.all(np.isfinite(sol.y[:, -1])):
                 raise SimulationError(
                     f"integration failed in segment {k} at t = {sol.t[-1]:.6g} s: "

@@ -20,6 +20,7 @@ exactly one surface.
 from __future__ import annotations
 
 import math
+import threading
 from functools import cache
 from typing import Any
 
@@ -29,6 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 from convnav.errors import HillError
 
 FloatArray = NDArray[np.float64]
+MAX_BUFFERS = 64  # point-count buffers of the compiled evaluator kept per spline
 ORDERS = ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2), (3, 0), (2, 1), (1, 2), (0, 3))
 
 
@@ -140,6 +142,7 @@ class UniformSpline:
 
         self._ctable = compiled_table_function(degree)
         self._cargs: dict[int, tuple[Any, ...]] = {}
+        self._cbuffers: dict[tuple[int, int, int], tuple[Any, ...]] = {}
 
     # -- numpy -----------------------------------------------------------------------------
     def table(self, q: ArrayLike, max_order: int = 2) -> FloatArray:
@@ -185,7 +188,11 @@ class UniformSpline:
         return out
 
     def _compiled_table(self, flat: FloatArray, max_order: int) -> FloatArray:
-        """``table`` by the C loop of ``convnav.cspline`` (same basis matrices and sums)."""
+        """``table`` by the C loop of ``convnav.cspline`` (same basis matrices and sums).
+
+        The points are copied into, and the table computed in, buffers kept per thread and
+        shape with their addresses (taking an array's address costs as much as the loop
+        does for an integrator's 41 points); the caller gets a copy of the table."""
         orders = max_order + 1
         args = self._cargs.get(orders)
         if args is None:  # the constant arguments, built once per order
@@ -201,13 +208,20 @@ class UniformSpline:
             args = (keep, ptr[0], ctypes.c_long(self.coef.shape[1]), *ptr[1:4],
                     ctypes.c_long(orders), *ptr[4:])
             self._cargs[orders] = args
-        pts = flat if flat.flags.c_contiguous else np.ascontiguousarray(flat)
-        n = pts.shape[0]
-        out = np.empty((n, orders, orders))
+        n = flat.shape[0]
+        key = (threading.get_ident(), n, orders)
+        buffers = self._cbuffers.get(key)
+        if buffers is None:
+            if len(self._cbuffers) >= MAX_BUFFERS:
+                self._cbuffers.clear()
+            points, table = np.empty((n, 2)), np.empty((n, orders, orders))
+            buffers = (points, table, points.ctypes.data, table.ctypes.data)
+            self._cbuffers[key] = buffers
+        points, table, at_points, at_table = buffers
+        points[...] = flat
         _, coef, ncx, origin, step, high, o_, sx, sy = args
-        self._ctable(coef, ncx, pts.ctypes.data, n, origin, step, high, o_, sx, sy,
-                     out.ctypes.data)
-        return out
+        self._ctable(coef, ncx, at_points, n, origin, step, high, o_, sx, sy, at_table)
+        return table.copy()
 
     def derivatives(self, q: ArrayLike, max_order: int = 2) -> dict[tuple[int, int], FloatArray]:
         """h and its partial derivatives d^(a+b) h / dx^a dy^b with a + b <= max_order

@@ -42,6 +42,19 @@ def test_the_compiled_table_is_the_numpy_table(
     np.testing.assert_allclose(fast.table(grid, 2), reference.table(grid, 2), atol=1e-12)
     view = q[::2]
     np.testing.assert_allclose(fast.table(view, 1), reference.table(view, 1), atol=1e-12)
+    # the evaluator's buffers are reused: a table handed out is not overwritten by the next
+    # call with as many points, nor by one from another thread
+    first = fast.table(q[:41], 2)
+    fast.table(q[41:82], 2)
+    np.testing.assert_allclose(first, reference.table(q[:41], 2), atol=1e-12)
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(4) as pool:
+        tables = list(pool.map(lambda i: [fast.table(q[i:i + 41], 2) for _ in range(50)],
+                               range(8)))
+    for i, runs in enumerate(tables):
+        for t in runs:
+            np.testing.assert_allclose(t, reference.table(q[i:i + 41], 2), atol=1e-12)
 
 
 def test_without_a_compiler_it_warns_and_uses_numpy(

@@ -155,3 +155,14 @@ def test_bad_parameters(kwargs, needle) -> None:
     plan = random_plan(np.random.default_rng(6), k=1)
     with pytest.raises(InvalidParameterError, match=needle):
         simulate(plan, **kwargs)
+
+
+def test_carried_first_steps_save_evaluations_not_accuracy() -> None:
+    """Each integration starts with the last whole step of the one before (``carry_step``):
+    fewer evaluations than scipy's fresh first step per segment, the same ends to within
+    the integrator's tolerance."""
+    plan = random_plan(np.random.default_rng(3), k=12)
+    carried, fresh = (simulate(plan, PAPER, particles=8, carry_step=c) for c in (True, False))
+    assert carried.n_evaluations < 0.8 * fresh.n_evaluations
+    assert np.max(np.abs(carried.particle_ends - fresh.particle_ends)) < 1e-7
+    assert abs(carried.linearized.log_E_a - fresh.linearized.log_E_a) < 1e-7
