@@ -116,3 +116,49 @@ def test_a_refinement_whose_nlp_build_would_outlast_the_deadline_is_not_started(
     rough.refine_until_followed(unfollowed, options,
                                 lambda o, g: ran.append(o.rk4_substeps) or res, lambda o: True)
     assert ran == [2 * options.rk4_substeps]
+
+
+def test_runs_leave_room_for_the_re_aiming_and_it_stops_at_the_deadline() -> None:
+    """On rough ground a run is followed by re-aiming its segments: the clock gives a run
+    what is left less FINISH_FACTOR times the slowest re-aiming so far, and the re-aiming
+    itself stops before its next segment once the deadline has passed, saying so; the
+    plan is then a time-limit failure, not one blamed on the ground."""
+    import numpy as np
+
+    from convnav.grid_hill import GridHill
+    from convnav.plan import Segments
+    from convnav.topt import rough
+    from convnav.topt.deadline import FINISH_FACTOR, Clock
+    from convnav.topt.reshoot import reshoot
+
+    options = TOPT_PRESETS["m1"]
+    clock = Clock()
+    with clock.running(30.0):
+        assert clock.within(options, None)[0].time_limit == 25.0
+        clock.finished(4.0)
+        # 30 s less 2.5 x 4 s of predicted re-aiming, in whole 5 s steps
+        assert FINISH_FACTOR == 2.5 and clock.within(options, None)[0].time_limit == 15.0
+    assert clock.finish_s == 0.0  # each solve learns its own
+
+    xs, ys = np.meshgrid(np.linspace(0, 2, 11), np.linspace(0, 1, 6))
+    hill = GridHill(0.3 * xs + 0.2 * ys + 0.1 * xs * ys, (0, 2), (0, 1))
+    seg = Segments(theta=np.zeros(4), p=np.ones(4), alpha=np.full(4, 0.05),
+                   duration=np.full(4, 1.0))
+    pos = np.array([[0.2, 0.2], [0.25, 0.24], [0.3, 0.28], [0.35, 0.32], [0.4, 0.36]])
+    free = reshoot(hill, seg, pos, left=lambda: np.inf)
+    assert free == reshoot(hill, seg, pos) and not free.out_of_time
+    calls: list[int] = []
+
+    def two_segments() -> float:  # time for two segments, then none
+        calls.append(1)
+        return 1.0 if len(calls) <= 2 else -1.0
+
+    late = reshoot(hill, seg, pos, left=two_segments)
+    assert late.out_of_time and late.failed_at == 2 and not late.reached
+    np.testing.assert_array_equal(late.segments.theta[2:], seg.theta[2:])  # left as they were
+
+    res = Topt(PaperHill()).solve((-1.5, 0.3), (1.2, 2.0), options)
+    cut = replace(res, stats={**res.stats, "reshoot": late.summary()})
+    out = rough.refine_until_followed(cut, options, lambda o, g: res, lambda o: False)
+    assert out.status is Status.TIME_LIMIT
+    assert "time limit ran out while re-aiming segment 2" in out.solver_status

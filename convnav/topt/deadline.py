@@ -26,6 +26,12 @@ from convnav.topt.result import Status
 # at least a few iterations to be of use)
 MIN_RUN_S = 1.0
 STEP_S = 5.0  # limits above it are rounded down to whole steps: solvers are cached per limit
+# On rough ground each run is followed by re-aiming its segments (convnav.topt.reshoot); a
+# run is given what is left less this multiple of the slowest re-aiming so far. Measured on
+# the Jacksboro crop, m2 pair 0: 2.65 s after the feasibility phase, 5.92 s after the cost
+# phase (2.2x; its path turns further from the first's). Re-aiming stops at the deadline
+# whatever the prediction (the plan is then not followed, and says so).
+FINISH_FACTOR = 2.5
 
 
 class Deadline:
@@ -66,6 +72,20 @@ class Clock:
     def __init__(self) -> None:
         self.deadline: Deadline | None = None
         self.build_rate = 0.0  # s per unit (build_units): the slowest NLP build so far
+        self.finish_s = 0.0  # s: the slowest re-aiming after a run so far
+
+    def left(self) -> float:
+        """Seconds left of the deadline (inf without one)."""
+        return math.inf if self.deadline is None else self.deadline.left()
+
+    def finished(self, seconds: float) -> float:
+        """Note a re-aiming after a run that took ``seconds``; returns ``seconds``."""
+        self.finish_s = max(self.finish_s, seconds)
+        return seconds
+
+    def _for_runs(self) -> float:
+        """What is left for a run: the deadline less the predicted re-aiming after it."""
+        return self.left() - FINISH_FACTOR * self.finish_s
 
     def built(self, seconds: float, options: ToptOptions) -> float:
         """Note an NLP build of ``seconds`` for ``options``' shape; returns ``seconds``."""
@@ -79,7 +99,7 @@ class Clock:
         if self.deadline is None:
             return True
         build = 0.0 if cached else self.build_rate * build_units(options)
-        return self.deadline.left() - build >= MIN_RUN_S
+        return self._for_runs() - build >= MIN_RUN_S
 
     @contextlib.contextmanager
     def running(self, seconds: float, reserve: float = 0.0) -> Iterator[None]:
@@ -92,7 +112,7 @@ class Clock:
             yield
         finally:
             if outer:
-                self.deadline = None
+                self.deadline, self.finish_s = None, 0.0
 
     def within(self, options: ToptOptions, skip: tuple[Status, str] | None
                ) -> tuple[ToptOptions, tuple[Status, str] | None]:
@@ -101,7 +121,7 @@ class Clock:
         too little is left to start one."""
         if self.deadline is None or skip is not None:
             return options, skip
-        limit = capped_limit(options.time_limit, self.deadline.left())
+        limit = capped_limit(options.time_limit, self._for_runs())
         if limit is None:
             return options, (Status.TIME_LIMIT, "the time limit ran out before this run "
                                                 "(NLP builds and earlier runs included)")

@@ -20,6 +20,7 @@ segments after it are left as they were).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,7 +59,8 @@ class Reshoot:
     executed end and its waypoint after the correction (``before``: without it);
     ``reached``: every segment ends within MISS_TOLERANCE of the map's size of its
     waypoint; ``failed_at``: the segment whose executed path fails (its integration, or
-    flat ground), None when none does."""
+    flat ground) or where the deadline stopped the correction (``out_of_time``), None when
+    none does."""
 
     segments: Segments
     max_heading_change: float
@@ -67,13 +69,15 @@ class Reshoot:
     max_miss_before: float
     reached: bool
     failed_at: int | None = None
+    out_of_time: bool = False
 
     def summary(self) -> dict[str, float | bool | int | None]:
         """A JSON-ready digest for the plan's solve metadata."""
         return {"max_heading_change_deg": math.degrees(self.max_heading_change),
                 "max_log_gain_change": self.max_log_gain_change,
                 "max_miss": self.max_miss, "max_miss_before": self.max_miss_before,
-                "reached": self.reached, "failed_at": self.failed_at}
+                "reached": self.reached, "failed_at": self.failed_at,
+                "out_of_time": self.out_of_time}
 
 
 def _ends(hill: Hill, z: FloatArray, theta: FloatArray, p: float, alpha: FloatArray,
@@ -111,11 +115,13 @@ def _flow(hill: Hill, z: FloatArray, theta: FloatArray, p: float, alpha: FloatAr
 
 
 def reshoot(hill: Hill, segments: Segments, waypoints: FloatArray,
-            floor: float = 0.0) -> Reshoot:
+            floor: float = 0.0, left: Callable[[], float] | None = None) -> Reshoot:
     """Segments whose accurate execution from ``waypoints[0]`` passes through every
     waypoint (module docstring). ``waypoints`` (N, 2), N - 1 = the number of segments.
     ``floor``: the smallest |grad h| the executed path may reach (at the integrator's
-    steps); a segment that goes below it stops the correction there (``failed_at``)."""
+    steps); a segment that goes below it stops the correction there (``failed_at``).
+    ``left``: seconds left of the caller's deadline; once none are, the correction stops
+    before the next segment (``failed_at``, ``out_of_time``)."""
     pts = np.asarray(waypoints, dtype=float)
     theta = np.array(segments.theta, dtype=float)
     alpha = np.array(segments.alpha, dtype=float)
@@ -123,7 +129,11 @@ def reshoot(hill: Hill, segments: Segments, waypoints: FloatArray,
     z = pts[0].copy()
     d_theta = d_gain = miss = miss_before = 0.0
     flat_at: int | None = None
+    late = False
     for k in range(theta.size):
+        if left is not None and left() <= 0.0:
+            miss, flat_at, late = math.inf, k, True
+            break
         p, dur, target = float(segments.p[k]), float(segments.duration[k]), pts[k + 1]
         th, lg = theta[k], math.log(alpha[k])
         tol = 1e-8 * (float(np.linalg.norm(target - pts[k])) + 1e-12 * scale)
@@ -164,4 +174,4 @@ def reshoot(hill: Hill, segments: Segments, waypoints: FloatArray,
     out = Segments(theta=theta, p=np.asarray(segments.p, dtype=float), alpha=alpha,
                    duration=np.asarray(segments.duration, dtype=float))
     return Reshoot(out, d_theta, d_gain, miss, miss_before, miss <= MISS_TOLERANCE * scale,
-                   flat_at)
+                   flat_at, late)

@@ -73,6 +73,10 @@ def refine_until_followed(res: ToptResult, options: ToptOptions,
         res = with_effort(solve(options, point), [res])
     if res.feasible and not followed(res):
         fix = res.stats["reshoot"]
+        if fix.get("out_of_time"):
+            return replace(res, status=Status.TIME_LIMIT, solver_status=(
+                f"{res.solver_status}; the time limit ran out while re-aiming segment "
+                f"{fix['failed_at']} for the executed robot{short}"))
         res = replace(res, status=Status.FAILED, solver_status=(
             f"{res.solver_status}; the executed robot cannot follow the optimized path at "
             f"{options.rk4_substeps} RK4 substeps (it leaves it by {fix['max_miss']:.3g} map "

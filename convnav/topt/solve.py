@@ -276,7 +276,9 @@ class Topt:
                 options.time_limit, rough.spent(first) + rough.FINISH_RESERVE)),
             backend, found, method, skip=skip, phase1=first)
         best = second.stats.get("cost_phase")  # its best feasible iterate (rough.py)
-        if not first.feasible or (second.feasible and (not best or rough.followed(second))):
+        late = bool(second.stats.get("reshoot", {}).get("out_of_time"))
+        if not first.feasible or (second.feasible and not late
+                                  and (not best or rough.followed(second))):
             return second
         digest = {"status": second.status.value, "solver_status": second.solver_status,
                   "iterations": second.iterations - first.iterations,
@@ -285,7 +287,8 @@ class Topt:
             first, iterations=second.iterations, solve_time_s=second.solve_time_s,
             build_time_s=second.build_time_s, stats={**first.stats, "cost_phase": digest},
             solver_status=f"{first.solver_status}; the cost phase ended "
-                          f"{digest['status']}" + (" (its best feasible iterate is not "
+                          f"{digest['status']}" + (" (the time limit ran out while "
+                          "re-aiming it)" if late else " (its best feasible iterate is not "
                           "followed)" if best else "") + ", so the plan is the feasibility "
                           "phase's (path term only)")
 
@@ -347,9 +350,10 @@ class Topt:
                 and max(violations.values()) <= FEASIBILITY_TOL):
             # rough terrain: the executed robot must pass through the optimized waypoints
             t = time.perf_counter()
-            fix = reshoot(self.work, seg, pos, floor=EXECUTION_FACTOR * min_slope(self.work))
+            fix = reshoot(self.work, seg, pos, floor=EXECUTION_FACTOR * min_slope(self.work),
+                          left=self._clock.left)
             seg = fix.segments
-            solve_time += time.perf_counter() - t
+            solve_time += self._clock.finished(time.perf_counter() - t)
             stats = {**stats, "reshoot": fix.summary()}
         term_map = dict(zip(TERM_NAMES, terms, strict=True))
         summary = solve_summary(out.status, out.solver_status, backend, objective, term_map,
