@@ -162,3 +162,20 @@ def test_runs_leave_room_for_the_re_aiming_and_it_stops_at_the_deadline() -> Non
     out = rough.refine_until_followed(cut, options, lambda o, g: res, lambda o: False)
     assert out.status is Status.TIME_LIMIT
     assert "time limit ran out while re-aiming segment 2" in out.solver_status
+
+
+def test_a_failed_feasibility_phase_does_not_build_the_cost_phase() -> None:
+    """Two phases (m5, and every mode on DEMs): when the feasibility phase finds no
+    feasible path, the cost phase's NLP (6-26 s to build on a DEM) is not built only to
+    evaluate that failure on the full cost; the result is the feasibility phase's, with
+    its status. Once that NLP is built, the failure is evaluated on it as before."""
+    solver = Topt(PaperHill())
+    starved = replace(TOPT_PRESETS["m5"], max_iter=2)
+    pair = ((1.520392485216279, 0.5569785888211304), (1.249341592445016, 0.7045702658368145))
+    res = solver.solve(*pair, starved)  # experiment trial 87: m5 solves it
+    assert not res.feasible and res.status is Status.ITERATION_LIMIT
+    assert "cost phase's NLP was not built" in res.solver_status
+    assert starved.shape_key not in solver._nlps and len(solver._nlps) == 1
+    assert solver.solve(*pair, TOPT_PRESETS["m5"]).converged  # builds both
+    again = solver.solve(*pair, starved)
+    assert not again.feasible and "was not built" not in again.solver_status

@@ -259,7 +259,8 @@ class Topt:
         found = Guess(first.positions, first.velocities, first.powers, "dm_feasibility_phase")
         skip = None
         if not first.feasible:
-            # No feasible path: report phase 1's ending, evaluated on the full problem.
+            # No feasible path: report phase 1's ending (on the full problem where its NLP is
+            # built already).
             status = Status.FAILED if first.status.usable else first.status
             skip = (status, f"feasibility phase ended {first.status.value}: "
                             f"{first.solver_status}")
@@ -270,6 +271,10 @@ class Topt:
         if skip is None and first.feasible and not self._affords(options):  # not its build
             return replace(first, solver_status=f"{first.solver_status}; no time left to build "
                            "and run the cost phase, so the plan is the feasibility phase's")
+        if skip is not None and not first.feasible and options.shape_key not in self._nlps:
+            # not worth an NLP build (6-26 s on a DEM) only to evaluate it on the full cost
+            return replace(first, status=skip[0], solver_status=f"{skip[1]} (the cost phase's "
+                           "NLP was not built for it: the figures are the feasibility phase's)")
         # the cost phase gets what is left of the limit
         second = self._solve_once(
             problem, replace(options, time_limit=rough.time_left(
