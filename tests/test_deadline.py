@@ -128,17 +128,19 @@ def test_runs_leave_room_for_the_re_aiming_and_it_stops_at_the_deadline() -> Non
     from convnav.grid_hill import GridHill
     from convnav.plan import Segments
     from convnav.topt import rough
-    from convnav.topt.deadline import FINISH_FACTOR, Clock
+    from convnav.topt.deadline import END_CHECK_S, FINISH_FACTOR, Clock
     from convnav.topt.reshoot import reshoot
 
     options = TOPT_PRESETS["m1"]
     clock = Clock()
-    with clock.running(30.0):
+    with clock.running(36.0, reserve=6.0):
         assert clock.within(options, None)[0].time_limit == 25.0
         clock.finished(4.0)
-        # 30 s less 2.5 x 4 s of predicted re-aiming, in whole 5 s steps
-        assert FINISH_FACTOR == 2.5 and clock.within(options, None)[0].time_limit == 15.0
-    assert clock.finish_s == 0.0  # each solve learns its own
+        # 30 s less 1.5 x 4 s of predicted re-aiming, in whole 5 s steps
+        assert FINISH_FACTOR == 1.5 and clock.within(options, None)[0].time_limit == 20.0
+        # the re-aiming may use the reserve but the end check's part of it
+        assert 33.0 < clock.left_to_finish() <= 30.0 + 6.0 - END_CHECK_S
+    assert clock.finish_s == 0.0 and clock.left_to_finish() == np.inf  # each solve its own
 
     xs, ys = np.meshgrid(np.linspace(0, 2, 11), np.linspace(0, 1, 6))
     hill = GridHill(0.3 * xs + 0.2 * ys + 0.1 * xs * ys, (0, 2), (0, 1))

@@ -29,9 +29,12 @@ STEP_S = 5.0  # limits above it are rounded down to whole steps: solvers are cac
 # On rough ground each run is followed by re-aiming its segments (convnav.topt.reshoot); a
 # run is given what is left less this multiple of the slowest re-aiming so far. Measured on
 # the Jacksboro crop, m2 pair 0: 2.65 s after the feasibility phase, 5.92 s after the cost
-# phase (2.2x; its path turns further from the first's). Re-aiming stops at the deadline
-# whatever the prediction (the plan is then not followed, and says so).
-FINISH_FACTOR = 2.5
+# phase (2.2x; its path turns further from the first's), and the executed-end check 1.7 s.
+# The re-aiming may use the solve's reserve but END_CHECK_S of it: there it stops whatever
+# the prediction (the plan is then not followed, and says so). 2.5 kept m1 from its
+# refinements where one re-aiming took 8.4 s (21 s of 60 held back; experiment pair 5).
+FINISH_FACTOR = 1.5
+END_CHECK_S = 2.5  # s of the reserve kept for the executed-end check after the re-aiming
 
 
 class Deadline:
@@ -73,10 +76,16 @@ class Clock:
         self.deadline: Deadline | None = None
         self.build_rate = 0.0  # s per unit (build_units): the slowest NLP build so far
         self.finish_s = 0.0  # s: the slowest re-aiming after a run so far
+        self.reserve = 0.0  # s: kept back after the deadline (``running``)
 
     def left(self) -> float:
         """Seconds left of the deadline (inf without one)."""
         return math.inf if self.deadline is None else self.deadline.left()
+
+    def left_to_finish(self) -> float:
+        """Seconds a re-aiming may still take: the deadline and the reserve but
+        END_CHECK_S of it (inf without a deadline)."""
+        return self.left() + max(self.reserve - END_CHECK_S, 0.0)
 
     def finished(self, seconds: float) -> float:
         """Note a re-aiming after a run that took ``seconds``; returns ``seconds``."""
@@ -107,12 +116,12 @@ class Clock:
         last run), for the body (unless one is open already)."""
         outer = self.deadline is None
         if outer:
-            self.deadline = Deadline(seconds - reserve)
+            self.deadline, self.reserve = Deadline(seconds - reserve), reserve
         try:
             yield
         finally:
             if outer:
-                self.deadline, self.finish_s = None, 0.0
+                self.deadline, self.finish_s, self.reserve = None, 0.0, 0.0
 
     def within(self, options: ToptOptions, skip: tuple[Status, str] | None
                ) -> tuple[ToptOptions, tuple[Status, str] | None]:

@@ -356,7 +356,7 @@ class Topt:
             # rough terrain: the executed robot must pass through the optimized waypoints
             t = time.perf_counter()
             fix = reshoot(self.work, seg, pos, floor=EXECUTION_FACTOR * min_slope(self.work),
-                          left=self._clock.left)
+                          left=self._clock.left_to_finish)
             seg = fix.segments
             solve_time += self._clock.finished(time.perf_counter() - t)
             stats = {**stats, "reshoot": fix.summary()}
