@@ -172,6 +172,7 @@ def test_a_failed_feasibility_phase_does_not_build_the_cost_phase() -> None:
     evaluate that failure on the full cost; the result is the feasibility phase's, with
     its status. Once that NLP is built, the failure is evaluated on it as before."""
     solver = Topt(PaperHill())
+    solver._nlps = {}  # its own: NLPs are shared by equal hills, and other tests build m5's
     starved = replace(TOPT_PRESETS["m5"], max_iter=2)
     pair = ((1.520392485216279, 0.5569785888211304), (1.249341592445016, 0.7045702658368145))
     res = solver.solve(*pair, starved)  # experiment trial 87: m5 solves it
