@@ -186,16 +186,15 @@ def solve_topt(solver: Any, start: ArrayLike, goal: ArrayLike, options: Any, *,
     is ``rrt_time_s``, counted in the method's time). The search and the retry run within
     what the first solve left of the time limit (``convnav.topt.deadline``): with under
     REFINE_MIN_TIME left there is no retry, and ``fallback_skipped`` says so."""
-    import time
     from dataclasses import replace
 
     from convnav.flat import planning_slope
     from convnav.planners.search import plan_rrt
-    from convnav.topt.deadline import capped_limit
+    from convnav.topt.deadline import Deadline, capped_limit
     from convnav.topt.result import with_effort
     from convnav.topt.rough import REFINE_MIN_TIME
 
-    t0 = time.perf_counter()
+    deadline = Deadline(options.time_limit)
     res = solver.solve(start, goal, options, method=method, **kwargs)
     if res.feasible or res.certificate is not None or kwargs.get("init") is not None:
         return res, {}
@@ -207,7 +206,7 @@ def solve_topt(solver: Any, start: ArrayLike, goal: ArrayLike, options: Any, *,
         name, rrt_opts, rrt_method = "b-rrt", RRT_PRESETS["m3"], "m3"
     else:
         return res, {}
-    left = options.time_limit - (time.perf_counter() - t0)
+    left = deadline.left()
     if left < REFINE_MIN_TIME:
         return res, {"fallback": name, "first_status": res.status.value,
                      "fallback_skipped": f"{max(left, 0.0):.1f} s left of the "
@@ -218,7 +217,7 @@ def solve_topt(solver: Any, start: ArrayLike, goal: ArrayLike, options: Any, *,
     info: dict[str, Any] = {"fallback": name, "rrt_time_s": rrt.solve_time_s,
                             "rrt_found": rrt.found, "first_status": res.status.value}
     guess = rrt.plan if rrt.plan is not None else rrt.rejected_plan
-    left = options.time_limit - (time.perf_counter() - t0)
+    left = deadline.left()
     if guess is None or left < REFINE_MIN_TIME:
         if guess is not None:
             info["fallback_skipped"] = f"{max(left, 0.0):.1f} s left after the search"

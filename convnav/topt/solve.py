@@ -59,7 +59,6 @@ from convnav.waypoints import segments_from_waypoints
 BACKENDS = tuple(REGISTRY)
 
 
-
 class Topt:
     """T-OPT on one hill. Compiled problems are cached by shape and reused across solves.
     ``codegen``: a directory for IPOPT's problem functions compiled to C (default: the
