@@ -317,3 +317,117 @@ def test_a_path_rejected_after_the_whole_time_limit_ends_the_search(
     res = search.plan_rrt(hill, START, NEAR, options, seed=0, method="m3")  # type: ignore[arg-type]
     assert not res.found and res.plan is None and res.rejected_plan is not None
     assert res.restarts == 0 and "rejected for the test" in res.reason
+
+
+def _true_waypoints(h: Any, seg: Segments, start: tuple[float, float]) -> np.ndarray:
+    """The accurate flow's segment ends under ``seg`` from ``start`` (rtol 1e-12)."""
+    pts = [np.array(start)]
+    for i in range(len(seg)):
+        def f(_t: float, y: np.ndarray, i: int = i) -> np.ndarray:
+            return power_field(h, y[None], seg.theta[i:i + 1], seg.p[i:i + 1],
+                               seg.alpha[i:i + 1])[0]
+        pts.append(solve_ivp(f, (0, float(seg.duration[i])), pts[-1], method="DOP853",
+                             rtol=1e-12, atol=1e-12).y[:, -1])
+    return np.array(pts)
+
+
+def test_a_segment_that_only_comes_close_is_followed_from_where_it_ends(
+        hill: object, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Newton switched off (NEWTON_STEPS = 0): controls a little off end near their
+    waypoints (followed, not reached), and each next segment starts where the one before
+    really ended; far off, the plan is not followed."""
+    import convnav.topt.reshoot as rs
+
+    k = 4
+    seg = Segments(theta=np.linspace(-0.3, 0.3, k), p=np.full(k, 1.2),
+                   alpha=np.full(k, 0.05), duration=np.full(k, 40.0))
+    wp = _true_waypoints(hill, seg, (30.0, 30.0))
+    monkeypatch.setattr(rs, "NEWTON_STEPS", 0)
+    near = reshoot(hill, Segments(theta=seg.theta + 0.002, p=seg.p, alpha=seg.alpha,  # type: ignore[arg-type]
+                                  duration=seg.duration), wp)
+    assert not near.reached and near.followed and 1e-4 < near.max_relative_miss < 0.05
+    assert near.summary()["followed"] and near.starts is not None
+    off_start = _true_waypoints(hill, Segments(theta=near.segments.theta[:1], p=seg.p[:1],
+                                               alpha=seg.alpha[:1], duration=seg.duration[:1]),
+                                (30.0, 30.0))[-1]
+    assert np.linalg.norm(near.starts[1] - wp[1]) > 1e-3  # not the waypoint
+    assert np.allclose(near.starts[1], off_start, atol=1e-6)  # where segment 0 ended
+    far = reshoot(hill, Segments(theta=seg.theta + 0.3, p=seg.p, alpha=seg.alpha,  # type: ignore[arg-type]
+                                 duration=seg.duration), wp)
+    assert far.max_relative_miss > 0.05 and not far.followed
+
+
+def test_the_mode_constraint_is_checked_where_the_executed_robot_starts(hill: object) -> None:
+    """``violated_at_executed_starts`` against D_a and D_m of the executed field by central
+    differences of ``power_field`` (per unit speed), at random starts and controls."""
+    from convnav.topt.problem import Mode
+    from convnav.topt.reshoot import Reshoot
+    from convnav.topt.rough import violated_at_executed_starts
+
+    rng = np.random.default_rng(5)
+    n = 40
+    starts = rng.uniform(5.0, 35.0, (n, 2))
+    seg = Segments(theta=rng.uniform(-np.pi, np.pi, n), p=rng.uniform(0.0, 2.0, n),
+                   alpha=np.full(n, 0.05), duration=np.full(n, 40.0))
+    fix = Reshoot(seg, 0.0, 0.0, 0.0, 0.0, True, starts=starts)
+
+    def field(q: np.ndarray) -> np.ndarray:
+        return power_field(hill, q, seg.theta, seg.p, seg.alpha)  # type: ignore[arg-type]
+
+    h = 1e-5
+    jac = np.stack([(field(starts + h * e) - field(starts - h * e)) / (2 * h)
+                    for e in np.eye(2)], axis=-1)  # (n, 2, 2): d f_i / d x_j
+    sym = 0.5 * (jac + np.swapaxes(jac, -1, -2)) / np.linalg.norm(field(starts), axis=-1)[
+        :, None, None]
+    d_a = 0.5 * np.trace(sym, axis1=-2, axis2=-1)
+    d_m = np.linalg.eigvalsh(sym)[:, -1]
+    assert (d_a > 0).any() and (d_a < 0).any() and (d_m < 0).any()
+    for mode, d in ((Mode.DA, d_a), (Mode.DM, d_m)):
+        first = int(np.flatnonzero(d >= 0)[0])
+        assert violated_at_executed_starts(hill, fix, ToptOptions(mode=mode)) == first  # type: ignore[arg-type]
+        keep = d < 0  # only the starts where the constraint holds
+        ok = Reshoot(Segments(theta=seg.theta[keep], p=seg.p[keep], alpha=seg.alpha[keep],
+                              duration=seg.duration[keep]), 0.0, 0.0, 0.0, 0.0, True,
+                     starts=starts[keep])
+        assert violated_at_executed_starts(hill, ok, ToptOptions(mode=mode)) is None  # type: ignore[arg-type]
+    assert violated_at_executed_starts(hill, fix, ToptOptions()) is None  # type: ignore[arg-type]
+
+
+def test_d_a_seeking_powers_keep_or_lower_d_a_at_the_guess(hill: object) -> None:
+    """m8's feasibility guess on ground that can be flat: where the guess's p already meets
+    D_a <= -margin it stays, elsewhere it becomes the bound with the lower D_a; D_a here by
+    central differences of ``power_field`` with the controls that give the guess's
+    velocity."""
+    from convnav.topt.problem import Guess, Mode, da_seeking_powers
+
+    rng = np.random.default_rng(11)
+    n = 30
+    pos = rng.uniform(5.0, 35.0, (n, 2))
+    vel = rng.normal(0.0, 0.01, (n, 2))
+    options = ToptOptions(mode=Mode.DA)
+    guess = Guess(pos, vel, np.full(n, 1.0), "test")
+    powers = da_seeking_powers(hill, guess, options)  # type: ignore[arg-type]
+
+    def d_a(q: np.ndarray, v: np.ndarray, p: float) -> float:
+        g = hill.gradient(q[None])[0]  # type: ignore[attr-defined]
+        theta = np.arctan2(v[1], v[0]) - np.arctan2(g[1], g[0])
+        alpha = np.linalg.norm(v) * np.linalg.norm(g) ** (p - 1.0)
+
+        def f(x: np.ndarray) -> np.ndarray:
+            return power_field(hill, x[None], np.array([theta]), np.array([p]),  # type: ignore[arg-type]
+                               np.array([alpha]))[0]
+
+        assert np.allclose(f(q), v, rtol=1e-9)
+        h = 1e-5
+        div = sum((f(q + h * e)[j] - f(q - h * e)[j]) / (2 * h) for j, e in enumerate(np.eye(2)))
+        return 0.5 * float(div) / float(np.linalg.norm(v))
+
+    changed = 0
+    for i in range(n - 1):
+        at_one, lo, hi = (d_a(pos[i], vel[i], p) for p in (1.0, 0.0, 2.0))
+        if at_one <= -options.margin - 1e-6:
+            assert powers[i] == 1.0
+        elif at_one > -options.margin + 1e-6:
+            assert powers[i] == (0.0 if lo <= hi else 2.0)
+            changed += 1
+    assert powers[-1] == 1.0 and 0 < changed < n - 1

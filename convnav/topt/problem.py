@@ -215,6 +215,29 @@ def contraction_seeking_powers(hill: Hill, positions: ArrayLike, options: ToptOp
     return np.where(sign > 0, lo, np.where(sign < 0, hi, clip_power(1.0, options.p_bounds)))
 
 
+def da_seeking_powers(hill: Hill, guess: Guess, options: ToptOptions) -> NDArray:
+    """The guess's powers where they meet D_a <= -margin (23) at their waypoint, else the
+    power bound that makes D_a lowest there. At the guess's fixed velocity v, D_a is linear
+    in p (W = M(v, g) (I / |g|^2 - p g g^T / |g|^4) H, ``convnav.divergence``), so one of
+    the bounds is its minimum; where neither meets (23), only the path can. The last
+    waypoint (no segment starts there) keeps its power."""
+    from convnav.divergence import velocity_jacobian
+
+    q, v = guess.positions[:-1], guess.velocities[:-1]
+    speed = np.maximum(np.linalg.norm(v, axis=-1), 1e-300)
+
+    def d_a(p: float | NDArray) -> NDArray:
+        w, _ = velocity_jacobian(hill, q, v, np.broadcast_to(p, speed.shape))
+        return 0.5 * np.trace(w, axis1=-2, axis2=-1) / speed
+
+    lo, hi = options.p_bounds
+    d_lo, d_hi = d_a(lo), d_a(hi)
+    powers = np.array(guess.powers, dtype=float)
+    keep = d_a(powers[:-1]) <= -options.margin
+    powers[:-1] = np.where(keep, powers[:-1], np.where(d_lo <= d_hi, lo, hi))
+    return powers
+
+
 def guess_from_plan(plan: Plan, hill: Hill, options: ToptOptions) -> Guess:
     """An initial guess built from any plan, e.g. an RRT result to post-process.
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -37,6 +37,11 @@ NEWTON_STEPS = 8
 PROBE = 1e-6  # finite-difference step in theta [rad] and log alpha
 MAX_CHANGE = 0.2  # the largest Newton step in theta [rad] and in log alpha
 MISS_TOLERANCE = 1e-6  # relative to the largest coordinate, for ``reached``
+# A segment whose end Newton cannot put on its waypoint (its target lies near a separatrix
+# of the flow) may still be followed: the next segment is aimed from where it really ends.
+# ``followed`` allows ends within this fraction of the segment's own step (waypoint to
+# waypoint); measured on Jacksboro m8 pair 3, segment 9: 1.8% at 4 RK4 substeps.
+FOLLOW_FRACTION = 0.05
 FLAT_SAMPLES = 65  # points per segment at which the executed path's slope is checked
 # T-OPT asks the executed path to keep this multiple of the flat threshold (the NLP keeps
 # PLANNING_FACTOR = 3 at its substeps), a margin for the simulator's own integration error:
@@ -58,9 +63,10 @@ class Reshoot:
     [rad] and of log gain, and the largest distance [plan units] between a segment's
     executed end and its waypoint after the correction (``before``: without it);
     ``reached``: every segment ends within MISS_TOLERANCE of the map's size of its
-    waypoint; ``failed_at``: the segment whose executed path fails (its integration, or
-    flat ground) or where the deadline stopped the correction (``out_of_time``), None when
-    none does."""
+    waypoint; ``max_relative_miss``: the largest miss over its segment's step;
+    ``starts``: the executed segment starts (N - 1, 2); ``failed_at``: the segment whose
+    executed path fails (its integration, or flat ground) or where the deadline stopped
+    the correction (``out_of_time``), None when none does."""
 
     segments: Segments
     max_heading_change: float
@@ -70,6 +76,15 @@ class Reshoot:
     reached: bool
     failed_at: int | None = None
     out_of_time: bool = False
+    max_relative_miss: float = 0.0
+    starts: FloatArray | None = field(default=None, compare=False, repr=False)
+
+    @property
+    def followed(self) -> bool:
+        """Every segment ran and ends on its waypoint, or within FOLLOW_FRACTION of its
+        step of it (the next one aimed from there)."""
+        return self.failed_at is None and (self.reached
+                                           or self.max_relative_miss <= FOLLOW_FRACTION)
 
     def summary(self) -> dict[str, float | bool | int | None]:
         """A JSON-ready digest for the plan's solve metadata."""
@@ -77,7 +92,8 @@ class Reshoot:
                 "max_log_gain_change": self.max_log_gain_change,
                 "max_miss": self.max_miss, "max_miss_before": self.max_miss_before,
                 "reached": self.reached, "failed_at": self.failed_at,
-                "out_of_time": self.out_of_time}
+                "out_of_time": self.out_of_time, "max_relative_miss": self.max_relative_miss,
+                "followed": self.followed}
 
 
 def _ends(hill: Hill, z: FloatArray, theta: FloatArray, p: float, alpha: FloatArray,
@@ -127,7 +143,8 @@ def reshoot(hill: Hill, segments: Segments, waypoints: FloatArray,
     alpha = np.array(segments.alpha, dtype=float)
     scale = float(np.max(np.abs(pts))) + 1.0
     z = pts[0].copy()
-    d_theta = d_gain = miss = miss_before = 0.0
+    d_theta = d_gain = miss = miss_before = relative = 0.0
+    starts = np.full((theta.size, 2), np.nan)
     flat_at: int | None = None
     late = False
     for k in range(theta.size):
@@ -135,26 +152,36 @@ def reshoot(hill: Hill, segments: Segments, waypoints: FloatArray,
             miss, flat_at, late = math.inf, k, True
             break
         p, dur, target = float(segments.p[k]), float(segments.duration[k]), pts[k + 1]
+        starts[k] = z
         th, lg = theta[k], math.log(alpha[k])
         tol = 1e-8 * (float(np.linalg.norm(target - pts[k])) + 1e-12 * scale)
         best = (math.inf, th, lg)
+        delta = np.zeros(2)
         for step in range(NEWTON_STEPS + 1):
             ends = _ends(hill, z, np.array([th, th + PROBE, th]), p,
                          np.exp([lg, lg, lg + PROBE]), dur, scale)
             r = ends[0] - target
             err = float(np.linalg.norm(r))
-            if not math.isfinite(err):
-                break
             if step == 0:
                 miss_before = max(miss_before, err)
-            if err < best[0]:
-                best = (err, th, lg)
+            if not err < best[0]:
+                # worse, or the integration failed: halve the step from the best controls
+                # (near a separatrix of the flow the end is steep in theta: measured on
+                # Jacksboro m8 pair 3, 1.7e-3 at theta and 2.3e-2 at theta + 1e-3)
+                if not math.isfinite(best[0]):
+                    break
+                delta *= 0.5
+                th, lg = best[1] + float(delta[0]), best[2] + float(delta[1])
+                continue
+            best = (err, th, lg)
             if err <= tol or step == NEWTON_STEPS:
                 break
             jac = np.column_stack([ends[1] - ends[0], ends[2] - ends[0]]) / PROBE
             try:
                 delta = np.linalg.solve(jac, -r)
             except np.linalg.LinAlgError:
+                break
+            if not np.all(np.isfinite(delta)):
                 break
             delta *= min(1.0, MAX_CHANGE / max(float(np.max(np.abs(delta))), 1e-300))
             th, lg = th + float(delta[0]), lg + float(delta[1])
@@ -165,7 +192,9 @@ def reshoot(hill: Hill, segments: Segments, waypoints: FloatArray,
         path = _flow(hill, z, np.array([th]), p, np.array([alpha[k]]), dur, scale,
                      samples=FLAT_SAMPLES)[:, 0]
         z = path[-1]
-        miss = max(miss, float(np.linalg.norm(z - target)))
+        miss_k = float(np.linalg.norm(z - target))
+        miss = max(miss, miss_k)
+        relative = max(relative, miss_k / max(float(np.linalg.norm(target - pts[k])), 1e-300))
         finite = bool(np.all(np.isfinite(path)))
         if not (finite and np.min(np.linalg.norm(hill.gradient(path), axis=-1)) >= floor):
             # the rest keep their controls; the report says where and why
@@ -174,4 +203,4 @@ def reshoot(hill: Hill, segments: Segments, waypoints: FloatArray,
     out = Segments(theta=theta, p=np.asarray(segments.p, dtype=float), alpha=alpha,
                    duration=np.asarray(segments.duration, dtype=float))
     return Reshoot(out, d_theta, d_gain, miss, miss_before, miss <= MISS_TOLERANCE * scale,
-                   flat_at, late)
+                   flat_at, late, relative if math.isfinite(miss) else math.inf, starts)

@@ -17,20 +17,25 @@ whose curvature changes from cell to cell.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
 
+from convnav.controller import power_field
+from convnav.divergence import velocity_jacobian
 from convnav.flat import planning_slope
 from convnav.hill import Hill
 from convnav.topt.backend import BackendOutput
+from convnav.topt.deadline import STEP_S, capped_limit
 from convnav.topt.nlp import ToptNlp
-from convnav.topt.problem import Guess, Objective, ToptOptions
+from convnav.topt.problem import Guess, Mode, Objective, ToptOptions
+from convnav.topt.reshoot import Reshoot
 from convnav.topt.result import Status, ToptResult, with_effort
 
 MAX_RK4_SUBSTEPS = 8
-REFINE_MIN_TIME = 5.0  # s: a further solve starts only with this much of the limit left
+REFINE_MIN_TIME = STEP_S  # s: a further solve starts only with this much of the limit left
 # s kept back from a cost phase's limit for its NLP build and the re-aiming after it
 # (measured on the Jacksboro DEM, 2 cores under load: 1.3 s and up to 2.8 s; without it m2
 # ran 58-66 s against 60)
@@ -38,9 +43,9 @@ FINISH_RESERVE = 6.0
 
 
 def time_left(limit: float, used: float) -> float:
-    """What is left of ``limit`` after ``used`` seconds, in whole REFINE_MIN_TIME steps (so
-    that few solver objects, which are cached per limit, are built), at least one step."""
-    return max(REFINE_MIN_TIME, REFINE_MIN_TIME * ((limit - used) // REFINE_MIN_TIME))
+    """What is left of ``limit`` after ``used`` seconds, rounded as ``capped_limit`` rounds
+    it (solvers are cached per limit), at least REFINE_MIN_TIME."""
+    return capped_limit(limit, max(limit - used, REFINE_MIN_TIME)) or REFINE_MIN_TIME
 
 
 def spent(res: ToptResult) -> float:
@@ -49,8 +54,32 @@ def spent(res: ToptResult) -> float:
 
 
 def followed(res: ToptResult) -> bool:
-    """Whether the executed robot follows the plan's waypoints (True where not checked)."""
-    return bool(res.stats.get("reshoot", {}).get("reached", True))
+    """Whether the executed robot follows the plan's waypoints (True where not checked):
+    ``convnav.topt.reshoot.Reshoot.followed``, and the mode's constraint holds where it
+    really starts each segment (``violated_at_executed_starts``)."""
+    fix = res.stats.get("reshoot", {})
+    return bool(fix.get("followed", fix.get("reached", True)))
+
+
+def violated_at_executed_starts(hill: Hill, fix: Reshoot, options: ToptOptions
+                                ) -> int | None:
+    """The first segment whose executed start (``fix.starts``: its waypoint, or near it
+    where the segment before could only come close) breaks the mode's waypoint constraint,
+    the paper's strict D_a < 0 or D_m < 0 (22)/(23), under its re-aimed controls; None when
+    every one holds, or the mode has none. The NLP holds D <= -margin at its own velocities,
+    and re-aiming turns a heading by up to a degree: where D is steep in the heading (near
+    flat ground) that breaks it. Measured on Jacksboro m8 pair 3 (4 RK4 substeps): 23 of 49
+    starts at the margin, and after re-aiming D_a = +0.003 at segment 2 and +3.56 at 31."""
+    if options.mode is Mode.NONE or fix.starts is None:
+        return None
+    seg = fix.segments
+    v = power_field(hill, fix.starts, seg.theta, seg.p, seg.alpha)
+    w, _ = velocity_jacobian(hill, fix.starts, v, seg.p)
+    f = 0.5 * (w + np.swapaxes(w, -1, -2)) / np.linalg.norm(v, axis=-1)[:, None, None]
+    d = (np.linalg.eigvalsh(f)[:, -1] if options.mode is Mode.DM
+         else 0.5 * np.trace(f, axis1=-2, axis2=-1))
+    bad = np.flatnonzero(~(d < 0.0))
+    return int(bad[0]) if bad.size else None
 
 
 def refine_until_followed(res: ToptResult, options: ToptOptions,
@@ -77,11 +106,18 @@ def refine_until_followed(res: ToptResult, options: ToptOptions,
             return replace(res, status=Status.TIME_LIMIT, solver_status=(
                 f"{res.solver_status}; the time limit ran out while re-aiming segment "
                 f"{fix['failed_at']} for the executed robot{short}"))
+        if fix.get("failed_at") is None:
+            why = (f"it ends a segment {fix['max_relative_miss']:.3g} of its step off its "
+                   f"waypoint ({fix['max_miss']:.3g} map units): a separatrix of the flow")
+        elif math.isfinite(fix["max_miss"]):
+            why = (f"at its start of segment {fix['failed_at']}, off its waypoint, the "
+                   f"{options.mode.value} constraint fails")
+        else:
+            why = (f"segment {fix['failed_at']} fails: flat ground or a critical point "
+                   "between waypoints")
         res = replace(res, status=Status.FAILED, solver_status=(
             f"{res.solver_status}; the executed robot cannot follow the optimized path at "
-            f"{options.rk4_substeps} RK4 substeps (it leaves it by {fix['max_miss']:.3g} map "
-            f"units in segment {fix['failed_at']}: flat ground or a critical point between "
-            f"waypoints){short}"))
+            f"{options.rk4_substeps} RK4 substeps ({why}){short}"))
     return res
 
 

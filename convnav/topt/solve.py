@@ -44,6 +44,7 @@ from convnav.topt.problem import (
     cell_map_guess,
     contraction_seeking_powers,
     crosses_bounds,
+    da_seeking_powers,
     guess_from_plan,
     impossible_start,
     options_summary,
@@ -247,6 +248,10 @@ class Topt:
             guess = Guess(guess.positions, guess.velocities,
                           contraction_seeking_powers(self.work, guess.positions, options),
                           f"{guess.source}_dm_powers")
+        elif options.mode is Mode.DA and planning_slope(self.work):
+            guess = Guess(guess.positions, guess.velocities,
+                          da_seeking_powers(self.work, guess, options),
+                          f"{guess.source}_da_powers")
         cap = min(options.max_iter, PHASE1_MAX_ITER) if options.path_wise else options.max_iter
         phase1 = replace(options, objective=Objective.SHORTEST, max_iter=cap,
                          p_fixed=None if options.mode is not Mode.NONE
@@ -357,8 +362,13 @@ class Topt:
             fix = reshoot(self.work, seg, pos, floor=EXECUTION_FACTOR * min_slope(self.work),
                           left=self._clock.left_to_finish)
             seg = fix.segments
+            summary = fix.summary()
+            if fix.followed:
+                broken = rough.violated_at_executed_starts(self.work, fix, options)
+                if broken is not None:
+                    summary.update(followed=False, failed_at=broken)
             solve_time += self._clock.finished(time.perf_counter() - t)
-            stats = {**stats, "reshoot": fix.summary()}
+            stats = {**stats, "reshoot": summary}
         term_map = dict(zip(TERM_NAMES, terms, strict=True))
         summary = solve_summary(out.status, out.solver_status, backend, objective, term_map,
                                 violations, out.iterations, solve_time, build_time, init_obj,
