@@ -431,3 +431,46 @@ def test_d_a_seeking_powers_keep_or_lower_d_a_at_the_guess(hill: object) -> None
             assert powers[i] == (0.0 if lo <= hi else 2.0)
             changed += 1
     assert powers[-1] == 1.0 and 0 < changed < n - 1
+
+
+def test_a_re_aimed_segment_breaking_d_a_gets_the_power_that_restores_it(hill: object) -> None:
+    """``d_a_repair`` (m8 on rough ground): where D_a < 0 fails at a segment's start, the
+    power it returns puts D_a there at -2 margin (D_a by central differences of
+    ``power_field``); ``reshoot`` with it passes through every waypoint and meets D_a < 0
+    at every executed start, where without it some start breaks it."""
+    from convnav.topt.problem import Mode
+    from convnav.topt.rough import d_a_repair, violated_at_executed_starts
+
+    options = ToptOptions(mode=Mode.DA)
+    repair = d_a_repair(hill, options)  # type: ignore[arg-type]
+    assert repair is not None and d_a_repair(hill, ToptOptions()) is None  # type: ignore[arg-type]
+
+    def d_a(z: np.ndarray, theta: float, p: float, alpha: float) -> float:
+        def f(x: np.ndarray) -> np.ndarray:
+            return power_field(hill, x[None], np.array([theta]), np.array([p]),  # type: ignore[arg-type]
+                               np.array([alpha]))[0]
+        h = 1e-5
+        div = sum((f(z + h * e)[j] - f(z - h * e)[j]) / (2 * h) for j, e in enumerate(np.eye(2)))
+        return 0.5 * float(div) / float(np.linalg.norm(f(z)))
+
+    rng = np.random.default_rng(2)
+    repaired = 0
+    for _ in range(40):
+        z, theta = rng.uniform(5.0, 35.0, 2), float(rng.uniform(-np.pi, np.pi))
+        better = repair(z, theta, 1.0, 0.05)
+        if d_a(z, theta, 1.0, 0.05) < -1e-6:
+            assert better is None
+        elif better is not None and 0.0 < better < 2.0:
+            assert d_a(z, theta, better, 0.05) == pytest.approx(-2 * options.margin, abs=1e-5)
+            repaired += 1
+    assert repaired > 0
+
+    k, rng = 8, np.random.default_rng(0)
+    seg = Segments(theta=rng.uniform(-1.5, 1.5, k), p=np.full(k, 1.0),
+                   alpha=np.full(k, 0.05), duration=np.full(k, 30.0))
+    wp = _true_waypoints(hill, seg, (30.0, 30.0))
+    plain = reshoot(hill, seg, wp)  # type: ignore[arg-type]
+    assert violated_at_executed_starts(hill, plain, options) is not None  # type: ignore[arg-type]
+    fixed = reshoot(hill, seg, wp, repair=repair)  # type: ignore[arg-type]
+    assert fixed.reached and violated_at_executed_starts(hill, fixed, options) is None  # type: ignore[arg-type]
+    assert not np.allclose(fixed.segments.p, 1.0)

@@ -130,17 +130,65 @@ def _flow(hill: Hill, z: FloatArray, theta: FloatArray, p: float, alpha: FloatAr
     return np.asarray(y.T, dtype=float).reshape(-1, n, 2)
 
 
+def _aim(hill: Hill, z: FloatArray, target: FloatArray, th: float, lg: float, p: float,
+         dur: float, scale: float, tol: float) -> tuple[float, float, float, float]:
+    """Newton's method on (theta, log alpha) from z towards ``target``: (the smallest miss,
+    its theta, its log alpha, the miss at the first controls)."""
+    best = (math.inf, th, lg)
+    first = math.inf
+    delta = np.zeros(2)
+    for step in range(NEWTON_STEPS + 1):
+        ends = _ends(hill, z, np.array([th, th + PROBE, th]), p,
+                     np.exp([lg, lg, lg + PROBE]), dur, scale)
+        r = ends[0] - target
+        err = float(np.linalg.norm(r))
+        if step == 0:
+            first = err
+        if not err < best[0]:
+            # worse, or the integration failed: halve the step from the best controls
+            # (near a separatrix of the flow the end is steep in theta: measured on
+            # Jacksboro m8 pair 3, 1.7e-3 at theta and 2.3e-2 at theta + 1e-3)
+            if not math.isfinite(best[0]):
+                break
+            delta *= 0.5
+            th, lg = best[1] + float(delta[0]), best[2] + float(delta[1])
+            continue
+        best = (err, th, lg)
+        if err <= tol or step == NEWTON_STEPS:
+            break
+        jac = np.column_stack([ends[1] - ends[0], ends[2] - ends[0]]) / PROBE
+        try:
+            delta = np.linalg.solve(jac, -r)
+        except np.linalg.LinAlgError:
+            break
+        if not np.all(np.isfinite(delta)):
+            break
+        delta *= min(1.0, MAX_CHANGE / max(float(np.max(np.abs(delta))), 1e-300))
+        th, lg = th + float(delta[0]), lg + float(delta[1])
+    return best[0], best[1], best[2], first
+
+
+# What a caller may ask of a re-aimed segment: given (start, theta, p, alpha), a power to
+# aim with instead (its constraint fails at p), or None (it holds).
+PowerRepair = Callable[[FloatArray, float, float, float], float | None]
+REPAIR_ROUNDS = 2  # re-aimings with a repaired power per segment
+
+
 def reshoot(hill: Hill, segments: Segments, waypoints: FloatArray,
-            floor: float = 0.0, left: Callable[[], float] | None = None) -> Reshoot:
+            floor: float = 0.0, left: Callable[[], float] | None = None,
+            repair: PowerRepair | None = None) -> Reshoot:
     """Segments whose accurate execution from ``waypoints[0]`` passes through every
     waypoint (module docstring). ``waypoints`` (N, 2), N - 1 = the number of segments.
     ``floor``: the smallest |grad h| the executed path may reach (at the integrator's
     steps); a segment that goes below it stops the correction there (``failed_at``).
     ``left``: seconds left of the caller's deadline; once none are, the correction stops
-    before the next segment (``failed_at``, ``out_of_time``)."""
+    before the next segment (``failed_at``, ``out_of_time``). ``repair``: where a re-aimed
+    segment breaks the caller's constraint at its start, the power to aim it with instead
+    (up to REPAIR_ROUNDS times; the segment keeps the last)."""
     pts = np.asarray(waypoints, dtype=float)
     theta = np.array(segments.theta, dtype=float)
     alpha = np.array(segments.alpha, dtype=float)
+    powers = np.array(segments.p, dtype=float)
     scale = float(np.max(np.abs(pts))) + 1.0
     z = pts[0].copy()
     d_theta = d_gain = miss = miss_before = relative = 0.0
@@ -151,41 +199,22 @@ def reshoot(hill: Hill, segments: Segments, waypoints: FloatArray,
         if left is not None and left() <= 0.0:
             miss, flat_at, late = math.inf, k, True
             break
-        p, dur, target = float(segments.p[k]), float(segments.duration[k]), pts[k + 1]
+        p, dur, target = float(powers[k]), float(segments.duration[k]), pts[k + 1]
         starts[k] = z
-        th, lg = theta[k], math.log(alpha[k])
         tol = 1e-8 * (float(np.linalg.norm(target - pts[k])) + 1e-12 * scale)
-        best = (math.inf, th, lg)
-        delta = np.zeros(2)
-        for step in range(NEWTON_STEPS + 1):
-            ends = _ends(hill, z, np.array([th, th + PROBE, th]), p,
-                         np.exp([lg, lg, lg + PROBE]), dur, scale)
-            r = ends[0] - target
-            err = float(np.linalg.norm(r))
-            if step == 0:
-                miss_before = max(miss_before, err)
-            if not err < best[0]:
-                # worse, or the integration failed: halve the step from the best controls
-                # (near a separatrix of the flow the end is steep in theta: measured on
-                # Jacksboro m8 pair 3, 1.7e-3 at theta and 2.3e-2 at theta + 1e-3)
-                if not math.isfinite(best[0]):
-                    break
-                delta *= 0.5
-                th, lg = best[1] + float(delta[0]), best[2] + float(delta[1])
-                continue
-            best = (err, th, lg)
-            if err <= tol or step == NEWTON_STEPS:
+        err, th, lg, first = _aim(hill, z, target, theta[k], math.log(alpha[k]), p, dur,
+                                  scale, tol)
+        miss_before = max(miss_before, first)
+        for _ in range(REPAIR_ROUNDS if repair is not None else 0):
+            assert repair is not None
+            better = repair(z, th, p, math.exp(lg)) if math.isfinite(err) else None
+            if better is None:
                 break
-            jac = np.column_stack([ends[1] - ends[0], ends[2] - ends[0]]) / PROBE
-            try:
-                delta = np.linalg.solve(jac, -r)
-            except np.linalg.LinAlgError:
+            again = _aim(hill, z, target, th, lg, better, dur, scale, tol)
+            if not math.isfinite(again[0]):
                 break
-            if not np.all(np.isfinite(delta)):
-                break
-            delta *= min(1.0, MAX_CHANGE / max(float(np.max(np.abs(delta))), 1e-300))
-            th, lg = th + float(delta[0]), lg + float(delta[1])
-        err, th, lg = best
+            p, (err, th, lg) = better, again[:3]
+        powers[k] = p
         d_theta = max(d_theta, abs(th - theta[k]))
         d_gain = max(d_gain, abs(lg - math.log(alpha[k])))
         theta[k], alpha[k] = th, math.exp(lg)
@@ -200,7 +229,7 @@ def reshoot(hill: Hill, segments: Segments, waypoints: FloatArray,
             # the rest keep their controls; the report says where and why
             miss, flat_at = math.inf, k
             break
-    out = Segments(theta=theta, p=np.asarray(segments.p, dtype=float), alpha=alpha,
+    out = Segments(theta=theta, p=powers, alpha=alpha,
                    duration=np.asarray(segments.duration, dtype=float))
     return Reshoot(out, d_theta, d_gain, miss, miss_before, miss <= MISS_TOLERANCE * scale,
                    flat_at, late, relative if math.isfinite(miss) else math.inf, starts)

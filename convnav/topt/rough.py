@@ -31,7 +31,7 @@ from convnav.topt.backend import BackendOutput
 from convnav.topt.deadline import STEP_S, capped_limit
 from convnav.topt.nlp import ToptNlp
 from convnav.topt.problem import Guess, Mode, Objective, ToptOptions
-from convnav.topt.reshoot import Reshoot
+from convnav.topt.reshoot import PowerRepair, Reshoot
 from convnav.topt.result import Status, ToptResult, with_effort
 
 MAX_RK4_SUBSTEPS = 8
@@ -61,6 +61,19 @@ def followed(res: ToptResult) -> bool:
     return bool(fix.get("followed", fix.get("reached", True)))
 
 
+def executed_d(hill: Hill, q: np.ndarray, theta: np.ndarray, p: np.ndarray,
+               alpha: np.ndarray, mode: Mode) -> np.ndarray:
+    """D_a or D_m per unit length (1 / map unit) at points q (n, 2) under the controls
+    (theta, p, alpha) (n,) each: the symmetric part of the field's Jacobian over its speed.
+    It does not depend on alpha, and D_a is linear in p at a fixed theta."""
+    v = power_field(hill, q, theta, p, alpha)
+    w, _ = velocity_jacobian(hill, q, v, p)
+    f = 0.5 * (w + np.swapaxes(w, -1, -2)) / np.linalg.norm(v, axis=-1)[:, None, None]
+    if mode is Mode.DM:
+        return np.linalg.eigvalsh(f)[:, -1]
+    return 0.5 * np.trace(f, axis1=-2, axis2=-1)
+
+
 def violated_at_executed_starts(hill: Hill, fix: Reshoot, options: ToptOptions
                                 ) -> int | None:
     """The first segment whose executed start (``fix.starts``: its waypoint, or near it
@@ -73,13 +86,30 @@ def violated_at_executed_starts(hill: Hill, fix: Reshoot, options: ToptOptions
     if options.mode is Mode.NONE or fix.starts is None:
         return None
     seg = fix.segments
-    v = power_field(hill, fix.starts, seg.theta, seg.p, seg.alpha)
-    w, _ = velocity_jacobian(hill, fix.starts, v, seg.p)
-    f = 0.5 * (w + np.swapaxes(w, -1, -2)) / np.linalg.norm(v, axis=-1)[:, None, None]
-    d = (np.linalg.eigvalsh(f)[:, -1] if options.mode is Mode.DM
-         else 0.5 * np.trace(f, axis1=-2, axis2=-1))
+    d = executed_d(hill, fix.starts, seg.theta, seg.p, seg.alpha, options.mode)
     bad = np.flatnonzero(~(d < 0.0))
     return int(bad[0]) if bad.size else None
+
+
+def d_a_repair(hill: Hill, options: ToptOptions) -> PowerRepair | None:
+    """For ``reshoot``: under D_a < 0 with p free, the power that puts a re-aimed segment's
+    D_a at its start to -2 margin (it is linear in p), clipped to the bounds, where D_a < 0
+    fails there and that power meets it; None otherwise, and for other modes. Re-aiming
+    then restores the waypoint, and the check above decides."""
+    lo, hi = options.p_bounds
+    if options.mode is not Mode.DA or lo == hi:
+        return None
+
+    def repair(z: np.ndarray, theta: float, p: float, alpha: float) -> float | None:
+        at = executed_d(hill, np.array([z, z, z]), np.full(3, theta), np.array([p, 0.0, 1.0]),
+                        np.full(3, alpha), Mode.DA)
+        if at[0] < 0.0 or at[2] == at[1]:
+            return None
+        better = float(np.clip((-2.0 * options.margin - at[1]) / (at[2] - at[1]), lo, hi))
+        # a power that cannot meet it would only move the segment's end
+        return None if better == p or not at[1] + better * (at[2] - at[1]) < 0.0 else better
+
+    return repair
 
 
 def refine_until_followed(res: ToptResult, options: ToptOptions,
@@ -110,8 +140,8 @@ def refine_until_followed(res: ToptResult, options: ToptOptions,
             why = (f"it ends a segment {fix['max_relative_miss']:.3g} of its step off its "
                    f"waypoint ({fix['max_miss']:.3g} map units): a separatrix of the flow")
         elif math.isfinite(fix["max_miss"]):
-            why = (f"at its start of segment {fix['failed_at']}, off its waypoint, the "
-                   f"{options.mode.value} constraint fails")
+            why = (f"where it starts segment {fix['failed_at']}, under its re-aimed "
+                   f"controls, the {options.mode.value} constraint fails")
         else:
             why = (f"segment {fix['failed_at']} fails: flat ground or a critical point "
                    "between waypoints")

@@ -360,7 +360,8 @@ class Topt:
             # rough terrain: the executed robot must pass through the optimized waypoints
             t = time.perf_counter()
             fix = reshoot(self.work, seg, pos, floor=EXECUTION_FACTOR * min_slope(self.work),
-                          left=self._clock.left_to_finish)
+                          left=self._clock.left_to_finish,
+                          repair=rough.d_a_repair(self.work, options))
             seg = fix.segments
             summary = fix.summary()
             if fix.followed:
