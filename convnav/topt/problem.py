@@ -221,14 +221,13 @@ def da_seeking_powers(hill: Hill, guess: Guess, options: ToptOptions) -> NDArray
     in p (W = M(v, g) (I / |g|^2 - p g g^T / |g|^4) H, ``convnav.divergence``), so one of
     the bounds is its minimum; where neither meets (23), only the path can. The last
     waypoint (no segment starts there) keeps its power."""
-    from convnav.divergence import velocity_jacobian
+    from convnav.divergence import divergence_velocity
 
     q, v = guess.positions[:-1], guess.velocities[:-1]
     speed = np.maximum(np.linalg.norm(v, axis=-1), 1e-300)
 
     def d_a(p: float | NDArray) -> NDArray:
-        w, _ = velocity_jacobian(hill, q, v, np.broadcast_to(p, speed.shape))
-        return 0.5 * np.trace(w, axis1=-2, axis2=-1) / speed
+        return divergence_velocity(hill, q, v, np.broadcast_to(p, speed.shape)).average / speed
 
     lo, hi = options.p_bounds
     d_lo, d_hi = d_a(lo), d_a(hi)

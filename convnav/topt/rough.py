@@ -24,7 +24,7 @@ from dataclasses import replace
 import numpy as np
 
 from convnav.controller import power_field
-from convnav.divergence import velocity_jacobian
+from convnav.divergence import divergence_heading
 from convnav.flat import planning_slope
 from convnav.hill import Hill
 from convnav.topt.backend import BackendOutput
@@ -64,14 +64,11 @@ def followed(res: ToptResult) -> bool:
 def executed_d(hill: Hill, q: np.ndarray, theta: np.ndarray, p: np.ndarray,
                alpha: np.ndarray, mode: Mode) -> np.ndarray:
     """D_a or D_m per unit length (1 / map unit) at points q (n, 2) under the controls
-    (theta, p, alpha) (n,) each: the symmetric part of the field's Jacobian over its speed.
-    It does not depend on alpha, and D_a is linear in p at a fixed theta."""
-    v = power_field(hill, q, theta, p, alpha)
-    w, _ = velocity_jacobian(hill, q, v, p)
-    f = 0.5 * (w + np.swapaxes(w, -1, -2)) / np.linalg.norm(v, axis=-1)[:, None, None]
-    if mode is Mode.DM:
-        return np.linalg.eigvalsh(f)[:, -1]
-    return 0.5 * np.trace(f, axis1=-2, axis2=-1)
+    (theta, p, alpha) (n,) each, as the NLP writes (22)/(23). It does not depend on alpha,
+    and D_a is linear in p at a fixed theta."""
+    d = divergence_heading(hill, q, theta, p, alpha)
+    speed = np.linalg.norm(power_field(hill, q, theta, p, alpha), axis=-1)
+    return (d.maximum if mode is Mode.DM else d.average) / speed
 
 
 def violated_at_executed_starts(hill: Hill, fix: Reshoot, options: ToptOptions
