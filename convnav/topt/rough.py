@@ -36,9 +36,9 @@ from convnav.topt.result import Status, ToptResult, with_effort
 
 MAX_RK4_SUBSTEPS = 8
 REFINE_MIN_TIME = STEP_S  # s: a further solve starts only with this much of the limit left
-# s kept back from a cost phase's limit for its NLP build and the re-aiming after it
-# (measured on the Jacksboro DEM, 2 cores under load: 1.3 s and up to 2.8 s; without it m2
-# ran 58-66 s against 60)
+# s of a solve's deadline kept back on rough ground for the re-aiming after its last run and
+# the executed-end check (``deadline.Clock.running``; measured on the Jacksboro DEM, 2 cores
+# under load: 1.3 s and up to 2.8 s; without it m2 ran 58-66 s against 60)
 FINISH_RESERVE = 6.0
 
 

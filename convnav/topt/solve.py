@@ -279,10 +279,10 @@ class Topt:
             # not worth an NLP build (6-26 s on a DEM) only to evaluate it on the full cost
             return replace(first, status=skip[0], solver_status=f"{skip[1]} (the cost phase's "
                            "NLP was not built for it: the figures are the feasibility phase's)")
-        # the cost phase gets what is left of the limit
+        # the cost phase gets what is left of the limit (and of the deadline: ``within``)
         second = self._solve_once(
             problem, replace(options, time_limit=rough.time_left(
-                options.time_limit, rough.spent(first) + rough.FINISH_RESERVE)),
+                options.time_limit, rough.spent(first))),
             backend, found, method, skip=skip, phase1=first)
         best = second.stats.get("cost_phase")  # its best feasible iterate (rough.py)
         late = bool(second.stats.get("reshoot", {}).get("out_of_time"))
