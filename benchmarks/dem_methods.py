@@ -2,9 +2,12 @@
 experiment's seeded pairs (``experiment_pairs``, seed 0; RRT seed = pair index), then
 ``simulate``; prints the status, the time, whether T-OPT's retry from B-RRT ran
 (``fallback``, ``first_status``) and whether the nominal robot ends in its goal square.
+As ``convnav experiment`` does, a T-OPT method's shapes are built first (``Topt.prepare``,
+its time printed apart) unless ``--no-prepare``.
 
     .venv/bin/python benchmarks/dem_methods.py [--method m2] [--first 0] [--pairs 10]
-        [--hill SPEC.json]   (default: matplotlib's Jacksboro crop [20, 71, 220, 271])
+        [--hill SPEC.json] [--no-prepare]
+        (default hill: matplotlib's Jacksboro crop [20, 71, 220, 271])
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from convnav.methods import plan_method
 from convnav.plancmd import load_hill
 from convnav.simulate import SimulationError, simulate
 from convnav.topt import Topt
+from convnav.topt.presets import TOPT_PRESETS
 from convnav.trials import experiment_pairs
 
 
@@ -27,11 +31,15 @@ def main() -> None:
     ap.add_argument("--first", type=int, default=0)
     ap.add_argument("--pairs", type=int, default=10)
     ap.add_argument("--hill", default=None)
+    ap.add_argument("--no-prepare", action="store_true")
     args = ap.parse_args()
     hill = load_hill(args.hill) if args.hill else hill_from_spec(
         jacksboro_spec([20, 71, 220, 271]))
     pairs = experiment_pairs(hill, args.first + args.pairs, seed=0)
     solver = Topt(hill)
+    preset = "m2" if args.method == "m3s" else args.method
+    if preset in TOPT_PRESETS and not args.no_prepare:
+        print(f"prepare {args.method}: {solver.prepare(TOPT_PRESETS[preset]):.1f} s", flush=True)
     in_goal = 0
     for i in range(args.first, args.first + args.pairs):
         t0 = time.perf_counter()

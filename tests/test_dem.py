@@ -197,6 +197,9 @@ def test_the_experiment_and_its_figures_on_a_dem(dem: tuple[Path, object], tmp_p
                  "--no-extras", "--out", str(out)]) == 0
     config = json.loads((out / "config.json").read_text())
     assert config["hill"]["kind"] == "dem"
+    # T-OPT's refinement shapes are built before m1's first trial, outside its time
+    rows = [json.loads((out / f"rows/m1/{t:04d}.json").read_text()) for t in (0, 1)]
+    assert rows[0]["setup_s"] > 0.0 and "setup_s" not in rows[1]
     figures = sorted(p.name for p in (out / "figures").glob("*.png"))
     assert "fig2_map.png" in figures and "log_ea_distribution.png" in figures
     assert "m1" in (out / "table1.md").read_text()

@@ -474,3 +474,29 @@ def test_a_re_aimed_segment_breaking_d_a_gets_the_power_that_restores_it(hill: o
     fixed = reshoot(hill, seg, wp, repair=repair)  # type: ignore[arg-type]
     assert fixed.reached and violated_at_executed_starts(hill, fixed, options) is None  # type: ignore[arg-type]
     assert not np.allclose(fixed.segments.p, 1.0)
+
+
+def test_prepare_builds_every_shape_a_rough_solve_may_refine_to(hill: object) -> None:
+    """``Topt.prepare`` builds both phases at 2, 4 and 8 RK4 substeps on rough ground (the
+    paper hill: the one shape), so that no solve after it spends its time limit on builds."""
+    from dataclasses import replace
+
+    from convnav.discretization import Discretization
+    from convnav.topt.problem import Objective
+    from convnav.topt.warm import solve_shapes, with_slopes
+
+    options = replace(TOPT_PRESETS["m2"], grid=Discretization(n=8, dt=TOPT_PRESETS["m2"].grid.dt))
+    topt = Topt(hill)  # type: ignore[arg-type]
+    shapes = solve_shapes(topt.work, with_slopes(topt.work, options))
+    assert sorted((o.rk4_substeps, o.objective.value) for o in shapes) == sorted(
+        (k, obj.value) for k in (2, 4, 8) for obj in (Objective.SHORTEST, options.objective))
+    assert [o.shape_key for o in solve_shapes(Topt(hill_from_spec({"kind": "paper"})).work,
+                                              options)] == [options.shape_key]
+    built = topt.prepare(options)
+    assert all(o.shape_key in topt._nlps for o in shapes)
+    res = topt.solve(START, GOAL, options)
+    assert res.feasible, res.solver_status
+    # its NLPs and IPOPT's derivatives were built ahead: what is left is a solver object
+    # for the limits the deadline gives (its derivatives cached on the NLP)
+    assert res.build_time_s < 0.1 * built
+    assert topt.prepare(options) < 0.1 * built  # built once

@@ -30,6 +30,7 @@ from convnav.experiment.config import (
     unit_seed,
 )
 from convnav.experiment.store import ExperimentStore
+from convnav.flat import planning_slope
 from convnav.methods import SEED_OF, plan_method
 from convnav.metrics import acceleration_cost
 from convnav.planfile import plan_to_json
@@ -40,12 +41,25 @@ from convnav.trials import experiment_pairs
 
 # One Topt per process and hill, so that each worker compiles the NLPs once.
 _TOPT: dict[str, Any] = {}
+_PREPARED: set[tuple[str, str]] = set()  # (hill, preset) built ahead in this process
 
 
 def _topt(hill_key: str) -> Any:
     if hill_key not in _TOPT:
         _TOPT[hill_key] = Topt(hill_for(json.loads(hill_key)))
     return _TOPT[hill_key]
+
+
+def _prepare(hill_key: str, preset: str) -> float | None:
+    """On rough ground, the seconds spent building what ``preset``'s solves may need in this
+    process, before its first trial here and outside its time (``convnav.topt.warm``);
+    None when built already or on a smooth hill (its one shape is built by the first
+    solve, within its time)."""
+    topt = _topt(hill_key)
+    if (hill_key, preset) in _PREPARED or not planning_slope(topt.work):
+        return None
+    _PREPARED.add((hill_key, preset))
+    return float(topt.prepare(TOPT_PRESETS[preset]))
 
 
 class UnitKind(StrEnum):
@@ -105,6 +119,9 @@ def run_unit(unit: Unit) -> dict[str, Any]:
         row["rho"] = unit.rho
     plan_text = None
     try:
+        preset = "m2" if unit.kind == "pareto" or unit.method == "m3s" else unit.method
+        if preset in TOPT_PRESETS and (setup := _prepare(unit.hill, preset)) is not None:
+            row["setup_s"] = setup
         if unit.kind == "pareto":
             opts = TOPT_PRESETS["m2"]
             opts = replace(opts, weights=replace(opts.weights, rho=float(unit.rho or 0.0)))

@@ -113,13 +113,11 @@ class BestFeasible(ca.Callback):
         return [0]
 
 
-def solve_ipopt(
-    cache: SolverCache, nlp: ToptNlp, o: ToptOptions, w0: NDArray[np.float64],
-    lbx: NDArray[np.float64],
-    ubx: NDArray[np.float64], prm: NDArray[np.float64],
-) -> BackendOutput:
-    """Minimize ``nlp`` with IPOPT from w0; the nlpsol object is cached per shape and limits."""
-
+def ipopt_solver(cache: SolverCache, nlp: ToptNlp, o: ToptOptions
+                 ) -> tuple[tuple[Any, BestFeasible], float]:
+    """The nlpsol object for ``nlp`` under ``o``'s limits and its iterate watch, from
+    ``cache`` or built now, and the seconds spent building it (0 when cached; 0.2-0.8 s
+    for m8's NLPs on the Jacksboro crop, whose by-cell derivatives the NLP carries)."""
     key = ("ipopt", *o.shape_key, o.max_iter, o.time_limit)
     where = cache.codegen_dir
 
@@ -130,7 +128,17 @@ def solve_ipopt(
             return ca.nlpsol("topt", "ipopt", nlp.nlp, opts), watch
         return compiled_nlpsol("topt", nlp.nlp, opts, where), watch
 
-    (solver, watch), build_time = cache.cached_solver(key, build)
+    solver, seconds = cache.cached_solver(key, build)
+    return solver, seconds
+
+
+def solve_ipopt(
+    cache: SolverCache, nlp: ToptNlp, o: ToptOptions, w0: NDArray[np.float64],
+    lbx: NDArray[np.float64],
+    ubx: NDArray[np.float64], prm: NDArray[np.float64],
+) -> BackendOutput:
+    """Minimize ``nlp`` with IPOPT from w0; the nlpsol object is cached per shape and limits."""
+    (solver, watch), build_time = ipopt_solver(cache, nlp, o)
     watch.reset(lbx, ubx, nlp.lbg, nlp.ubg)
     sol = solver(x0=w0, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg, p=prm)
     stats = solver.stats()

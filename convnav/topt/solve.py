@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from convnav.contraction import certify, curvature_cells
 from convnav.controller import clip_power
 from convnav.errors import InvalidParameterError
-from convnav.flat import max_slope, min_slope, planning_slope
+from convnav.flat import min_slope, planning_slope
 from convnav.hill import Hill
 from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan
 from convnav.planning import PlanningProblem
@@ -55,6 +55,7 @@ from convnav.topt.reshoot import EXECUTION_FACTOR, reshoot
 from convnav.topt.result import FEASIBILITY_TOL, Status, ToptResult, solve_summary, with_effort
 from convnav.topt.shared import shared_nlps
 from convnav.topt.units import init_in_map_units, result_in_plan_units
+from convnav.topt.warm import prepare, with_slopes
 from convnav.waypoints import segments_from_waypoints
 
 BACKENDS = tuple(REGISTRY)
@@ -87,6 +88,12 @@ class Topt:
                       else cell_functions(self.work) or self._funs, options)
         self._nlps[key] = nlp
         return nlp, self._clock.built(time.perf_counter() - t, options)
+
+    def prepare(self, options: ToptOptions | None = None, backend: str = "ipopt") -> float:
+        """Build now, outside any solve's limit, what solves with ``options`` may build on
+        this hill (every refinement's shapes on rough ground: ``convnav.topt.warm``);
+        returns the seconds spent."""
+        return prepare(self, options or ToptOptions(), backend)
 
     def _affords(self, options: ToptOptions) -> bool:  # time left to build and run it?
         return self._clock.affords(options, options.shape_key in self._nlps)
@@ -145,11 +152,7 @@ class Topt:
         goal_half_width: float = DEFAULT_GOAL_HALF_WIDTH,
     ) -> ToptResult:
         """``solve`` in map units, on ``self.work``."""
-        options = options or ToptOptions()
-        if options.min_slope is None or options.max_slope is None:
-            ceiling = max_slope(self.work) if options.max_slope is None else options.max_slope
-            floor = planning_slope(self.work) if options.min_slope is None else options.min_slope
-            options = replace(options, min_slope=floor, max_slope=ceiling or 0.0)
+        options = with_slopes(self.work, options or ToptOptions())
         if options.objective is Objective.ENDPOINT and init is None:
             return solve_endpoint(self, start, goal, options, backend, method,
                                   goal_half_width)

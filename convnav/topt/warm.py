@@ -1,0 +1,73 @@
+"""Building T-OPT's compiled problems before the solves that need them.
+
+Every solve on one hill and shape reuses the NLP and IPOPT's solver object built by the
+first (``Topt.nlp``, ``convnav.topt.ipopt.ipopt_solver``), and a solve's time limit counts
+the builds it runs (``convnav.topt.deadline``). On rough ground a solve whose plan the
+executed robot does not follow is refined at 4 and 8 RK4 substeps (``convnav.topt.rough``),
+and those shapes build slowly: on the Jacksboro crop m8's two NLPs (feasibility and cost
+phase) took 4.6 s at 2 substeps, 10.2 s at 4 and 19.8 s at 8, IPOPT's solver objects
+0.2-0.8 s each (2 cores, beside another run). Inside a 60 s limit the 8-substep build
+rarely fits after a first solve, so the refinement was skipped ("no time left to build and
+solve it") although its solve might have fitted. A batch of solves on
+one hill (``convnav experiment``) therefore builds them all once, before its first solve,
+with ``Topt.prepare``; its time is reported apart (the experiment row's ``setup_s``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from typing import TYPE_CHECKING
+
+from convnav.contraction import curvature_cells
+from convnav.flat import max_slope, planning_slope
+from convnav.hill import Hill
+from convnav.topt.problem import Objective, ToptOptions
+from convnav.topt.rough import MAX_RK4_SUBSTEPS
+
+if TYPE_CHECKING:
+    from convnav.topt.solve import Topt
+
+
+def with_slopes(work: Hill, options: ToptOptions) -> ToptOptions:
+    """``options`` with the slope bounds that are None set from the hill (map units): the
+    flat-ground floor (``convnav.flat.planning_slope``) and the steepest drivable slope."""
+    if options.min_slope is not None and options.max_slope is not None:
+        return options
+    ceiling = max_slope(work) if options.max_slope is None else options.max_slope
+    floor = planning_slope(work) if options.min_slope is None else options.min_slope
+    return replace(options, min_slope=floor, max_slope=ceiling or 0.0)
+
+
+def solve_shapes(work: Hill, options: ToptOptions) -> list[ToptOptions]:
+    """The shapes a solve with ``options`` (slopes set) may build: its own; on rough ground
+    also its feasibility phase's (the path term alone) and both at every RK4 substep count
+    that refinement reaches (doubling while under MAX_RK4_SUBSTEPS). The end-point
+    objective builds its own problems (``convnav.topt.endpoint_solve``): none here."""
+    if options.objective is Objective.ENDPOINT:
+        return []
+    if not planning_slope(work):
+        return [options]
+    out, k = [], options.rk4_substeps
+    while True:
+        out += [replace(options, rk4_substeps=k, objective=objective)
+                for objective in dict.fromkeys((Objective.SHORTEST, options.objective))]
+        if k >= MAX_RK4_SUBSTEPS:
+            return out
+        k *= 2
+
+
+def prepare(topt: Topt, options: ToptOptions, backend: str) -> float:
+    """Build ``solve_shapes``' NLPs, IPOPT's solver object for each (``backend`` "ipopt")
+    and, under the path-wise rule, the hill's curvature cells; returns the seconds spent."""
+    from convnav.topt.ipopt import ipopt_solver
+
+    t = time.perf_counter()
+    options = with_slopes(topt.work, options)
+    if options.path_wise:
+        curvature_cells(topt.work)
+    for shape in solve_shapes(topt.work, options):
+        nlp, _ = topt.nlp(shape)
+        if backend == "ipopt":
+            ipopt_solver(topt, nlp, shape)
+    return time.perf_counter() - t
