@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import dijkstra
+from scipy.sparse.csgraph import connected_components, dijkstra
 
 from convnav.contraction import CurvatureCells, curvature_cells
 from convnav.divergence import HeadingInterval, contracting_headings
@@ -171,66 +171,107 @@ TERRAIN_MOVES = np.array([(dx, dy) for dx in range(-2, 3) for dy in range(-2, 3)
                           if (dx or dy) and math.gcd(dx, dy) == 1])
 
 
+class TraversableGround:
+    """The lattice of ``spacing`` over a hill's map thinned to ground whose slope |grad h|
+    lies inside [floor, ceiling] with a margin, with the moves between its nodes; built
+    once, it answers ``path`` and ``connects`` for any pair of points.
+
+    A node is open where its slope lies inside the window shrunk by TERRAIN_MARGIN of its
+    width on each side (in log slope when the ceiling is infinite: 1.5 x the floor), and a
+    move (16 directions, up to 2 steps) is allowed when its midpoint is open too. A point
+    joins the open nodes within 3 spacings of it. ``nodes`` is None when none is open."""
+
+    def __init__(self, hill: Hill, floor: float, ceiling: float, *,
+                 spacing: float = TERRAIN_SPACING) -> None:
+        d = hill.domain
+        xs = np.linspace(d.x_min, d.x_max, max(2, round((d.x_max - d.x_min) / spacing) + 1))
+        ys = np.linspace(d.y_min, d.y_max, max(2, round((d.y_max - d.y_min) / spacing) + 1))
+        lo, hi = _slope_window(floor, ceiling)
+
+        def open_at(q: FloatArray) -> NDArray[np.bool_]:
+            s = np.linalg.norm(hill.gradient(q), axis=-1)
+            return (s >= lo) & (s <= hi)
+
+        self.spacing = spacing
+        grid = np.stack(np.meshgrid(xs, ys), axis=-1)  # (ny, nx, 2)
+        ok = open_at(grid)
+        ny, nx = ok.shape
+        numbered = _number_nodes(ok)
+        self.nodes: FloatArray | None = None
+        if numbered is None:
+            return
+        index, iy, ix = numbered
+        self.nodes = grid[iy, ix]
+        rows, cols, weights = [], [], []
+        for dx, dy in TERRAIN_MOVES:
+            jx, jy = ix + dx, iy + dy
+            inside = (jx >= 0) & (jx < nx) & (jy >= 0) & (jy < ny)
+            inside[inside] = ok[jy[inside], jx[inside]]
+            src = np.flatnonzero(inside)
+            dst = index[jy[src], jx[src]]
+            keep = open_at(0.5 * (self.nodes[src] + self.nodes[dst]))
+            rows.append(src[keep])
+            cols.append(dst[keep])
+            weights.append(np.full(int(keep.sum()), math.hypot(dx, dy) * spacing))
+        self._edges = (np.concatenate(rows), np.concatenate(cols), np.concatenate(weights))
+        n = iy.size
+        moves = coo_matrix((self._edges[2], self._edges[:2]), shape=(n, n))
+        self.part = connected_components(moves, directed=False)[1]  # the moves are symmetric
+
+    def _near(self, q: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
+        """The open nodes within 3 spacings of q, and their distances to it."""
+        assert self.nodes is not None
+        dist = np.hypot(self.nodes[:, 0] - q[0], self.nodes[:, 1] - q[1])
+        near = np.flatnonzero(dist <= 3.0 * self.spacing)
+        return near, dist[near]
+
+    def connects(self, start: ArrayLike, goal: ArrayLike) -> bool:
+        """Whether a path over the open nodes joins ``start`` and ``goal`` (``path`` is not
+        None), by the lattice's connected parts: no search."""
+        if self.nodes is None:
+            return False
+        a = self._near(np.asarray(start, dtype=float).reshape(2))[0]
+        b = self._near(np.asarray(goal, dtype=float).reshape(2))[0]
+        return bool(np.intersect1d(self.part[a], self.part[b]).size)
+
+    def path(self, start: ArrayLike, goal: ArrayLike) -> FloatArray | None:
+        """The shortest polyline (M, 2) from ``start`` to ``goal`` over the open nodes
+        (Dijkstra), or None when there is none."""
+        if self.nodes is None:
+            return None
+        n = self.nodes.shape[0]
+        rows, cols, weights = [self._edges[0]], [self._edges[1]], [self._edges[2]]
+        ends = [np.asarray(start, dtype=float).reshape(2),
+                np.asarray(goal, dtype=float).reshape(2)]
+        for k, q in enumerate(ends):  # start: node n (edges out), goal: node n + 1 (edges in)
+            near, dist = self._near(q)
+            src, dst = ((np.full(near.size, n), near) if k == 0
+                        else (near, np.full(near.size, n + 1)))
+            rows.append(src)
+            cols.append(dst)
+            weights.append(np.maximum(dist, 1e-12))
+        graph = coo_matrix((np.concatenate(weights),
+                            (np.concatenate(rows), np.concatenate(cols))),
+                           shape=(n + 2, n + 2)).tocsr()
+        dist_to, pred = dijkstra(graph, directed=True, indices=n, return_predecessors=True)
+        if not np.isfinite(dist_to[n + 1]):
+            return None
+        path = [ends[1]]
+        node = int(pred[n + 1])
+        while node != n:
+            path.append(self.nodes[node])
+            node = int(pred[node])
+        path.append(ends[0])
+        return np.vstack(path[::-1])
+
+
 def traversable_path(hill: Hill, start: ArrayLike, goal: ArrayLike, floor: float,
                      ceiling: float, *, spacing: float = TERRAIN_SPACING) -> FloatArray | None:
     """The shortest polyline (M, 2) from ``start`` to ``goal`` over ground whose slope
-    |grad h| stays inside [floor, ceiling] with a margin, or None when there is none.
-
-    The graph is a lattice of ``spacing`` over the map; a node is open where its slope lies
-    inside the window shrunk by TERRAIN_MARGIN of its width on each side (in log slope when
-    the ceiling is infinite: 1.5 x the floor), and a move (16 directions, up to 2 steps) is
-    allowed when its midpoint is open too. Start and goal join the nearest open nodes
-    within 3 spacings. T-OPT's guess on rough terrain, where the straight line crosses flat
-    or steep ground; the optimizer's constraints decide feasibility."""
-    d = hill.domain
-    xs = np.linspace(d.x_min, d.x_max, max(2, round((d.x_max - d.x_min) / spacing) + 1))
-    ys = np.linspace(d.y_min, d.y_max, max(2, round((d.y_max - d.y_min) / spacing) + 1))
-    lo, hi = _slope_window(floor, ceiling)
-
-    def open_at(q: FloatArray) -> NDArray[np.bool_]:
-        s = np.linalg.norm(hill.gradient(q), axis=-1)
-        return (s >= lo) & (s <= hi)
-
-    grid = np.stack(np.meshgrid(xs, ys), axis=-1)  # (ny, nx, 2)
-    ok = open_at(grid)
-    ny, nx = ok.shape
-    numbered = _number_nodes(ok)
-    if numbered is None:
-        return None
-    index, iy, ix = numbered
-    n = iy.size
-    pts = grid[iy, ix]
-    rows, cols, weights = [], [], []
-    for dx, dy in TERRAIN_MOVES:
-        jx, jy = ix + dx, iy + dy
-        inside = (jx >= 0) & (jx < nx) & (jy >= 0) & (jy < ny)
-        inside[inside] = ok[jy[inside], jx[inside]]
-        src = np.flatnonzero(inside)
-        dst = index[jy[src], jx[src]]
-        keep = open_at(0.5 * (pts[src] + pts[dst]))
-        rows.append(src[keep])
-        cols.append(dst[keep])
-        weights.append(np.full(int(keep.sum()), math.hypot(dx, dy) * spacing))
-    ends = [np.asarray(start, dtype=float).reshape(2), np.asarray(goal, dtype=float).reshape(2)]
-    for k, q in enumerate(ends):  # start: node n (edges out), goal: node n + 1 (edges in)
-        dist = np.hypot(pts[:, 0] - q[0], pts[:, 1] - q[1])
-        near = np.flatnonzero(dist <= 3.0 * spacing)
-        src, dst = (np.full(near.size, n), near) if k == 0 else (near, np.full(near.size, n + 1))
-        rows.append(src)
-        cols.append(dst)
-        weights.append(np.maximum(dist[near], 1e-12))
-    graph = coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))),
-                       shape=(n + 2, n + 2)).tocsr()
-    dist, pred = dijkstra(graph, directed=True, indices=n, return_predecessors=True)
-    if not np.isfinite(dist[n + 1]):
-        return None
-    path = [ends[1]]
-    node = int(pred[n + 1])
-    while node != n:
-        path.append(pts[node])
-        node = int(pred[node])
-    path.append(ends[0])
-    return np.vstack(path[::-1])
+    |grad h| stays inside [floor, ceiling] with a margin (``TraversableGround``), or None
+    when there is none. T-OPT's guess on rough terrain, where the straight line crosses
+    flat or steep ground; the optimizer's constraints decide feasibility."""
+    return TraversableGround(hill, floor, ceiling, spacing=spacing).path(start, goal)
 
 
 def _slope_window(floor: float, ceiling: float) -> tuple[float, float]:

@@ -7,8 +7,14 @@ On the paper hill the pairs are uniform on the map, as in the paper. On any othe
 (``terrain_pairs``; a DEM above all) they are drawn the same way and kept only when they
 suit the terrain: both points at least 5% of the map's smaller side inside its edge, on
 ground the planners may use (slope between twice their floor and the robot's limit,
-``convnav.flat``: away from peaks, pits, saddles and flat floors), and the distance
-between them within ``distance`` (fractions of the smaller side, 0.3 to 0.8 by default).
+``convnav.flat``: away from peaks, pits, saddles and flat floors), the distance between
+them within ``distance`` (fractions of the smaller side, 0.3 to 0.8 by default), and joined
+by ground the robot can drive: the lattice over slopes inside the planners' window
+(``convnav.cellpath.TraversableGround``, the one T-OPT's guess and the path-wise checks
+use) connects them. A pair that no drivable path joins tests no planner: on a crop of the
+Jacksboro DEM resampled to 180 m cells (slope 95th percentile 21.8 degrees against the
+robot's 20), 27 of the first 50 pairs drawn without this had none; on the shipped crop
+every pair has one, so its pairs are unchanged.
 """
 
 from __future__ import annotations
@@ -35,7 +41,9 @@ def terrain_pairs(hill: Hill, n: int, seed: int = 0,
                   distance: tuple[float, float] = DEFAULT_DISTANCE) -> NDArray[np.float64]:
     """n (start, goal) pairs suited to the terrain (module docstring), shape (n, 2, 2).
     InvalidParameterError when the terrain has too little usable ground to find them."""
+    from convnav.cellpath import TraversableGround
     from convnav.flat import max_slope, planning_slope
+    from convnav.scale import working_hill
 
     lo, hi = float(distance[0]), float(distance[1])
     if not (0.0 <= lo < hi):
@@ -46,6 +54,8 @@ def terrain_pairs(hill: Hill, n: int, seed: int = 0,
     m = EDGE_FRACTION * side
     floor = 2.0 * planning_slope(hill)
     ceiling = max_slope(hill)
+    work, s = working_hill(hill)  # the lattice's spacing is in map units
+    ground = TraversableGround(work, planning_slope(work), max_slope(work) or np.inf)
     rng = np.random.default_rng(seed)
     out: list[NDArray[np.float64]] = []
     draws = 0
@@ -53,8 +63,9 @@ def terrain_pairs(hill: Hill, n: int, seed: int = 0,
         if draws > MAX_DRAWS_PER_PAIR * n:
             raise InvalidParameterError(
                 f"hill: only {len(out)} of {n} start/goal pairs found in {draws} draws on "
-                f"usable ground at {lo:g}-{hi:g} of the map's side apart; the terrain is too "
-                "flat or too steep for the robot there (choose another crop)")
+                f"usable ground at {lo:g}-{hi:g} of the map's side apart and joined by "
+                "drivable ground; the terrain is too flat or too steep for the robot there "
+                "(choose another crop)")
         draws += 1
         pair = rng.uniform([d.x_min + m, d.y_min + m], [d.x_max - m, d.y_max - m], (2, 2))
         gap = float(np.linalg.norm(pair[1] - pair[0])) / side
@@ -62,6 +73,8 @@ def terrain_pairs(hill: Hill, n: int, seed: int = 0,
             continue
         g = np.linalg.norm(hill.gradient(pair), axis=-1)
         if np.any(g < floor) or (ceiling is not None and np.any(g > ceiling)):
+            continue
+        if not ground.connects(pair[0] / s, pair[1] / s):
             continue
         out.append(pair)
     return np.asarray(out)

@@ -203,3 +203,25 @@ def test_the_experiment_and_its_figures_on_a_dem(dem: tuple[Path, object], tmp_p
     figures = sorted(p.name for p in (out / "figures").glob("*.png"))
     assert "fig2_map.png" in figures and "log_ea_distribution.png" in figures
     assert "m1" in (out / "table1.md").read_text()
+
+
+def test_experiment_pairs_are_joined_by_drivable_ground(tmp_path: Path) -> None:
+    """A level terrace across the map (no slope to follow) splits it in a west and an east
+    slope: no pair joins them, and the lattice's connected parts answer as its search does."""
+    from convnav.cellpath import TraversableGround
+    from convnav.scale import working_hill
+    from convnav.trials import terrain_pairs
+
+    y, x = np.mgrid[0:40, 0:40] * 2.0
+    h = np.where(x < 30.0, 0.25 * x, np.where(x > 48.0, 0.25 * (x - 18.0), 7.5)) + 0.05 * y
+    np.save(tmp_path / "terrace.npy", h[::-1])
+    hill = hill_from_spec({"kind": "dem", "path": "terrace.npy", "cell_m": 2.0}, tmp_path)
+    pairs = terrain_pairs(hill, 30, seed=1)
+    west = pairs[..., 0] < 39.0
+    assert np.all(west[:, 0] == west[:, 1])  # never across the terrace
+    assert 0 < int(np.sum(west[:, 0])) < 30  # both sides are drawn
+    work, s = working_hill(hill)
+    ground = TraversableGround(work, planning_slope(work), np.inf)
+    rng = np.random.default_rng(0)
+    for a, b in rng.uniform([2.0, 2.0], [76.0, 76.0], (40, 2, 2)) / s:
+        assert ground.connects(a, b) == (ground.path(a, b) is not None)
