@@ -500,3 +500,15 @@ def test_prepare_builds_every_shape_a_rough_solve_may_refine_to(hill: object) ->
     # for the limits the deadline gives (its derivatives cached on the NLP)
     assert res.build_time_s < 0.1 * built
     assert topt.prepare(options) < 0.1 * built  # built once
+
+
+def test_ipopt_bounds_the_filter_s_violation_on_rough_ground_only(hill: object) -> None:
+    """The paper hill's solves keep IPOPT's defaults (its tables stand); on a DEM the
+    filter refuses iterates far more infeasible than the guess (``ROUGH_THETA_MAX_FACT``)."""
+    from convnav.topt.ipopt import ROUGH_THETA_MAX_FACT, ipopt_options
+    from convnav.topt.warm import with_slopes
+
+    paper = with_slopes(Topt(hill_from_spec({"kind": "paper"})).work, TOPT_PRESETS["m1"])
+    dem = with_slopes(Topt(hill).work, TOPT_PRESETS["m1"])  # type: ignore[arg-type]
+    assert "ipopt.theta_max_fact" not in ipopt_options(paper)
+    assert ipopt_options(dem)["ipopt.theta_max_fact"] == ROUGH_THETA_MAX_FACT

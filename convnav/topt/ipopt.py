@@ -38,11 +38,19 @@ _STATUS = {
 
 
 OBJECTIVE_SCALE = 100.0
+# On ground that can be flat (a slope floor set: grids, DEMs) IPOPT's filter accepts no
+# iterate whose constraint violation exceeds this multiple of max(1, the first one's)
+# (IPOPT's default: 1e4). The shooting constraints' linearization is poor across a DEM's
+# cells: from the default, first steps of 5 map units took the violation from 0.04 to 3.6
+# and the solve never recovered (IPOPT's dual infeasibility 1e18). First solves of m1
+# (``Topt.solve``, no retry) on 5 Jacksboro pairs that had failed and 2 of the 180 m crop:
+# 1 of 7 in goal at the default and at 100, 5 at 10 and at 1, 7 at 3.
+ROUGH_THETA_MAX_FACT = 3.0
 
 
 def ipopt_options(o: ToptOptions) -> dict[str, Any]:
     """IPOPT's options for these T-OPT options (limits, tolerances, printing off)."""
-    return {
+    opts: dict[str, Any] = {
         "print_time": False,
         "error_on_fail": False,
         "ipopt.print_level": 0,
@@ -56,6 +64,9 @@ def ipopt_options(o: ToptOptions) -> dict[str, Any]:
         # so small that IPOPT stops ~1e-4 inside active bounds (complementarity mu / z).
         "ipopt.obj_scaling_factor": OBJECTIVE_SCALE,
     }
+    if o.min_slope:
+        opts["ipopt.theta_max_fact"] = ROUGH_THETA_MAX_FACT
+    return opts
 
 
 class BestFeasible(ca.Callback):
