@@ -43,8 +43,8 @@ OBJECTIVE_SCALE = 100.0
 # (IPOPT's default: 1e4). The shooting constraints' linearization is poor across a DEM's
 # cells: from the default, first steps of 5 map units took the violation from 0.04 to 3.6
 # and the solve never recovered (IPOPT's dual infeasibility 1e18). First solves of m1
-# (``Topt.solve``, no retry) on 5 Jacksboro pairs that had failed and 2 of the 180 m crop:
-# 1 of 7 in goal at the default and at 100, 5 at 10 and at 1, 7 at 3.
+# (``Topt.solve``, no retry) on 7 pairs of two DEM crops (docs/hills.md): 1 in goal at the
+# default and at 100, 5 at 10 and at 1, 7 at 3.
 ROUGH_THETA_MAX_FACT = 3.0
 
 
