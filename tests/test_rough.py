@@ -132,7 +132,8 @@ def test_a_cost_phase_cut_off_hands_back_its_best_feasible_iterate() -> None:
 def test_a_failed_solve_on_rough_ground_is_retried_from_a_b_rrt_plan(hill: object) -> None:
     """On ground that can be flat, a T-OPT solve that fails is solved again from B-RRT's
     plan (same seed); on the paper hill no retry runs. The first solve is made to fail by
-    an iteration budget of 2, which only the solve without a guess gets."""
+    an iteration budget of 1, which only the solve without a guess gets (with IPOPT's
+    filter bound on rough ground, its second iterate already meets every constraint)."""
     from dataclasses import replace
 
     from convnav.hill import PaperHill
@@ -149,7 +150,7 @@ def test_a_failed_solve_on_rough_ground_is_retried_from_a_b_rrt_plan(hill: objec
                   **kw: object) -> object:
             self.inits.append(kw.get("init"))
             if kw.get("init") is None:
-                options = replace(options, max_iter=2)
+                options = replace(options, max_iter=1)
             return self.inner.solve(start, goal, options, **kw)  # type: ignore[arg-type]
 
     solver = FirstFails(hill)
