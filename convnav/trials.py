@@ -10,8 +10,8 @@ ground the planners may use (slope between twice their floor and the robot's lim
 ``convnav.flat``: away from peaks, pits, saddles and flat floors), the distance between
 them within ``distance`` (fractions of the smaller side, 0.3 to 0.8 by default), and joined
 by ground the robot can drive: the lattice over slopes inside the planners' window
-(``convnav.cellpath.TraversableGround``, the one T-OPT's guess and the path-wise checks
-use) connects them. A pair that no drivable path joins tests no planner: on a crop of the
+(``convnav.cellpath.TraversableGround``, the one T-OPT's guess on rough ground uses)
+connects them. A pair that no drivable path joins tests no planner: on a crop of the
 Jacksboro DEM resampled to 180 m cells (slope 95th percentile 21.8 degrees against the
 robot's 20), 27 of the first 50 pairs drawn without this had none; on the shipped crop
 every pair has one, so its pairs are unchanged.
