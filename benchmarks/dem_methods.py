@@ -17,7 +17,7 @@ import time
 
 from convnav.dem import jacksboro_spec
 from convnav.hill import hill_from_spec
-from convnav.methods import plan_method
+from convnav.methods import plan_method, topt_preset
 from convnav.plancmd import load_hill
 from convnav.simulate import SimulationError, simulate
 from convnav.topt import Topt
@@ -37,8 +37,8 @@ def main() -> None:
         jacksboro_spec([20, 71, 220, 271]))
     pairs = experiment_pairs(hill, args.first + args.pairs, seed=0)
     solver = Topt(hill)
-    preset = "m2" if args.method == "m3s" else args.method
-    if preset in TOPT_PRESETS and not args.no_prepare:
+    preset = topt_preset(args.method)
+    if preset is not None and not args.no_prepare:
         print(f"prepare {args.method}: {solver.prepare(TOPT_PRESETS[preset]):.1f} s", flush=True)
     in_goal = 0
     for i in range(args.first, args.first + args.pairs):

@@ -16,6 +16,7 @@ the guess is only a starting point; T-OPT's constraints decide feasibility.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,6 +74,20 @@ def _number_nodes(mask: NDArray[np.bool_]
     index[iy, ix] = np.arange(iy.size)
     return index, iy, ix
 
+def _lattice_moves(mask: NDArray[np.bool_], index: NDArray[np.int64], iy: NDArray[np.intp],
+                   ix: NDArray[np.intp], moves: NDArray[np.int_]
+                   ) -> Iterator[tuple[int, int, NDArray[np.intp], NDArray[np.int64]]]:
+    """For each move (dx, dy): the numbered nodes (``_number_nodes``) whose move stays on
+    the lattice and lands where ``mask`` holds, and the nodes it lands on."""
+    ny, nx = mask.shape
+    for dx, dy in moves:
+        jx, jy = ix + dx, iy + dy
+        ok = (jx >= 0) & (jx < nx) & (jy >= 0) & (jy < ny)
+        ok[ok] = mask[jy[ok], jx[ok]]
+        src = np.flatnonzero(ok)
+        yield int(dx), int(dy), src, index[jy[src], jx[src]]
+
+
 def _cell_powers(sign: int, lo: float, hi: float) -> tuple[float, ...]:
     """The powers a move may use in a cell of this sign: between 1 and the bound on the
     side Lemma 2 needs (the contracting interval's width varies with p)."""
@@ -109,7 +124,6 @@ def cell_map_path(hill: Hill, start: ArrayLike, goal: ArrayLike, goal_half_width
     stride = max(1, round(spacing / cells.spacing))
     xs, ys = cells.x[::stride], cells.y[::stride]
     inside = cells.labels[::stride, ::stride] == c0
-    ny, nx = inside.shape
     numbered = _number_nodes(inside)
     if numbered is None:
         return None
@@ -118,12 +132,7 @@ def cell_map_path(hill: Hill, start: ArrayLike, goal: ArrayLike, goal_half_width
     pts = np.stack([xs[ix], ys[iy]], -1)
     heads = _Headings.at(hill, pts, powers)
     rows, cols, weights = [], [], []
-    for dx, dy in MOVES:
-        jx, jy = ix + dx, iy + dy
-        ok = (jx >= 0) & (jx < nx) & (jy >= 0) & (jy < ny)
-        ok[ok] = inside[jy[ok], jx[ok]]
-        src = np.flatnonzero(ok)
-        dst = index[jy[src], jx[src]]
+    for _, _, src, dst in _lattice_moves(inside, index, iy, ix, MOVES):
         step = pts[dst] - pts[src]
         ang = np.arctan2(step[:, 1], step[:, 0])
         keep = _any_power(heads, src, heads, dst, ang)
@@ -195,7 +204,6 @@ class TraversableGround:
         self.spacing = spacing
         grid = np.stack(np.meshgrid(xs, ys), axis=-1)  # (ny, nx, 2)
         ok = open_at(grid)
-        ny, nx = ok.shape
         numbered = _number_nodes(ok)
         self.nodes: FloatArray | None = None
         if numbered is None:
@@ -203,12 +211,7 @@ class TraversableGround:
         index, iy, ix = numbered
         self.nodes = grid[iy, ix]
         rows, cols, weights = [], [], []
-        for dx, dy in TERRAIN_MOVES:
-            jx, jy = ix + dx, iy + dy
-            inside = (jx >= 0) & (jx < nx) & (jy >= 0) & (jy < ny)
-            inside[inside] = ok[jy[inside], jx[inside]]
-            src = np.flatnonzero(inside)
-            dst = index[jy[src], jx[src]]
+        for dx, dy, src, dst in _lattice_moves(ok, index, iy, ix, TERRAIN_MOVES):
             keep = open_at(0.5 * (self.nodes[src] + self.nodes[dst]))
             rows.append(src[keep])
             cols.append(dst[keep])

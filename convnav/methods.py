@@ -61,6 +61,13 @@ SEED_OF = {"m3s": "m3", "m5w": "m5", "m6w": "m6", "m7w": "m7", "m2e": "m2", "m8e
 PAPER_ROW_OF = {"m5w": "m5", "m6w": "m6", "m7w": "m7", "m4b": "m4", "m7b": "m7", "m11b": "m11"}
 
 
+def topt_preset(name: str) -> str | None:
+    """The T-OPT preset that method ``name`` solves with (m3s: m2's, from B-RRT's plan), or
+    None for a method without T-OPT."""
+    preset = "m2" if name == "m3s" else name
+    return preset if preset in TOPT_PRESETS else None
+
+
 def paper_row(name: str) -> str:
     """The paper's method whose Table 1 and 2 figures ``name`` is compared with."""
     return PAPER_ROW_OF.get(name, name)

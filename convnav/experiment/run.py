@@ -31,7 +31,7 @@ from convnav.experiment.config import (
 )
 from convnav.experiment.store import ExperimentStore
 from convnav.flat import planning_slope
-from convnav.methods import SEED_OF, plan_method
+from convnav.methods import SEED_OF, plan_method, topt_preset
 from convnav.metrics import acceleration_cost
 from convnav.planfile import plan_to_json
 from convnav.simulate import simulate
@@ -119,8 +119,8 @@ def run_unit(unit: Unit) -> dict[str, Any]:
         row["rho"] = unit.rho
     plan_text = None
     try:
-        preset = "m2" if unit.kind == "pareto" or unit.method == "m3s" else unit.method
-        if preset in TOPT_PRESETS and (setup := _prepare(unit.hill, preset)) is not None:
+        preset = "m2" if unit.kind == "pareto" else topt_preset(unit.method)
+        if preset is not None and (setup := _prepare(unit.hill, preset)) is not None:
             row["setup_s"] = setup
         if unit.kind == "pareto":
             opts = TOPT_PRESETS["m2"]

@@ -139,8 +139,7 @@ def ipopt_solver(cache: SolverCache, nlp: ToptNlp, o: ToptOptions
             return ca.nlpsol("topt", "ipopt", nlp.nlp, opts), watch
         return compiled_nlpsol("topt", nlp.nlp, opts, where), watch
 
-    solver, seconds = cache.cached_solver(key, build)
-    return solver, seconds
+    return cache.cached_solver(key, build)
 
 
 def solve_ipopt(
