@@ -176,6 +176,11 @@ def resample_polyline(path: FloatArray, n: int) -> FloatArray:
 
 TERRAIN_SPACING = 0.025  # map units (1% of the paper map's smaller side)
 TERRAIN_MARGIN = 0.15  # the path keeps this fraction of the slope window inside its bounds
+# Points per lattice spacing at which a move's slope is checked: a ring of flat ground
+# round a hilltop on the 180 m crop (pair 25 of the experiment's seed 0) lies between the
+# ends and the middle of 2-step moves, so a midpoint check joined a start that no planner
+# can leave at the planners' slope floor (B-RRT's 110000 nodes never left it).
+MOVE_SAMPLES = 4
 TERRAIN_MOVES = np.array([(dx, dy) for dx in range(-2, 3) for dy in range(-2, 3)
                           if (dx or dy) and math.gcd(dx, dy) == 1])
 
@@ -187,8 +192,10 @@ class TraversableGround:
 
     A node is open where its slope lies inside the window shrunk by TERRAIN_MARGIN of its
     width on each side (in log slope when the ceiling is infinite: 1.5 x the floor), and a
-    move (16 directions, up to 2 steps) is allowed when its midpoint is open too. A point
-    joins the open nodes within 3 spacings of it. ``nodes`` is None when none is open."""
+    move (16 directions, up to 2 steps) is allowed when its midpoint is open too and its
+    slope stays inside [floor, ceiling] itself at MOVE_SAMPLES points per spacing along it.
+    A point joins the open nodes within 3 spacings of it that a straight line from it
+    reaches under the same check. ``nodes`` is None when none is open."""
 
     def __init__(self, hill: Hill, floor: float, ceiling: float, *,
                  spacing: float = TERRAIN_SPACING) -> None:
@@ -211,8 +218,19 @@ class TraversableGround:
         index, iy, ix = numbered
         self.nodes = grid[iy, ix]
         rows, cols, weights = [], [], []
+        def drivable(q: FloatArray) -> NDArray[np.bool_]:
+            s = np.linalg.norm(hill.gradient(q), axis=-1)
+            return (s >= floor) & (s <= ceiling)
+
+        self._drivable = drivable
         for dx, dy, src, dst in _lattice_moves(ok, index, iy, ix, TERRAIN_MOVES):
             keep = open_at(0.5 * (self.nodes[src] + self.nodes[dst]))
+            # and drivable at MOVE_SAMPLES points per spacing along it: a band of flat
+            # ground thinner than the lattice would otherwise be jumped
+            k = MOVE_SAMPLES * max(abs(int(dx)), abs(int(dy)))
+            for f in np.arange(1, k) / k:
+                keep[keep] = drivable((1.0 - f) * self.nodes[src[keep]]
+                                      + f * self.nodes[dst[keep]])
             rows.append(src[keep])
             cols.append(dst[keep])
             weights.append(np.full(int(keep.sum()), math.hypot(dx, dy) * spacing))
@@ -222,11 +240,16 @@ class TraversableGround:
         self.part = connected_components(moves, directed=False)[1]  # the moves are symmetric
 
     def _near(self, q: FloatArray) -> tuple[NDArray[np.intp], FloatArray]:
-        """The open nodes within 3 spacings of q, and their distances to it."""
+        """The open nodes within 3 spacings of q that the straight line from q reaches
+        over drivable ground (checked as the moves are), and their distances to it."""
         assert self.nodes is not None
         dist = np.hypot(self.nodes[:, 0] - q[0], self.nodes[:, 1] - q[1])
         near = np.flatnonzero(dist <= 3.0 * self.spacing)
-        return near, dist[near]
+        k = 3 * MOVE_SAMPLES
+        keep = np.ones(near.size, dtype=bool)
+        for f in np.arange(0, k) / k:  # q itself first
+            keep[keep] = self._drivable((1.0 - f) * q + f * self.nodes[near[keep]])
+        return near[keep], dist[near[keep]]
 
     def connects(self, start: ArrayLike, goal: ArrayLike) -> bool:
         """Whether a path over the open nodes joins ``start`` and ``goal`` (``path`` is not

@@ -36,7 +36,7 @@ from typing import Any
 
 from numpy.typing import ArrayLike
 
-from convnav.errors import InvalidParameterError
+from convnav.errors import InvalidParameterError, SimulationError
 from convnav.hill import Hill
 from convnav.plan import Plan
 from convnav.planners.presets import RRT_DESCRIPTIONS, RRT_PRESETS
@@ -231,8 +231,14 @@ def solve_topt(solver: Any, start: ArrayLike, goal: ArrayLike, options: Any, *,
         return res, info
     # in whole steps, like every limit that a solver object is cached by
     limit = capped_limit(options.time_limit, left) or options.time_limit
-    second = solver.solve(start, goal, replace(options, time_limit=limit), method=method,
-                          init=guess, **kwargs)
+    try:
+        second = solver.solve(start, goal, replace(options, time_limit=limit), method=method,
+                              init=guess, **kwargs)
+    except SimulationError as exc:
+        # the guess replays its plan in map units; a path the search's own check passed
+        # can still stop there at the flat threshold (seen once on the 180 m crop)
+        info["fallback_skipped"] = f"its plan could not be replayed as a guess: {exc}"
+        return res, info
     return with_effort(second, [res]), info
 
 

@@ -86,6 +86,39 @@ def test_no_retry_from_b_rrt_starts_without_time_left(monkeypatch: pytest.Monkey
     assert info["fallback"] == "b-rrt" and "left of the 2 s limit" in info["fallback_skipped"]
 
 
+def test_a_fallback_plan_that_cannot_be_replayed_as_a_guess_is_reported_not_raised(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The retry replays the search's plan to build its guess; where that replay stops on
+    flat ground (SimulationError), the first solve's result stands and the fallback says
+    why, instead of the error ending the trial (the 180 m crop's m2 pair 6, once)."""
+    import convnav.planners.search as search
+    from convnav.errors import SimulationError
+    from convnav.grid_hill import GridHill
+    from convnav.methods import solve_topt
+
+    monkeypatch.setattr(search, "plan_rrt", lambda *_a, **_k: SimpleNamespace(
+        solve_time_s=0.1, found=True, plan=object(), rejected_plan=None))
+    import numpy as np
+
+    xs, ys = np.meshgrid(np.linspace(0, 2, 11), np.linspace(0, 1, 6))
+    hill = GridHill(0.3 * xs + 0.2 * ys, (0, 2), (0, 1))
+
+    class StopsOnTheGuess:
+        def __init__(self) -> None:
+            self.hill = hill
+
+        def solve(self, start: Any, goal: Any, options: Any, **kw: Any) -> Any:
+            if kw.get("init") is not None:
+                raise SimulationError("segment 3: the nominal robot reaches flat ground")
+            return SimpleNamespace(feasible=False, certificate=None, status=Status.FAILED)
+
+    res, info = solve_topt(StopsOnTheGuess(), (0.2, 0.2), (1.5, 0.8), TOPT_PRESETS["m1"],
+                           method="m1")
+    assert res.status is Status.FAILED and info["rrt_found"]
+    assert "could not be replayed" in info["fallback_skipped"]
+    assert "segment 3" in info["fallback_skipped"]
+
+
 def test_a_refinement_whose_nlp_build_would_outlast_the_deadline_is_not_started() -> None:
     """The clock predicts a build from the slowest so far per waypoint and substep; finer
     shooting that it cannot afford is not started, and the failure says so."""

@@ -19,7 +19,8 @@ from convnav.hill import hill_from_spec
 from convnav.methods import plan_method
 from convnav.plan import Plan, Segments
 from convnav.planfile import read_plan
-from convnav.scale import default_goal_half_width, plan_scale
+from convnav.planners.bias import bias_scale
+from convnav.scale import default_goal_half_width, plan_scale, working_hill
 from convnav.simulate import SimulationError, simulate
 from tests.problems import small_dem_heights, write_small_dem
 
@@ -155,6 +156,10 @@ def test_planners_keep_off_flat_ground_and_reach_the_goal(dem: tuple[Path, objec
         if name == "m3":  # every tree node keeps 3x off the flat threshold
             g = np.linalg.norm(hill.gradient(wp), axis=-1)  # type: ignore[attr-defined]
             assert g.min() >= planning_slope(hill) * 0.999  # type: ignore[arg-type]
+            # the paper's b, applied at this terrain's scale (convnav.planners.bias)
+            scale = bias_scale(working_hill(hill)[0])  # type: ignore[arg-type]
+            assert out.plan.meta["bias"] == 1.5 and abs(scale - 1.0) > 0.5
+            assert out.plan.meta["bias_scale"] == pytest.approx(scale, rel=1e-12)
     # the m5 certificate on the DEM: the saddle region (K < 0) against the plane (K ~ 0)
     cells = curvature_cells(hill)  # type: ignore[arg-type]
     assert cells.n_cells >= 2
@@ -225,3 +230,28 @@ def test_experiment_pairs_are_joined_by_drivable_ground(tmp_path: Path) -> None:
     rng = np.random.default_rng(0)
     for a, b in rng.uniform([2.0, 2.0], [76.0, 76.0], (40, 2, 2)) / s:
         assert ground.connects(a, b) == (ground.path(a, b) is not None)
+
+
+def test_a_band_of_flat_ground_thinner_than_the_lattice_is_not_jumped(tmp_path: Path) -> None:
+    """A one-cell level terrace across a slope: the ground the planners may drive ends at it
+    on both sides, so nothing joins west and east, whether the lattice's moves or a point's
+    join to the nodes within 3 spacings (which, before, reached across a band thinner than
+    that: the 180 m crop's pair 25 had no path a planner could drive)."""
+    from convnav.cellpath import TraversableGround
+    from convnav.scale import working_hill
+
+    y, x = np.mgrid[0:40, 0:40] * 2.0
+    h = np.where(x <= 30.0, 0.25 * x, 0.25 * (x - 2.0)) + 0.01 * y
+    np.save(tmp_path / "step.npy", h[::-1])
+    hill = hill_from_spec({"kind": "dem", "path": "step.npy", "cell_m": 2.0}, tmp_path)
+    work, s = working_hill(hill)
+    floor = planning_slope(work)
+    row = np.stack([np.linspace(20.0, 40.0, 2001), np.full(2001, 40.0)], -1) / s
+    flat = row[np.linalg.norm(work.gradient(row), axis=-1) < floor]  # type: ignore[attr-defined]
+    assert flat.size and np.ptp(flat[:, 0]) * s < 3.0  # the band: under 3 m wide
+    ground = TraversableGround(work, floor, np.inf)
+    east = np.array([60.0, 40.0]) / s
+    for start_x in (flat[0, 0] * s - 0.5, 10.0):  # at the band's edge, and far from it
+        start = np.array([start_x, 40.0]) / s
+        assert not ground.connects(start, east) and ground.path(start, east) is None
+    assert ground.connects(np.array([5.0, 10.0]) / s, np.array([15.0, 60.0]) / s)

@@ -9,11 +9,14 @@ import numpy as np
 import pytest
 
 from convnav.errors import InvalidParameterError
+from convnav.hill import PaperHill
+from convnav.planners.bias import LATTICE, bias_scale, curvature_rate
 from convnav.planners.compiled import KERNEL_CODES, PATH_DM_CODE, CompiledKernels
 from convnav.planners.presets import RRT_PLANNERS, rrt_preset
 from convnav.planners.propagate import propagate, steer
 from convnav.planners.rrt import Constraint, RrtOptions, StarExtension, unit_speed_divergence
 from convnav.planners.search import plan_rrt
+from convnav.scale import ScaledHill
 from convnav.simulate import simulate
 from tests.problems import PAPER
 
@@ -283,3 +286,30 @@ def test_the_biased_extension_makes_rrt_star_more_convergent(kernels: CompiledKe
         return float(np.mean(out))
 
     assert mean_log_ea(biased) < mean_log_ea(nearest) - 0.5
+
+
+def test_the_bias_scale_is_one_on_the_paper_hill_and_follows_the_terrain_s_curvature() -> None:
+    """B-RRT's bias on other terrain (``convnav.planners.bias``): exactly 1 on the paper
+    hill; its curvature rate against finite differences of the heights; and the scaling
+    law of a magnified map (h'(q') = h(s q') / s: H' = s H, the slopes unchanged)."""
+    paper = PaperHill()
+    assert bias_scale(paper) == 1.0
+    d = paper.domain
+    q = np.stack(np.meshgrid(np.linspace(d.x_min, d.x_max, LATTICE),
+                             np.linspace(d.y_min, d.y_max, LATTICE)), -1).reshape(-1, 2)
+    e = 1e-4
+    dx, dy = np.array([e, 0.0]), np.array([0.0, e])
+    h = paper.height
+    g = np.stack([h(q + dx) - h(q - dx), h(q + dy) - h(q - dy)], -1) / (2 * e)
+    hxx = (h(q + dx) - 2 * h(q) + h(q - dx)) / e**2
+    hyy = (h(q + dy) - 2 * h(q) + h(q - dy)) / e**2
+    hxy = (h(q + dx + dy) - h(q + dx - dy) - h(q - dx + dy) + h(q - dx - dy)) / (4 * e**2)
+    norm = np.linalg.norm(np.stack([np.stack([hxx, hxy], -1), np.stack([hxy, hyy], -1)], -2),
+                          ord=2, axis=(-2, -1))
+    slope = np.linalg.norm(g, axis=-1)
+    assert curvature_rate(paper) == pytest.approx(float(np.median(norm / slope)), rel=1e-5)
+    for factor in (1 / 3, 4.0):
+        scaled = ScaledHill(paper, factor)
+        assert curvature_rate(scaled) == pytest.approx(factor * curvature_rate(paper),
+                                                       rel=1e-9)
+        assert bias_scale(scaled) == pytest.approx(1 / factor, rel=1e-9)

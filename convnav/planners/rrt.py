@@ -11,8 +11,12 @@ sample, the distance scaled by exp(bias * D_a) for B-RRT.
 
 Divergence in the bias is taken at unit speed: D_a of the action with alpha = |g|^(p - 1),
 in 1 / plan unit. D_a scales with speed, and the time scale of a plan is arbitrary, so this
-makes b = 1.5 mean the same thing whatever the segment durations. The sign used by the CR
-constraints does not depend on speed. With ``contraction="path"`` (the default) the D_m
+makes b = 1.5 mean the same thing whatever the segment durations. On a hill rougher or
+smoother than the paper's the search applies b times ``convnav.planners.bias.bias_scale``
+(the paper hill's curvature rate over the hill's: 1 on the paper hill, about 0.055 on the
+Jacksboro DEM), so that b weighs contraction against distance as it does there; plans
+record both (``bias``, ``bias_scale``). The sign used by the CR constraints does not
+depend on speed. With ``contraction="path"`` (the default) the D_m
 constraint holds along each action, not only at its node: at the action's start, RK4
 midpoint and end (``convnav.planners.compiled``); ``"waypoints"`` is the paper's reading.
 Under the path rule a pair whose goal lies in another curvature cell than the start is

@@ -15,6 +15,7 @@ from convnav.errors import InvalidParameterError
 from convnav.flat import max_slope, planning_slope
 from convnav.hill import Domain, Hill
 from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan, Segments
+from convnav.planners.bias import bias_scale
 from convnav.planners.compiled import CompiledKernels, kernel_code, kernels_for
 from convnav.planners.executed import executed_check
 from convnav.planners.rrt import (
@@ -147,6 +148,8 @@ def _search(
     options = options or RrtOptions()
     problem = PlanningProblem(hill, start, goal, goal_half_width)
     rng = _rng(seed)
+    scale = bias_scale(hill) if options.bias else 1.0  # the paper's b on any terrain
+    given, options = options.bias, replace(options, bias=options.bias * scale)
     build = 0.0
     if kernels is None:
         kern, build = kernels_for(hill, options.candidates)
@@ -232,7 +235,8 @@ def _search(
     elapsed = time.perf_counter() - t0
     found = bool(goal_nodes)
     best = min(goal_nodes, key=lambda j: tree.cost[j]) if found else -1
-    plan = _plan_from_tree(problem, tree, best, options, method, elapsed, it) if found else None
+    plan = (_plan_from_tree(problem, tree, best, replace(options, bias=given), method, elapsed,
+                            it, scale) if found else None)
     if found and reason.endswith("exhausted"):
         reason = f"goal reached; stopped early: {reason}"
     return RrtResult(
@@ -341,7 +345,7 @@ def _rewire(kern: CompiledKernels, tree: Tree, options: RrtOptions, k: int,
 
 def _plan_from_tree(
     problem: PlanningProblem, tree: Tree, node: int, options: RrtOptions, method: str | None,
-    elapsed: float, iterations: int,
+    elapsed: float, iterations: int, bias_scale: float = 1.0,
 ) -> Plan:
     path = tree.path_to(node)[1:]
     seg = Segments(theta=tree.theta[path], p=tree.p[path], alpha=tree.alpha[path],
@@ -350,7 +354,8 @@ def _plan_from_tree(
     name = ("cr-" if options.constraint is not Constraint.NONE
             else ("b-" if options.bias else "kd-"))
     name += "rrt-star" if options.star else "rrt"
-    meta = {"planner": name, "bias": options.bias, "constraint": options.constraint.value,
+    meta = {"planner": name, "bias": options.bias, "bias_scale": bias_scale,
+            "constraint": options.constraint.value,
             "contraction": options.contraction.value,
             "action_size": options.action_size, "rewire_radius": options.rewire_radius,
             "candidates": options.candidates, "p_bounds": list(options.p_bounds),
