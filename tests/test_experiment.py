@@ -149,6 +149,23 @@ def test_a_planner_failure_is_a_row_with_its_reason(tmp_path: Path,
     assert all(r["success"] for r in rows if r["method"] == "m1")
 
 
+def test_a_plan_whose_simulated_robot_stops_is_a_failed_row_not_an_error(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The experiment's own simulation of a plan is the judge: a robot that stops there on
+    flat ground fails the trial with the simulator's reason (and the plan is kept)."""
+    from convnav.errors import SimulationError
+
+    def stops(*_a: Any, **_k: Any) -> Any:
+        raise SimulationError("segment 44: the nominal robot reaches flat ground")
+
+    monkeypatch.setattr(convnav.experiment.run, "simulate", stops)
+    cfg = ExperimentConfig(trials=1, seed=3, methods=("m1",), extras=False)
+    run_experiment(cfg, tmp_path / "e")
+    (row,) = read_trials_csv(tmp_path / "e" / "trials.csv")
+    assert not row["success"] and row["reason"].startswith("the executed plan stops: segment 44")
+    assert (tmp_path / "e" / "plans" / "m1_0000.json").is_file()
+
+
 def test_the_dask_executor_gives_the_process_pool_rows(tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed")
     cfg = ExperimentConfig(trials=2, seed=3, methods=("m1", "m3"), extras=False)

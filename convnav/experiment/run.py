@@ -18,7 +18,7 @@ from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
-from convnav.errors import InvalidParameterError, check_integer, json_number
+from convnav.errors import InvalidParameterError, SimulationError, check_integer, json_number
 from convnav.executors import EXECUTORS, map_units
 from convnav.experiment.config import (
     FIGURE_RRT_SEEDS,
@@ -140,7 +140,11 @@ def run_unit(unit: Unit) -> dict[str, Any]:
             row["reason"] = f"no plan: {status}"
         else:
             plan_text = plan_to_json(plan)
-            sim = simulate(plan, hill, particles=unit.particles, radius=unit.radius)
+            try:
+                sim = simulate(plan, hill, particles=unit.particles, radius=unit.radius)
+            except SimulationError as exc:  # the plan fails, not the run: say where
+                row["reason"] = f"the executed plan stops: {exc}"
+                return {"row": row, "plan": plan_text}
             row.update(log_Ea=json_number(sim.log_E_a), log_Em=json_number(sim.log_E_m),
                        J_accel=json_number(acceleration_cost(plan, sim.boundaries, hill)),
                        path_length=sim.path_length, goal_reached=bool(sim.goal_reached),

@@ -155,13 +155,17 @@ def executed_end_check(res: ToptResult, hill: Hill) -> ToptResult:
     segments in map units; a plan that amplifies a micrometre of difference (the unit
     conversion's round-off) into the goal square's size passes that check and misses here:
     measured on the Jacksboro crop, m1 pair 12 leaves its waypoints by 1 mm after 30
-    segments and by 77 m three segments later (1.26 km at the end)."""
+    segments and by 77 m three segments later (1.26 km at the end). It runs ``simulate``'s
+    default swarm, as a user's ``simulate`` and the experiment do: the particles share the
+    integrator's steps, and with 3 of them a plan whose nominal grazed the flat threshold
+    (the 180 m crop, m1 pair 25: |grad h| = 0.0175 at segment 44) passed here and stopped
+    in the experiment's 40-particle run."""
     from convnav.simulate import SimulationError, simulate
 
     if not res.feasible:
         return res
     try:
-        sim = simulate(res.plan, hill, particles=3, prove=False)
+        sim = simulate(res.plan, hill, prove=False)
     except SimulationError as exc:
         why = f"its executed robot stops: {exc}"
     else:
