@@ -218,6 +218,7 @@ class TraversableGround:
         index, iy, ix = numbered
         self.nodes = grid[iy, ix]
         rows, cols, weights = [], [], []
+
         def drivable(q: FloatArray) -> NDArray[np.bool_]:
             s = np.linalg.norm(hill.gradient(q), axis=-1)
             return (s >= floor) & (s <= ceiling)

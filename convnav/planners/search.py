@@ -345,7 +345,7 @@ def _rewire(kern: CompiledKernels, tree: Tree, options: RrtOptions, k: int,
 
 def _plan_from_tree(
     problem: PlanningProblem, tree: Tree, node: int, options: RrtOptions, method: str | None,
-    elapsed: float, iterations: int, bias_scale: float = 1.0,
+    elapsed: float, iterations: int, scale: float = 1.0,
 ) -> Plan:
     path = tree.path_to(node)[1:]
     seg = Segments(theta=tree.theta[path], p=tree.p[path], alpha=tree.alpha[path],
@@ -354,7 +354,7 @@ def _plan_from_tree(
     name = ("cr-" if options.constraint is not Constraint.NONE
             else ("b-" if options.bias else "kd-"))
     name += "rrt-star" if options.star else "rrt"
-    meta = {"planner": name, "bias": options.bias, "bias_scale": bias_scale,
+    meta = {"planner": name, "bias": options.bias, "bias_scale": scale,
             "constraint": options.constraint.value,
             "contraction": options.contraction.value,
             "action_size": options.action_size, "rewire_radius": options.rewire_radius,
