@@ -513,3 +513,22 @@ def test_ipopt_bounds_the_filter_s_violation_on_rough_ground_only(hill: object) 
     dem = with_slopes(Topt(hill).work, TOPT_PRESETS["m1"])  # type: ignore[arg-type]
     assert "ipopt.theta_max_fact" not in ipopt_options(paper)
     assert ipopt_options(dem)["ipopt.theta_max_fact"] == ROUGH_THETA_MAX_FACT
+
+
+def test_a_constraint_that_is_not_a_number_is_an_infinite_violation() -> None:
+    """IPOPT can stop where CasADi reports Inf in g (Invalid_Number_Detected); the report
+    then names the block as infinitely violated, with no warning from inf - inf (pytest
+    turns warnings into errors) and no NaN that a max would hide."""
+    from types import SimpleNamespace
+
+    from convnav.topt.nlp import violation_report
+
+    nlp = SimpleNamespace(
+        f_g=lambda w, prm: np.array([0.5, np.inf, np.nan, -2.0]),
+        lbg=np.array([0.0, -np.inf, 0.0, -1.0]), ubg=np.array([1.0, np.inf, 1.0, 1.0]),
+        blocks=[SimpleNamespace(name="a", start=0, stop=1),
+                SimpleNamespace(name="b", start=1, stop=3),
+                SimpleNamespace(name="c", start=3, stop=4)])
+    w = np.zeros(2)
+    out = violation_report(nlp, w, w - 1.0, w + 1.0, np.zeros(0))  # type: ignore[arg-type]
+    assert out == {"a": 0.0, "b": np.inf, "c": 1.0, "bounds": 0.0}

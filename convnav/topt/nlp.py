@@ -386,7 +386,9 @@ def violation_report(
 ) -> dict[str, float]:
     """Largest violation of each constraint block and of the bounds, at w."""
     g = np.asarray(nlp.f_g(w, prm)).ravel()
-    over = np.maximum(g - nlp.ubg, 0.0) + np.maximum(nlp.lbg - g, 0.0)
+    with np.errstate(invalid="ignore"):  # inf - inf where g is inf on a one-sided bound
+        over = np.maximum(g - nlp.ubg, 0.0) + np.maximum(nlp.lbg - g, 0.0)
+    over = np.where(np.isfinite(g), over, np.inf)  # a constraint that is not a number fails
     out = {b.name: float(np.max(over[b.start:b.stop], initial=0.0)) for b in nlp.blocks}
     bound = np.maximum(w - ubx, 0.0) + np.maximum(lbx - w, 0.0)
     out["bounds"] = float(np.max(bound, initial=0.0))
