@@ -205,8 +205,7 @@ class TraversableGround:
         lo, hi = _slope_window(floor, ceiling)
 
         def open_at(q: FloatArray) -> NDArray[np.bool_]:
-            s = np.linalg.norm(hill.gradient(q), axis=-1)
-            return (s >= lo) & (s <= hi)
+            return _slope_within(hill, q, lo, hi)
 
         self.spacing = spacing
         grid = np.stack(np.meshgrid(xs, ys), axis=-1)  # (ny, nx, 2)
@@ -220,8 +219,7 @@ class TraversableGround:
         rows, cols, weights = [], [], []
 
         def drivable(q: FloatArray) -> NDArray[np.bool_]:
-            s = np.linalg.norm(hill.gradient(q), axis=-1)
-            return (s >= floor) & (s <= ceiling)
+            return _slope_within(hill, q, floor, ceiling)
 
         self._drivable = drivable
         for dx, dy, src, dst in _lattice_moves(ok, index, iy, ix, TERRAIN_MOVES):
@@ -299,6 +297,12 @@ def traversable_path(hill: Hill, start: ArrayLike, goal: ArrayLike, floor: float
     when there is none. T-OPT's guess on rough terrain, where the straight line crosses
     flat or steep ground; the optimizer's constraints decide feasibility."""
     return TraversableGround(hill, floor, ceiling, spacing=spacing).path(start, goal)
+
+
+def _slope_within(hill: Hill, q: FloatArray, lo: float, hi: float) -> NDArray[np.bool_]:
+    """Where |grad h| at the points q (..., 2) lies in [lo, hi]."""
+    s = np.linalg.norm(hill.gradient(q), axis=-1)
+    return (s >= lo) & (s <= hi)
 
 
 def _slope_window(floor: float, ceiling: float) -> tuple[float, float]:

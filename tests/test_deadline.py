@@ -53,23 +53,29 @@ def test_a_slow_nlp_build_counts_against_the_time_limit(monkeypatch: pytest.Monk
     assert res.converged
 
 
+def _tilted_plane() -> Any:
+    """A small grid hill that can be flat (so T-OPT's retry from B-RRT applies)."""
+    import numpy as np
+
+    from convnav.grid_hill import GridHill
+
+    xs, ys = np.meshgrid(np.linspace(0, 2, 11), np.linspace(0, 1, 6))
+    return GridHill(0.3 * xs + 0.2 * ys, (0, 2), (0, 1))
+
+
 def test_no_retry_from_b_rrt_starts_without_time_left(monkeypatch: pytest.MonkeyPatch
                                                       ) -> None:
     """On ground that can be flat a failed solve is retried from B-RRT's plan only with
     REFINE_MIN_TIME of the limit left; a first solve that used the limit ends the method,
     the search never starts, and the fallback says why."""
     import convnav.planners.search as search
-    from convnav.grid_hill import GridHill
     from convnav.methods import solve_topt
 
     def never(*_a: Any, **_k: Any) -> Any:
         raise AssertionError("the search ran")
 
     monkeypatch.setattr(search, "plan_rrt", never)
-    import numpy as np
-
-    xs, ys = np.meshgrid(np.linspace(0, 2, 11), np.linspace(0, 1, 6))
-    hill = GridHill(0.3 * xs + 0.2 * ys, (0, 2), (0, 1))
+    hill = _tilted_plane()
 
     class UsesItAll:
         def __init__(self) -> None:
@@ -93,15 +99,11 @@ def test_a_fallback_plan_that_cannot_be_replayed_as_a_guess_is_reported_not_rais
     why, instead of the error ending the trial (the 180 m crop's m2 pair 6, once)."""
     import convnav.planners.search as search
     from convnav.errors import SimulationError
-    from convnav.grid_hill import GridHill
     from convnav.methods import solve_topt
 
     monkeypatch.setattr(search, "plan_rrt", lambda *_a, **_k: SimpleNamespace(
         solve_time_s=0.1, found=True, plan=object(), rejected_plan=None))
-    import numpy as np
-
-    xs, ys = np.meshgrid(np.linspace(0, 2, 11), np.linspace(0, 1, 6))
-    hill = GridHill(0.3 * xs + 0.2 * ys, (0, 2), (0, 1))
+    hill = _tilted_plane()
 
     class StopsOnTheGuess:
         def __init__(self) -> None:

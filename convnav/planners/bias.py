@@ -5,13 +5,14 @@ B-RRT scores a candidate action by |end - sample| exp(b D_a), D_a taken at unit 
 unit-speed D_a is a few tenths (|D_a| median 0.27, 99th percentile 1.8 at random points,
 headings and powers). A DEM planned in map units (``convnav.scale``) keeps its slopes but
 packs the terrain's features into the paper's map: its Hessian, and with it D_a, is larger
-by the ratio of the feature lengths (Jacksboro crop: median 4.5, 99th percentile 37; the
-180 m crop: 4.1 and 46). There exp(1.5 D_a) is 10^3 to 10^29 and the distance to the sample
-no longer counts: every extension takes the most contracting action, and the tree stays
-near its start (the 180 m crop, pair 1 of the experiment's seed 0: after the 30 s budget
-every node lies within 0.41 map units of the start, the goal 1.70 away; with the scale
-applied, found in 4.6 s). B-RRT m3 over that crop's 50 experiment pairs: 33 found before,
-49 after (the 50th has no drivable path: ``convnav.cellpath``).
+by the ratio of the feature lengths (Jacksboro crop: median 4.4, 99th percentile 37; the
+180 m crop: 4.1 and 45; ``benchmarks/rrt_bias.py``). There exp(1.5 D_a) is 10^3 to 10^29
+and the distance to the sample no longer counts: every extension takes the most
+contracting action, and the tree stays near its start (the 180 m crop, pair 1 of the
+experiment's seed 0: after the 30 s budget every node lies within 0.41 map units of the
+start, the goal 1.70 away; with the scale applied, found in 4.6 s). B-RRT m3 over that
+crop's 50 experiment pairs: 33 found before, 49 after (the 50th has no drivable path:
+``convnav.cellpath``).
 
 So the bias is applied as b * ``bias_scale(hill)``: the paper hill's curvature rate over
 this hill's, where the curvature rate is the median of ||H||_2 / |grad h| (1 / map unit,
