@@ -129,6 +129,36 @@ def test_a_cost_phase_cut_off_hands_back_its_best_feasible_iterate() -> None:
         assert "best feasible iterate" in res.solver_status
 
 
+def test_a_cost_phase_plan_whose_refinement_fails_leaves_the_feasibility_phase_s(
+        hill: object, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A cost-phase plan that the executed robot does not follow is refined; where that
+    refinement fails (Jacksboro m2 pair 7: IPOPT's iteration limit at 4 RK4 substeps), m2's
+    plan is the feasibility phase's, which the robot follows, and not a failure."""
+    from dataclasses import replace
+
+    from convnav.topt import rough
+    from convnav.topt.result import Status
+
+    def cost(res: Any) -> bool:
+        return bool(res.plan.meta["options"]["objective"] == "convergent")
+
+    original = rough.refine_until_followed
+
+    def refine(res: Any, *args: Any, **kwargs: Any) -> Any:
+        if cost(res) and res.feasible:
+            return replace(res, status=Status.ITERATION_LIMIT,
+                           solver_status="Maximum_Iterations_Exceeded (stand-in)")
+        return original(res, *args, **kwargs)
+
+    monkeypatch.setattr(rough, "followed", lambda res: not cost(res))
+    monkeypatch.setattr(rough, "refine_until_followed", refine)
+    res = Topt(hill).solve(START, NEAR, TOPT_PRESETS["m2"], method="m2")  # type: ignore[arg-type]
+    assert res.feasible, res.solver_status
+    assert res.plan.meta["options"]["objective"] == "shortest"
+    assert res.stats["cost_phase"]["status"] == "iteration_limit"
+    assert "was refined" in res.solver_status and "feasibility phase's" in res.solver_status
+
+
 def test_a_failed_solve_on_rough_ground_is_retried_from_a_b_rrt_plan(hill: object) -> None:
     """On ground that can be flat, a T-OPT solve that fails is solved again from B-RRT's
     plan (same seed); on the paper hill no retry runs. The first solve is made to fail by

@@ -235,18 +235,19 @@ class Topt:
         """D_m < 0, and every mode on ground that can be flat (grids, DEMs): first find a
         feasible path (the path term alone under the same constraints; under D_m < 0 with p
         at the contraction-seeking side of 1), then minimize the full cost from it. From
-        the straight line directly IPOPT rarely converges on these problems (measured under
-        D_m < 0: 0 of 12 pairs at 1000 iterations, two phases: 3 of 20; on the Jacksboro
-        DEM, m2: 0 of 2 pairs within the 60 s limit, two phases: see docs/hills.md).
+        the straight line IPOPT rarely converges on these (D_m < 0: 0 of 12 pairs at 1000
+        iterations, two phases: 3 of 20; the Jacksboro DEM: docs/hills.md).
 
         Under the path-wise rule the feasibility phase gets at most PHASE1_MAX_ITER
         iterations (over the 200 trials every one that converged did so within 262); the
         waypoint rule keeps ``max_iter`` (18 successes of 200 with the cap, 23 without).
         A feasibility path the executed robot does not follow is refined first
-        (``refine_until_followed``), and the cost phase uses its finer shooting. When the
-        cost phase then fails from a feasible point, the result is its best feasible
-        iterate (``best_cost_iterate``) or else the feasibility phase's plan (the path term
-        alone), with ``solver_status`` and ``stats["cost_phase"]`` saying so."""
+        (``refine_until_followed``), and the cost phase uses its finer shooting; so is a
+        cost-phase plan. When the cost phase then fails from a feasible point, or its plan's
+        refinement does, the result is its best feasible iterate (``best_cost_iterate``) or
+        else the feasibility phase's plan (the path term alone), with ``solver_status`` and
+        ``stats["cost_phase"]`` saying so (Jacksboro m2 pair 7: the cost phase converged,
+        its refinement reached IPOPT's iteration limit, and m2 had failed)."""
         if options.mode is Mode.DM:
             guess = Guess(guess.positions, guess.velocities,
                           contraction_seeking_powers(self.work, guess.positions, options),
@@ -287,6 +288,10 @@ class Topt:
             problem, replace(options, time_limit=rough.time_left(
                 options.time_limit, rough.spent(first))),
             backend, found, method, skip=skip, phase1=first)
+        refined = first.feasible and second.feasible and not rough.followed(second)
+        if refined:  # here, so that a refinement that fails leaves the feasibility phase's plan
+            second = rough.refine_until_followed(second, options, lambda o, g: self._solve_once(
+                problem, o, backend, g, method), self._affords)
         best = second.stats.get("cost_phase")  # its best feasible iterate (rough.py)
         late = bool(second.stats.get("reshoot", {}).get("out_of_time"))
         if not first.feasible or (second.feasible and not late
@@ -299,7 +304,9 @@ class Topt:
             first, iterations=second.iterations, solve_time_s=second.solve_time_s,
             build_time_s=second.build_time_s, stats={**first.stats, "cost_phase": digest},
             solver_status=f"{first.solver_status}; the cost phase ended "
-                          f"{digest['status']}" + (" (the time limit ran out while "
+                          f"{digest['status']}" + (" where its plan, not followed by the "
+                          "executed robot, was refined" if refined else "") + (
+                          " (the time limit ran out while "
                           "re-aiming it)" if late else " (its best feasible iterate is not "
                           "followed)" if best else "") + ", so the plan is the feasibility "
                           "phase's (path term only)")
