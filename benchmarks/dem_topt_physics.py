@@ -12,16 +12,23 @@ kinematic and physics log E_a, the verdict and the robots that went invalid, bes
 plan's sensitivity: the linearized log E_m along the nominal path (how much a small
 error of the robot grows by the end) and the steepest slope it crosses. ``--max-log-em X``
 compares only the plans whose linearized log E_m is at most X and that stay within the
-robot's slope limit (``--count K``: stop after K of them). Runs are long: a 2 km plan
-takes 6-15 minutes on 2 cores at 1.25 ms.
+robot's slope limit (``--count K``: stop after K of them). ``--radius no-stop`` compares
+each plan at the largest uncertainty radius of the halving series R, R/2, ... R/2^MAX_HALVINGS
+(R the plan's own) at which none of ``convnav simulate``'s default 40 kinematic particles
+stops on flat ground: chosen from the kinematic model alone, before any physics, so that the
+cloud's figure measures the plan's contraction and not where particles land on flat ground
+(docs/hills.md); the compared copy is written beside the plan as ``NAME_rK.json``. Runs are
+long: a 2 km plan takes 6-15 minutes on 2 cores at 1.25 ms.
 
     .venv/bin/python benchmarks/dem_topt_physics.py [--method m1] [--pairs 8] [--out DIR]
-        [--timestep 0.00125] [--first 0] [--max-log-em X] [--count K]
+        [--timestep 0.00125] [--first 0] [--max-log-em X] [--count K] [--radius no-stop]
+        [--threads N]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import subprocess
@@ -31,8 +38,9 @@ from pathlib import Path
 import numpy as np
 
 from convnav.dem import jacksboro_spec
-from convnav.hill import hill_from_spec
+from convnav.hill import Hill, hill_from_spec
 from convnav.methods import plan_method
+from convnav.plan import Plan
 from convnav.plancmd import load_hill
 from convnav.planfile import read_plan, write_plan
 from convnav.simulate import SimulationError, simulate
@@ -40,6 +48,20 @@ from convnav.trials import experiment_pairs
 from validation.swarm import DEFAULT_TIMESTEP_S
 
 CROP = [20, 71, 220, 271]
+MAX_HALVINGS = 8
+
+
+def no_stop_radius(plan: Plan, hill: Hill) -> tuple[int, Plan] | None:
+    """(k, the plan at radius R / 2^k) for the least k at which no particle of simulate's
+    default swarm stops; None if every radius down to R / 2^MAX_HALVINGS stops some."""
+    for k in range(MAX_HALVINGS + 1):
+        trial = dataclasses.replace(plan, uncertainty_radius=plan.radius / 2 ** k)
+        try:
+            if not simulate(trial, hill).stalled:
+                return k, trial
+        except SimulationError:
+            return None  # the nominal itself stops: no radius helps
+    return None
 
 
 def main() -> None:
@@ -55,6 +77,10 @@ def main() -> None:
                     help="compare only plans whose linearized log E_m is at most this and "
                          "that stay within the robot's slope limit")
     ap.add_argument("--count", type=int, default=None, help="stop after this many compared")
+    ap.add_argument("--radius", choices=["plan", "no-stop"], default="plan",
+                    help="the plan's own uncertainty radius, or the largest of its halvings at "
+                         "which no kinematic particle stops")
+    ap.add_argument("--threads", type=int, default=2, help="compare's MuJoCo threads")
     args = ap.parse_args()
     done = 0
     hill = load_hill(args.hill) if args.hill else hill_from_spec(jacksboro_spec(CROP))
@@ -86,9 +112,20 @@ def main() -> None:
         if args.max_log_em is not None and (log_em > args.max_log_em or steep):
             print(f"{args.method} pair {i}: not compared ({sensitivity})", flush=True)
             continue
-        run = subprocess.run([sys.executable, "-m", "validation", "compare", str(path),
+        compared, radius_note = path, ""
+        if args.radius == "no-stop":
+            found = no_stop_radius(plan, hill)
+            if found is None:
+                print(f"{args.method} pair {i}: not compared (particles stop at every radius "
+                      f"down to 1/{2 ** MAX_HALVINGS} of the plan's)", flush=True)
+                continue
+            k, at_radius = found
+            compared = out / f"{path.stem}_r{k}.json"
+            write_plan(at_radius, compared)
+            radius_note = f", radius {at_radius.radius:.2f} (1/{2 ** k} of the plan's)"
+        run = subprocess.run([sys.executable, "-m", "validation", "compare", str(compared),
                               "--particles", str(args.particles), "--timestep",
-                              str(args.timestep), "--json"],
+                              str(args.timestep), "--threads", str(args.threads), "--json"],
                              capture_output=True, text=True, check=False)
         if not run.stdout.strip():
             print(f"{args.method} pair {i}: compare failed: {run.stderr.strip()[-200:]}")
@@ -101,8 +138,11 @@ def main() -> None:
         print(f"{args.method} pair {i}: path {length:.0f} m, nominal end {d:.1f} m from the "
               f"kinematic ({100 * d / length:.2f}%), log E_a kinematic "
               f"{math.log(r['kinematic']['E_a']):+.2f} physics {math.log(r['physics']['E_a']):+.2f}"
+              f", log E_m kinematic {math.log(r['kinematic']['E_m']):+.2f} physics "
+              f"{math.log(r['physics']['E_m']):+.2f}, kinematic stopped "
+              f"{r['kinematic']['stopped']} physics {r['physics']['stopped']}"
               f", verdict {r['verdict']}, invalid robots {len(r['invalid_robots'])}, "
-              f"{sensitivity}", flush=True)
+              f"{sensitivity}{radius_note}", flush=True)
         done += 1
         if args.count is not None and done >= args.count:
             break
