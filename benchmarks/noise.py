@@ -11,7 +11,10 @@ noise model's (``phys - kin`` against ``ideal diff``). Plans whose ideal kinemat
 lies below the physics floor (--floor) are left out: there physics cannot follow any model.
 
     .venv/bin/python benchmarks/noise.py DIR [--trials 8] [--seeds 3] [--particles 8]
-        [--timestep 0.005]
+        [--timestep 0.005] [--realizations 20] [--threads 2] [--level both|noise|walk]
+
+Beside each difference, its 90% bootstrap interval (physics seeds and kinematic
+realizations resampled, 2000 draws, seed 0): the comparison's own sampling resolution.
 
 --timestep 0.00125 runs at the default physics step (~4x slower, lower floor: pass
 --floor -7.31, the default configuration's, as a bound).
@@ -35,6 +38,15 @@ from validation.swarm import FAST_TIMESTEP_S, SwarmOptions, at_timestep, rollout
 LEVELS = (Imperfections(heading_noise_deg=10.0), Imperfections(heading_walk_deg=5.0))
 
 
+def median_difference_interval(phys: np.ndarray, kin: np.ndarray, rng: np.random.Generator,
+                               draws: int = 2000) -> tuple[float, float]:
+    """The 90% bootstrap interval of median(phys) - median(kin), each resampled."""
+    p = np.median(rng.choice(phys, (draws, phys.size)), axis=1)
+    k = np.median(rng.choice(kin, (draws, kin.size)), axis=1)
+    lo, hi = np.percentile(p - k, [5, 95])
+    return float(lo), float(hi)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("folder", type=Path)
@@ -45,12 +57,19 @@ def main() -> None:
                     help="physics floor log E_a (5 ms, 12 robots: -6.34)")
     ap.add_argument("--timestep", type=float, default=FAST_TIMESTEP_S,
                     help="physics step [s] (0.005; the default step is 0.00125)")
+    ap.add_argument("--realizations", type=int, default=20,
+                    help="kinematic realizations per plan and level (20)")
+    ap.add_argument("--threads", type=int, default=2, help="MuJoCo threads (2)")
+    ap.add_argument("--level", choices=["both", "noise", "walk"], default="both",
+                    help="the heading error levels to run (both)")
     args = ap.parse_args()
     t0 = time.perf_counter()
     print(f"physics at {1e3 * args.timestep:g} ms with {args.particles} robots + nominal, "
-          f"{args.seeds} seeds; kinematic: 20 realizations")
+          f"{args.seeds} seeds; kinematic: {args.realizations} realizations")
     print(f"{'plan':10} {'level':24} {'ideal kin':>9} {'phys ideal':>10} {'phys med':>9} "
-          f"{'kin med':>9} {'diff':>7}  {'phys seeds':>15}  {'kin 10-90%':>15}")
+          f"{'kin med':>9} {'diff':>7}  {'diff 90%':>15}  {'phys seeds':>15}  "
+          f"{'kin 10-90%':>15}")
+    rng = np.random.default_rng(0)
     diffs: dict[str, list[float]] = {}
     for m in ("m2", "m8"):
         for t in range(args.trials):
@@ -63,22 +82,29 @@ def main() -> None:
             if ideal < args.floor:
                 print(f"{path.stem:10} (ideal kinematic {ideal:+.2f} below the floor: skipped)")
                 continue
-            base = rollout(plan, hill, at_timestep(SwarmOptions(particles=args.particles),
-                                                   args.timestep)).log_E_a
+            base = rollout(plan, hill, at_timestep(SwarmOptions(
+                particles=args.particles, threads=args.threads), args.timestep)).log_E_a
             for imp in LEVELS:
+                if args.level != "both" and (args.level == "noise") != bool(
+                        imp.heading_noise_deg):
+                    continue
                 name = "noise 10 deg" if imp.heading_noise_deg else "walk 5 deg/sqrt(s)"
                 phys = [rollout(plan, hill, at_timestep(SwarmOptions(
-                    particles=args.particles, imperfections=replace(imp, seed=s)),
-                    args.timestep)) for s in range(args.seeds)]
+                    particles=args.particles, threads=args.threads,
+                    imperfections=replace(imp, seed=s)), args.timestep))
+                    for s in range(args.seeds)]
                 kin = noisy_kinematic(plan, hill, imp, phys[0].time_scale,
-                                      particles=args.particles)
+                                      particles=args.particles,
+                                      realizations=args.realizations)
                 values = [p.log_E_a for p in phys]
                 med = float(np.median(values))
                 d = med - kin.median_log_E_a
+                band = median_difference_interval(np.asarray(values), kin.log_E_a, rng)
                 diffs.setdefault(name, []).append(d)
                 lo, hi = np.percentile(kin.log_E_a, [10, 90])
                 print(f"{path.stem:10} {name:24} {ideal:>+9.3f} {base:>+10.3f} {med:>+9.3f} "
                       f"{kin.median_log_E_a:>+9.3f} {d:>+7.3f}  "
+                      f"[{band[0]:+.2f}, {band[1]:+.2f}]  "
                       f"[{min(values):+.2f}, {max(values):+.2f}]  [{lo:+.2f}, {hi:+.2f}]")
     for name, values in diffs.items():
         a = np.abs(values)
