@@ -35,7 +35,8 @@ from validation.imperfections import Imperfections
 from validation.noisy import noisy_kinematic
 from validation.swarm import FAST_TIMESTEP_S, SwarmOptions, at_timestep, rollout
 
-LEVELS = (Imperfections(heading_noise_deg=10.0), Imperfections(heading_walk_deg=5.0))
+LEVELS = {"noise": ("noise 10 deg", Imperfections(heading_noise_deg=10.0)),
+          "walk": ("walk 5 deg/sqrt(s)", Imperfections(heading_walk_deg=5.0))}
 
 
 def median_difference_interval(phys: np.ndarray, kin: np.ndarray, rng: np.random.Generator,
@@ -60,7 +61,7 @@ def main() -> None:
     ap.add_argument("--realizations", type=int, default=20,
                     help="kinematic realizations per plan and level (20)")
     ap.add_argument("--threads", type=int, default=2, help="MuJoCo threads (2)")
-    ap.add_argument("--level", choices=["both", "noise", "walk"], default="both",
+    ap.add_argument("--level", choices=["both", *LEVELS], default="both",
                     help="the heading error levels to run (both)")
     args = ap.parse_args()
     t0 = time.perf_counter()
@@ -84,11 +85,9 @@ def main() -> None:
                 continue
             base = rollout(plan, hill, at_timestep(SwarmOptions(
                 particles=args.particles, threads=args.threads), args.timestep)).log_E_a
-            for imp in LEVELS:
-                if args.level != "both" and (args.level == "noise") != bool(
-                        imp.heading_noise_deg):
+            for key, (name, imp) in LEVELS.items():
+                if args.level not in ("both", key):
                     continue
-                name = "noise 10 deg" if imp.heading_noise_deg else "walk 5 deg/sqrt(s)"
                 phys = [rollout(plan, hill, at_timestep(SwarmOptions(
                     particles=args.particles, threads=args.threads,
                     imperfections=replace(imp, seed=s)), args.timestep))
