@@ -155,7 +155,7 @@ def test_a_cost_phase_plan_whose_refinement_fails_leaves_the_feasibility_phase_s
     res = Topt(hill).solve(START, NEAR, TOPT_PRESETS["m2"], method="m2")  # type: ignore[arg-type]
     assert res.feasible, res.solver_status
     assert res.plan.meta["options"]["objective"] == "shortest"
-    assert res.stats["cost_phase"]["status"] == "iteration_limit"
+    assert res.stats["cost_phase"]["status"] == "iteration_limit", res.solver_status
     assert "was refined" in res.solver_status and "feasibility phase's" in res.solver_status
 
 
@@ -562,3 +562,47 @@ def test_a_constraint_that_is_not_a_number_is_an_infinite_violation() -> None:
     w = np.zeros(2)
     out = violation_report(nlp, w, w - 1.0, w + 1.0, np.zeros(0))  # type: ignore[arg-type]
     assert out == {"a": 0.0, "b": np.inf, "c": 1.0, "bounds": 0.0}
+
+
+def test_a_plan_that_re_aiming_breaks_is_solved_again_with_a_wider_margin() -> None:
+    """A feasible plan whose D_a < 0 fails only where the executed robot starts a segment
+    (every segment ran) is solved again from itself with ten times the margin, up to
+    twice; a re-solve that fails keeps the plan's failure with both reasons, and a plan
+    broken by flat ground (its segment did not run) is not re-solved."""
+    from dataclasses import replace
+
+    from convnav.hill import PaperHill
+    from convnav.topt import rough
+    from convnav.topt.result import Status
+
+    base = Topt(PaperHill()).solve((-1.0, 0.4), (1.2, 1.9), TOPT_PRESETS["m1"])
+    assert base.feasible
+
+    def fixed(followed: bool, miss: float = 1e-9) -> Any:
+        return replace(base, stats={"reshoot": {"followed": followed, "max_miss": miss,
+                                                "failed_at": None if followed else 3,
+                                                "max_relative_miss": 0.0}})
+
+    options = replace(TOPT_PRESETS["m8"], rk4_substeps=rough.MAX_RK4_SUBSTEPS)
+    for holds_at, calls, ok in ((1e-2, [1e-2], True), (1e-1, [1e-2, 1e-1], True),
+                                (1.0, [1e-2, 1e-1], False)):
+        seen: list[float] = []
+
+        def solve(o: Any, _g: Any, holds_at: float = holds_at, seen: list = seen) -> Any:
+            seen.append(o.margin)
+            return fixed(o.margin >= holds_at)
+
+        res = rough.refine_until_followed(fixed(False), options, solve)
+        assert seen == pytest.approx(calls)
+        assert rough.followed(res) is ok and (res.status is Status.FAILED) is not ok
+    seen.clear()
+    res = rough.refine_until_followed(
+        fixed(False), options, lambda o, g: seen.append(o.margin) or replace(
+            base, status=Status.ITERATION_LIMIT, max_violation=1.0))
+    assert seen == [pytest.approx(1e-2)] and res.status is Status.FAILED
+    assert "D_a constraint fails" in res.solver_status or "da constraint" in res.solver_status
+    assert "solved again with margin 0.01, it ended iteration_limit" in res.solver_status
+    seen.clear()
+    res = rough.refine_until_followed(fixed(False, miss=np.inf), options,
+                                      lambda o, g: seen.append(o.margin) or fixed(True))
+    assert seen == [] and res.status is Status.FAILED

@@ -109,6 +109,26 @@ def d_a_repair(hill: Hill, options: ToptOptions) -> PowerRepair | None:
     return repair
 
 
+# A plan that re-aiming breaks (the mode's constraint fails where the executed robot really
+# starts a segment) is solved again from itself with the margin times MARGIN_GROWTH, up to
+# MARGIN_ROUNDS times: the margin is what the re-aimed heading may move D before it breaks,
+# and it is an NLP parameter (no rebuild). Measured on the Jacksboro crop, m8 pair 0: at
+# the default 1e-3 re-aiming broke D_a < 0 at segment 24 (8 RK4 substeps); solved with
+# 1e-2 from the start it converged and was followed (15.5 s).
+MARGIN_GROWTH = 10.0
+MARGIN_ROUNDS = 2
+MIN_MARGIN = 1e-4  # 1 / map unit: what a zero margin grows from
+
+
+def broken_by_reaiming(res: ToptResult) -> bool:
+    """Whether ``res`` is feasible but not followed only because its mode's constraint
+    fails at an executed segment start under the re-aimed controls (every segment ran and
+    ended on its waypoint: ``violated_at_executed_starts``)."""
+    fix = res.stats.get("reshoot", {})
+    return (res.feasible and not followed(res) and fix.get("failed_at") is not None
+            and not fix.get("out_of_time") and math.isfinite(fix.get("max_miss", math.inf)))
+
+
 def refine_until_followed(res: ToptResult, options: ToptOptions,
                           solve: Callable[[ToptOptions, Guess], ToptResult],
                           affords: Callable[[ToptOptions], bool] = lambda o: True
@@ -127,6 +147,20 @@ def refine_until_followed(res: ToptResult, options: ToptOptions,
         options = finer
         point = Guess(res.positions, res.velocities, res.powers, "coarser shooting")
         res = with_effort(solve(options, point), [res])
+    for _ in range(MARGIN_ROUNDS):
+        if not (broken_by_reaiming(res) and limit - spent(res) >= REFINE_MIN_TIME):
+            break
+        wider = replace(options, margin=MARGIN_GROWTH * max(options.margin, MIN_MARGIN),
+                        time_limit=time_left(limit, spent(res)))
+        point = Guess(res.positions, res.velocities, res.powers, "narrower margin")
+        again = with_effort(solve(wider, point), [res])
+        if not again.feasible:
+            short += (f"; solved again with margin {wider.margin:g}, it ended "
+                      f"{again.status.value}")
+            res = replace(res, iterations=again.iterations, solve_time_s=again.solve_time_s,
+                          build_time_s=again.build_time_s)
+            break
+        options, res = wider, again
     if res.feasible and not followed(res):
         fix = res.stats["reshoot"]
         if fix.get("out_of_time"):

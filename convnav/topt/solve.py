@@ -263,7 +263,8 @@ class Topt:
         first = rough.refine_until_followed(
             self._solve_once(problem, phase1, backend, guess, method), phase1,
             lambda o, g: self._solve_once(problem, o, backend, g, method), self._affords)
-        options = replace(options, rk4_substeps=first.plan.meta["options"]["rk4_substeps"])
+        used = first.plan.meta["options"]  # finer shooting, a wider margin (rough.py)
+        options = replace(options, rk4_substeps=used["rk4_substeps"], margin=used["margin"])
         found = Guess(first.positions, first.velocities, first.powers, "dm_feasibility_phase")
         skip = None
         if not first.feasible:
@@ -283,8 +284,7 @@ class Topt:
             # not worth an NLP build (6-26 s on a DEM) only to evaluate it on the full cost
             return replace(first, status=skip[0], solver_status=f"{skip[1]} (the cost phase's "
                            "NLP was not built for it: the figures are the feasibility phase's)")
-        # the cost phase gets what is left of the limit (and of the deadline: ``within``)
-        second = self._solve_once(
+        second = self._solve_once(  # what is left of the limit and deadline (``within``)
             problem, replace(options, time_limit=rough.time_left(
                 options.time_limit, rough.spent(first))),
             backend, found, method, skip=skip, phase1=first)
