@@ -4,8 +4,10 @@ After a solve on ground that can be flat, ``convnav.topt.reshoot`` re-aims every
 that the executed robot passes through the waypoints. Where it cannot (the accurate flow of
 a segment crosses flat ground or a critical point between the RK4 substeps that the NLP
 checked), the problem is solved again from that solution with twice the RK4 substeps, up to
-MAX_RK4_SUBSTEPS and within what is left of the time limit; a plan still not followed is
-reported as failed, with the segment named.
+MAX_RK4_SUBSTEPS and within what is left of the time limit. A plan that re-aiming breaks
+(its mode's constraint fails where the executed robot really starts a segment) is solved
+again with a wider margin (MARGIN_GROWTH). A plan still not followed is reported as failed,
+with the segment named.
 
 A cost phase (the second of ``Topt``'s two phases) that stops at its limit without
 converging hands back its best feasible iterate (``best_cost_iterate``) when that beats the
@@ -133,7 +135,8 @@ def refine_until_followed(res: ToptResult, options: ToptOptions,
                           solve: Callable[[ToptOptions, Guess], ToptResult],
                           affords: Callable[[ToptOptions], bool] = lambda o: True
                           ) -> ToptResult:
-    """``res``, or the solve with finer shooting from it (module docstring); ``solve``
+    """``res``, or the solve with finer shooting from it, then with a wider margin where
+    re-aiming breaks the mode's constraint (module docstring); ``solve``
     runs one solve with the given options from a guess; ``affords`` says whether the time
     left covers one (its NLP's build included: ``convnav.topt.deadline.Clock.affords``)."""
     limit, short = options.time_limit, ""
