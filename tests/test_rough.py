@@ -568,7 +568,8 @@ def test_a_plan_that_re_aiming_breaks_is_solved_again_with_a_wider_margin() -> N
     """A feasible plan whose D_a < 0 fails only where the executed robot starts a segment
     (every segment ran) is solved again from itself with ten times the margin, up to
     twice; a re-solve that fails keeps the plan's failure with both reasons, and a plan
-    broken by flat ground (its segment did not run) is not re-solved."""
+    broken by flat ground (its segment did not run), or with no time left to run the
+    re-solve, is not re-solved."""
     from dataclasses import replace
 
     from convnav.hill import PaperHill
@@ -606,3 +607,7 @@ def test_a_plan_that_re_aiming_breaks_is_solved_again_with_a_wider_margin() -> N
     res = rough.refine_until_followed(fixed(False, miss=np.inf), options,
                                       lambda o, g: seen.append(o.margin) or fixed(True))
     assert seen == [] and res.status is Status.FAILED
+    res = rough.refine_until_followed(fixed(False), options,
+                                      lambda o, g: seen.append(o.margin) or fixed(True),
+                                      lambda o: False)  # no time to run it
+    assert seen == [] and "no time left to solve it again with margin 0.01" in res.solver_status

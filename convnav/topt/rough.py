@@ -155,6 +155,9 @@ def refine_until_followed(res: ToptResult, options: ToptOptions,
             break
         wider = replace(options, margin=MARGIN_GROWTH * max(options.margin, MIN_MARGIN),
                         time_limit=time_left(limit, spent(res)))
+        if not affords(wider):
+            short += f"; no time left to solve it again with margin {wider.margin:g}"
+            break
         point = Guess(res.positions, res.velocities, res.powers, "narrower margin")
         again = with_effort(solve(wider, point), [res])
         if not again.feasible:
