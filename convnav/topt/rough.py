@@ -176,7 +176,7 @@ def refine_until_followed(res: ToptResult, options: ToptOptions,
         if fix.get("failed_at") is None:
             why = (f"it ends a segment {fix['max_relative_miss']:.3g} of its step off its "
                    f"waypoint ({fix['max_miss']:.3g} map units): a separatrix of the flow")
-        elif math.isfinite(fix["max_miss"]):
+        elif broken_by_reaiming(res):
             why = (f"where it starts segment {fix['failed_at']}, under its re-aimed "
                    f"controls, the {options.mode.value} constraint fails")
         else:
