@@ -12,6 +12,7 @@ lies below the physics floor (--floor) are left out: there physics cannot follow
 
     .venv/bin/python benchmarks/noise.py DIR [--trials 8] [--seeds 3] [--particles 8]
         [--timestep 0.005] [--realizations 20] [--threads 2] [--level both|noise|walk]
+        [--methods m2,m8]
 
 Beside each difference, its 90% bootstrap interval (physics seeds and kinematic
 realizations resampled, 2000 draws, seed 0): the comparison's own sampling resolution.
@@ -63,6 +64,8 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2, help="MuJoCo threads (2)")
     ap.add_argument("--level", choices=["both", *LEVELS], default="both",
                     help="the heading error levels to run (both)")
+    ap.add_argument("--methods", default="m2,m8",
+                    help="the T-OPT methods whose plans are rolled out (m2,m8)")
     args = ap.parse_args()
     t0 = time.perf_counter()
     print(f"physics at {1e3 * args.timestep:g} ms with {args.particles} robots + nominal, "
@@ -72,7 +75,7 @@ def main() -> None:
           f"{'kin 10-90%':>15}")
     rng = np.random.default_rng(0)
     diffs: dict[str, list[float]] = {}
-    for m in ("m2", "m8"):
+    for m in args.methods.split(","):
         for t in range(args.trials):
             path = args.folder / "plans" / f"{m}_{t:04d}.json"
             if not path.is_file():

@@ -181,17 +181,34 @@ def segment_substeps(
 ) -> list[Sym]:
     """The states after each of the ``substeps`` RK4 steps of segment i's controller from
     q over dt (the last is q(dt))."""
+    return substeps_with_error(fun, q, v, p, dt, substeps)[0]
+
+
+def substeps_with_error(
+    fun: AnyHillFunctions, q: Sym, v: Sym, p: Sym, dt: float, substeps: int
+) -> tuple[list[Sym], Sym]:
+    """``segment_substeps``' states, and the sum over its RK4 steps of the squared local
+    error estimate of the embedded third-order pair: (h/6)^2 |k4 - f(z_next)|^2, the
+    difference from y + h/6 (k1 + 2 k2 + 2 k3 + f(z_next)), which is of order 3. f(z_next)
+    is the next step's k1, so the estimate costs one field evaluation per segment. The
+    states are those of ``formulas.rk4``, operation for operation."""
     m = segment_field(fun, q, v, p)
 
-    def f(z: Sym) -> tuple[Sym, float]:
+    def f(z: Sym) -> Sym:
         g = fun.grad(z)
-        return m @ g * ca.dot(g, g) ** (-0.5 * p), 0.0
+        return m @ g * ca.dot(g, g) ** (-0.5 * p)
 
-    out, z = [], q
+    h = dt / substeps
+    out, z, k1, err = [], q, f(q), 0.0
     for _ in range(substeps):
-        z = rk4(f, z, dt / substeps, 1)[0]
+        k2 = f(z + 0.5 * h * k1)
+        k3 = f(z + 0.5 * h * k2)
+        k4 = f(z + h * k3)
+        z = z + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         out.append(z)
-    return out
+        k1 = f(z)
+        err = err + (h / 6.0) ** 2 * ca.sumsqr(k4 - k1)
+    return out, err
 
 
 def transition_function(fun: AnyHillFunctions, dt: float, substeps: int) -> ca.Function:

@@ -611,3 +611,96 @@ def test_a_plan_that_re_aiming_breaks_is_solved_again_with_a_wider_margin() -> N
                                       lambda o, g: seen.append(o.margin) or fixed(True),
                                       lambda o: False)  # no time to run it
     assert seen == [] and "no time left to solve it again with margin 0.01" in res.solver_status
+
+
+def _fsal_estimate(hill: Any, q: np.ndarray, v: np.ndarray, p: float, dt: float,
+                   n: int) -> tuple[np.ndarray, float]:
+    """Segment i's RK4 end and its error estimate, in numpy from the hill's gradient: the
+    controller alpha R(theta) fixed by the velocity v at q, then n RK4 steps, each step's
+    estimate (h/6) |k4 - f(z_next)| (the embedded third-order pair), root-sum-squared."""
+    g0 = hill.gradient(q)
+    alpha = np.linalg.norm(v) / np.linalg.norm(g0) ** (1.0 - p)
+    theta = np.arctan2(v[1], v[0]) - np.arctan2(g0[1], g0[0])
+
+    def f(z: np.ndarray) -> np.ndarray:
+        return np.asarray(power_field(hill, z, theta, p, alpha))
+
+    h, z, total = dt / n, np.array(q, dtype=float), 0.0
+    for _ in range(n):
+        k1 = f(z)
+        k2 = f(z + 0.5 * h * k1)
+        k3 = f(z + 0.5 * h * k2)
+        k4 = f(z + h * k3)
+        z = z + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        total += (h / 6.0 * np.linalg.norm(k4 - f(z))) ** 2
+    return z, float(np.sqrt(total))
+
+
+def test_the_shooting_s_error_estimate_is_the_embedded_pair_s(hill: object) -> None:
+    """``substeps_with_error``: the states of ``formulas.rk4`` exactly, and the estimate of
+    an independent numpy RK4; it falls as h^3.5 (each step's h^4, twice the steps), and
+    it tracks the shooting's true error against an accurate integration."""
+    import casadi as ca
+
+    from convnav.symbolic import CellHillFunctions, HillFunctions, segment_substeps
+    from convnav.symbolic import substeps_with_error as swe
+
+    work, _ = working_hill(hill)  # type: ignore[arg-type]
+    funs = HillFunctions(work)
+    assert not isinstance(funs, CellHillFunctions)
+    q, v = np.array([0.3, 0.45]), np.array([0.02, -0.05])
+    qs, vs, ps = ca.SX.sym("q", 2), ca.SX.sym("v", 2), ca.SX.sym("p")
+    for p in (0.0, 1.0, 2.0):
+        ests = []
+        for n in (4, 8):
+            pts, err = swe(funs, qs, vs, ps, 1.0, n)
+            old = segment_substeps(funs, qs, vs, ps, 1.0, n)
+            fun = ca.Function("f", [qs, vs, ps], [pts[-1], old[-1], err])
+            new_end, old_end, err2 = (np.asarray(x, dtype=float).ravel()
+                                      for x in fun(q, v, p))
+            end, est = _fsal_estimate(work, q, v, p, 1.0, n)
+            assert np.array_equal(new_end, old_end)
+            np.testing.assert_allclose(new_end, end, rtol=1e-12)
+            np.testing.assert_allclose(float(np.sqrt(err2[0])), est, rtol=1e-9)
+            ests.append(est)
+        assert 6.0 < ests[0] / ests[1] < 20.0  # 2^3.5 = 11.3
+        g0 = work.gradient(q)
+        alpha = np.linalg.norm(v) / np.linalg.norm(g0) ** (1.0 - p)
+        theta = np.arctan2(v[1], v[0]) - np.arctan2(g0[1], g0[0])
+        acc = solve_ivp(lambda t, z, c=(theta, p, alpha): power_field(work, z, *c),
+                        (0.0, 1.0), q, rtol=1e-12, atol=1e-14).y[:, -1]
+        true = np.linalg.norm(_fsal_estimate(work, q, v, p, 1.0, 4)[0] - acc)
+        assert 0.1 * true < ests[0] < 100.0 * true  # an estimate of the right size
+
+
+def test_the_shooting_s_error_is_bounded_on_rough_ground_only(hill: object) -> None:
+    """On ground that can be flat every segment's estimate is held under ``step_error``
+    (STEP_ERROR unless given); on the paper hill there is no such block. A bound far below
+    what the unbounded solve reaches is met by the solve that has it."""
+    from dataclasses import replace
+
+    from convnav.discretization import Discretization
+    from convnav.topt.warm import STEP_ERROR, with_slopes
+
+    options = replace(TOPT_PRESETS["m8"], grid=Discretization(n=8, dt=TOPT_PRESETS["m8"].grid.dt))
+    topt = Topt(hill)  # type: ignore[arg-type]
+    assert with_slopes(topt.work, options).step_error == STEP_ERROR
+    paper = Topt(hill_from_spec({"kind": "paper"}))
+    assert with_slopes(paper.work, options).step_error == 0.0
+    assert "step_error" not in [b.name for b in paper.nlp(with_slopes(paper.work, options))[0]
+                                .blocks]
+
+    def largest(res: Any) -> float:
+        pos = res.positions / topt.scale  # plan units -> the NLP's map units
+        vel = res.velocities / topt.scale
+        n = res.plan.meta["options"]["rk4_substeps"]  # 2 unless refined
+        return max(_fsal_estimate(topt.work, pos[i], vel[i], res.powers[i],
+                                  options.grid.dt, n)[1] for i in range(len(pos) - 1))
+
+    free = topt.solve(START, GOAL, replace(options, step_error=0.0))
+    assert free.feasible, free.solver_status
+    tight = 0.5 * largest(free)
+    bounded = topt.solve(START, GOAL, replace(options, step_error=tight))
+    assert bounded.feasible, bounded.solver_status
+    assert "step_error" in bounded.violations
+    assert largest(bounded) <= tight * (1.0 + 1e-6)

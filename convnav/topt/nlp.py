@@ -47,7 +47,7 @@ from convnav.symbolic import (
     CellHillFunctions,
     segment_field,
     segment_jacobian,
-    segment_substeps,
+    substeps_with_error,
     sym_entries,
     transition_function,
     velocity_jacobian,
@@ -121,18 +121,22 @@ class ToptNlp:
                 offset += size
 
             # Dynamics: the executed flow (exact) or the paper's Euler step (20).
-            nxt = []
+            nxt, errs = [], []
             inner: list[list[ca.SX]] = []  # RK4 substep states inside each segment (exact)
             for i in range(k):
                 if options.transcription is Transcription.EXACT:
-                    pts = segment_substeps(hill_funs, q[:, i], v[:, i], p[i], dt,
-                                           options.rk4_substeps)
+                    pts, err = substeps_with_error(hill_funs, q[:, i], v[:, i], p[i], dt,
+                                                   options.rk4_substeps)
                     nxt.append(q[:, i + 1] - pts[-1])
                     inner.append(pts[:-1])
+                    errs.append(err)
                 else:
                     nxt.append(q[:, i + 1] - q[:, i] - v[:, i] * dt)
                     inner.append([])
             add("dynamics", ca.horzcat(*nxt), 0.0, 0.0)
+            if options.step_error and errs:  # the shooting's own error, bounded per segment
+                add("step_error", ca.vertcat(*[e / options.step_error**2 for e in errs]),
+                    -np.inf, 1.0)
             ceiling = options.max_slope or 0.0
             steep = 0.0 < ceiling < np.inf
             if options.min_slope or steep:

@@ -121,7 +121,12 @@ class ToptOptions:
     |grad h| a waypoint or RK4 substep may reach (None: the hill's planning floor,
     ``convnav.flat.planning_slope``; 0 on the paper hill, which has no flat ground);
     ``max_slope``: the largest (None: the hill's ``max_slope``, a DEM's traversable
-    limit; 0 or inf: no bound).
+    limit; 0 or inf: no bound). ``step_error`` [map units, ``convnav.scale``]: the largest
+    RK4 error estimate of a segment of the exact transcription (the root of the sum of its
+    steps' squared estimates, ``convnav.symbolic.substeps_with_error``); None: the hill's
+    (``convnav.topt.warm.STEP_ERROR`` on ground that can be flat, where a segment's speed
+    |grad h|^(1-p) can change many-fold between substeps; none on the paper hill); 0: no
+    bound.
     """
 
     mode: Mode = Mode.NONE
@@ -141,6 +146,7 @@ class ToptOptions:
     time_limit: float = 60.0
     min_slope: float | None = None
     max_slope: float | None = None
+    step_error: float | None = None
 
     def __post_init__(self) -> None:
         for name, enum in (("mode", Mode), ("objective", Objective),
@@ -166,6 +172,8 @@ class ToptOptions:
         if self.max_slope is not None and not (self.max_slope == math.inf
                                                or self.max_slope >= 0.0):
             check_number("max_slope", self.max_slope, low=0.0)
+        if self.step_error is not None:
+            check_number("step_error", self.step_error, low=0.0)
         check_number("time_limit", self.time_limit)
         if self.time_limit <= 0:
             raise InvalidParameterError(f"`time_limit` must be > 0, got {self.time_limit!r}")
@@ -179,7 +187,8 @@ class ToptOptions:
     def shape_key(self) -> tuple[object, ...]:
         """What the compiled NLP depends on; start, goal, bounds and weights are inputs."""
         return (self.grid.n, self.grid.dt, self.mode, self.objective, self.transcription,
-                self.rk4_substeps, self.path_wise, self.min_slope, self.max_slope)
+                self.rk4_substeps, self.path_wise, self.min_slope, self.max_slope,
+                self.step_error)
 
     @property
     def path_wise(self) -> bool:
@@ -347,6 +356,7 @@ def options_summary(options: ToptOptions) -> dict[str, Any]:
         "p_bounds": list(options.p_bounds), "n": options.grid.n, "dt": options.grid.dt,
         "transcription": options.transcription.value, "rk4_substeps": options.rk4_substeps,
         "margin": options.margin, "goal_tolerance": options.goal_tolerance,
+        "step_error": options.step_error,
         "weights": {"sigma": wt.sigma, "nu": wt.nu, "gamma": wt.gamma, "rho": wt.rho,
                     "epsilon": wt.epsilon, "endpoint_max": wt.endpoint_max,
                     "endpoint_det": wt.endpoint_det},
