@@ -183,6 +183,8 @@ def test_topt_on_a_grid_hill(topt: Topt) -> None:
         (lambda t: t.solve((0.0, 1.0), (0, 2), ToptOptions(grid=Discretization(10, 0.0))),
          "`dt`"),
         (lambda t: t.solve((0.0, 1.0), (0, 2), ToptOptions(mode="dx")), "`mode`"),
+        (lambda t: ToptOptions(step_error=-1e-3), "`step_error`"),
+        (lambda t: ToptOptions(step_error=np.nan), "`step_error`"),
         (lambda t: t.solve((0.0, 1.0), (0, 2), backend="cplex"), "`backend`"),
         (lambda t: t.solve((np.nan, 1.0), (0, 2)), "`start`"),
     ],
