@@ -674,8 +674,9 @@ def test_the_shooting_s_error_estimate_is_the_embedded_pair_s(hill: object) -> N
 
 
 def test_the_shooting_s_error_is_bounded_on_rough_ground_only(hill: object) -> None:
-    """On ground that can be flat every segment's estimate is held under ``step_error``
-    (STEP_ERROR unless given); on the paper hill there is no such block. A bound far below
+    """On ground that can be flat, under a contraction constraint, every segment's
+    estimate is held under ``step_error`` (STEP_ERROR unless given); without a constraint
+    and on the paper hill there is no such block. A bound far below
     what the unbounded solve reaches is met by the solve that has it."""
     from dataclasses import replace
 
@@ -685,6 +686,7 @@ def test_the_shooting_s_error_is_bounded_on_rough_ground_only(hill: object) -> N
     options = replace(TOPT_PRESETS["m8"], grid=Discretization(n=8, dt=TOPT_PRESETS["m8"].grid.dt))
     topt = Topt(hill)  # type: ignore[arg-type]
     assert with_slopes(topt.work, options).step_error == STEP_ERROR
+    assert with_slopes(topt.work, TOPT_PRESETS["m2"]).step_error == 0.0  # no constraint
     paper = Topt(hill_from_spec({"kind": "paper"}))
     assert with_slopes(paper.work, options).step_error == 0.0
     assert "step_error" not in [b.name for b in paper.nlp(with_slopes(paper.work, options))[0]

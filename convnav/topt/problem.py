@@ -124,9 +124,9 @@ class ToptOptions:
     limit; 0 or inf: no bound). ``step_error`` [map units, ``convnav.scale``]: the largest
     RK4 error estimate of a segment of the exact transcription (the root of the sum of its
     steps' squared estimates, ``convnav.symbolic.substeps_with_error``); None: the hill's
-    (``convnav.topt.warm.STEP_ERROR`` on ground that can be flat, where a segment's speed
-    |grad h|^(1-p) can change many-fold between substeps; none on the paper hill); 0: no
-    bound.
+    (``convnav.topt.warm.STEP_ERROR`` under a contraction constraint on ground that can
+    be flat, where a segment's speed |grad h|^(1-p) can change many-fold between
+    substeps; none without a constraint or on the paper hill); 0: no bound.
     """
 
     mode: Mode = Mode.NONE

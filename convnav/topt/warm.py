@@ -22,28 +22,33 @@ from typing import TYPE_CHECKING
 from convnav.contraction import curvature_cells
 from convnav.flat import max_slope, planning_slope
 from convnav.hill import Hill
-from convnav.topt.problem import Objective, ToptOptions
+from convnav.topt.problem import Mode, Objective, ToptOptions
 from convnav.topt.rough import MAX_RK4_SUBSTEPS
 
 if TYPE_CHECKING:
     from convnav.topt.solve import Topt
 
-# The bound on a segment's RK4 error estimate on ground that can be flat [map units]. On
-# the Jacksboro crop m8's plans that the executed robot could not follow (pairs 7 and 9)
-# had one segment each at p = 2 whose estimate was 0.03 (its accurate end 0.015 from the
-# shooting's, its path down to 0.7-1.4 of the flat threshold), against a median of 1e-6.
+# The bound on a segment's RK4 error estimate on ground that can be flat [map units], for
+# the modes with a contraction constraint. On the Jacksboro crop m8's plans that the
+# executed robot could not follow (pairs 7 and 9) had one segment each at p = 2 whose RK4
+# end was 0.015 from the accurate one (pair 7: estimate 0.034), its path down to 0.7-1.4
+# of the flat threshold; the median segment's error was 2e-7. With it m8 planned 28 of 50
+# pairs there (15 before); m2 (no constraint) 44 against 48 and slower (median 49.6 s
+# against 37.9 s), so the modes without a constraint keep none (docs/hills.md).
 STEP_ERROR = 2e-3
 
 
 def with_slopes(work: Hill, options: ToptOptions) -> ToptOptions:
     """``options`` with the slope bounds that are None set from the hill (map units): the
     flat-ground floor (``convnav.flat.planning_slope``), the steepest drivable slope, and
-    the shooting's error bound (``STEP_ERROR`` where the ground can be flat)."""
+    the shooting's error bound (``STEP_ERROR`` under a contraction constraint where the
+    ground can be flat)."""
     if None not in (options.min_slope, options.max_slope, options.step_error):
         return options
     ceiling = max_slope(work) if options.max_slope is None else options.max_slope
     floor = planning_slope(work) if options.min_slope is None else options.min_slope
-    error = (STEP_ERROR if planning_slope(work) else 0.0) if options.step_error is None \
+    bounded = planning_slope(work) and options.mode is not Mode.NONE
+    error = (STEP_ERROR if bounded else 0.0) if options.step_error is None \
         else options.step_error
     return replace(options, min_slope=floor, max_slope=ceiling or 0.0, step_error=error)
 
