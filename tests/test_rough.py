@@ -613,14 +613,19 @@ def test_a_plan_that_re_aiming_breaks_is_solved_again_with_a_wider_margin() -> N
     assert seen == [] and "no time left to solve it again with margin 0.01" in res.solver_status
 
 
+def _controls(hill: Any, q: np.ndarray, v: np.ndarray, p: float) -> tuple[float, float]:
+    """(theta, alpha) of the controller whose velocity at q is v at power p."""
+    g0 = hill.gradient(q)
+    alpha = np.linalg.norm(v) / np.linalg.norm(g0) ** (1.0 - p)
+    return float(np.arctan2(v[1], v[0]) - np.arctan2(g0[1], g0[0])), float(alpha)
+
+
 def _fsal_estimate(hill: Any, q: np.ndarray, v: np.ndarray, p: float, dt: float,
                    n: int) -> tuple[np.ndarray, float]:
     """Segment i's RK4 end and its error estimate, in numpy from the hill's gradient: the
     controller alpha R(theta) fixed by the velocity v at q, then n RK4 steps, each step's
     estimate (h/6) |k4 - f(z_next)| (the embedded third-order pair), root-sum-squared."""
-    g0 = hill.gradient(q)
-    alpha = np.linalg.norm(v) / np.linalg.norm(g0) ** (1.0 - p)
-    theta = np.arctan2(v[1], v[0]) - np.arctan2(g0[1], g0[0])
+    theta, alpha = _controls(hill, q, v, p)
 
     def f(z: np.ndarray) -> np.ndarray:
         return np.asarray(power_field(hill, z, theta, p, alpha))
@@ -664,9 +669,7 @@ def test_the_shooting_s_error_estimate_is_the_embedded_pair_s(hill: object) -> N
             np.testing.assert_allclose(float(np.sqrt(err2[0])), est, rtol=1e-9)
             ests.append(est)
         assert 6.0 < ests[0] / ests[1] < 20.0  # 2^3.5 = 11.3
-        g0 = work.gradient(q)
-        alpha = np.linalg.norm(v) / np.linalg.norm(g0) ** (1.0 - p)
-        theta = np.arctan2(v[1], v[0]) - np.arctan2(g0[1], g0[0])
+        theta, alpha = _controls(work, q, v, p)
         acc = solve_ivp(lambda t, z, c=(theta, p, alpha): power_field(work, z, *c),
                         (0.0, 1.0), q, rtol=1e-12, atol=1e-14).y[:, -1]
         true = np.linalg.norm(_fsal_estimate(work, q, v, p, 1.0, 4)[0] - acc)
