@@ -4,16 +4,19 @@ The DEM is matplotlib's Jacksboro SRTM crop (docs/hills.md) unless --hill SPEC.j
 another. Pairs: the experiment's (``convnav.trials.experiment_pairs``, seed 0) on each hill.
 
 * simulate: the straight-line plan (49 segments, N = 50) of each pair, simulated with 40
-  particles; median wall time and mean evaluations per hill and the ratio (target: DEM at
-  most 2x the paper's), with the DEM's spline evaluated by numpy and by the compiled loop
-  (``convnav.cspline``, built in a fresh private cache folder); beside them the paper hill
-  sampled on a grid of the DEM's shape (compiled spline, the paper's pairs), which tells
-  the spline's cost from the terrain's;
+  particles, each timed as the least of --repeats runs, interleaved plan by plan over the
+  hills (this machine's speed varies up to 2x from minute to minute); median wall time and
+  mean evaluations per hill and the ratio (target: DEM at most 2x the paper's), with the
+  DEM's spline evaluated by the compiled loop (the default, ``convnav.cspline``, built in a
+  fresh private cache folder) and by numpy (CONVNAV_SPLINE_CODEGEN=off); beside them the
+  paper hill sampled on a grid of the DEM's shape (compiled spline, the paper's pairs),
+  which tells the spline's cost from the terrain's;
 * methods: m1, m2, m8 (T-OPT) and m3 (B-RRT) on the first --method-pairs pairs of each hill:
   success, plans that end in their goal square, median time, and the longest run against the
   method's own time limit; the ratio of T-OPT m2's median solve (target: at most 3x).
 
-    .venv/bin/python benchmarks/dem.py [--pairs 20] [--method-pairs 10] [--hill SPEC.json]
+    .venv/bin/python benchmarks/dem.py [--pairs 20] [--method-pairs 10] [--repeats 5]
+                                       [--hill SPEC.json]
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import os
 import statistics
 import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -50,20 +54,34 @@ def _paper_grid(shape: tuple[int, int]) -> GridHill:
                     (d.y_min, d.y_max))
 
 
-def _simulate_times(hill: Hill, pairs: Any) -> tuple[list[float], int, list[int]]:
-    """Simulation times of the straight lines that stay off flat ground, how many reach it
-    (those end in an error, and are left out of the times), and the evaluations."""
-    out, flat, evaluations = [], 0, []
-    for start, goal in pairs:
-        plan = straight_line_plan(hill, start, goal)
-        t = time.perf_counter()
-        try:
-            evaluations.append(simulate(plan, hill).n_evaluations)
-        except SimulationError:
-            flat += 1
-            continue
-        out.append(time.perf_counter() - t)
-    return out, flat, evaluations
+def _simulate_times(cases: dict[str, tuple[Hill, Any]], repeats: int
+                    ) -> dict[str, tuple[list[float], int, list[int]]]:
+    """Per case (hill, pairs): the simulation times of the straight lines that stay off flat
+    ground, each the least of ``repeats`` runs, interleaved plan by plan over the cases so
+    that a slow spell of the machine falls on all of them alike; how many reach flat ground
+    (those end in an error, and are left out of the times); the evaluations."""
+    plans = {k: [straight_line_plan(h, s, g) for s, g in pairs] for k, (h, pairs) in
+             cases.items()}
+    best: dict[str, dict[int, float]] = {k: {} for k in cases}
+    flat = dict.fromkeys(cases, 0)
+    evaluations: dict[str, list[int]] = {k: [] for k in cases}
+    for r in range(repeats):
+        for i in range(max(len(v) for v in plans.values())):
+            for k, (hill, _) in cases.items():
+                if i >= len(plans[k]) or (r and i not in best[k]):
+                    continue
+                plan = plans[k][i]
+                t = time.perf_counter()
+                try:
+                    n = simulate(plan, hill).n_evaluations
+                except SimulationError:
+                    flat[k] += 1
+                    continue
+                dt = time.perf_counter() - t
+                best[k][i] = min(best[k].get(i, dt), dt)
+                if not r:
+                    evaluations[k].append(n)
+    return {k: (list(best[k].values()), flat[k], evaluations[k]) for k in cases}
 
 
 def _methods(hill: Hill, pairs: Any) -> dict[str, dict[str, Any]]:
@@ -90,35 +108,38 @@ def main() -> None:
     ap.add_argument("--pairs", type=int, default=20)
     ap.add_argument("--method-pairs", type=int, default=10)
     ap.add_argument("--hill", default=None)
+    ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
-    os.environ.pop(SPLINE_ENV, None)
 
     def dem_hill() -> Hill:
         return load_hill(args.hill) if args.hill else hill_from_spec(jacksboro_spec(CROP))
 
+    os.environ[SPLINE_ENV] = "off"
+    numpy_dem = dem_hill()
+    cache = tempfile.TemporaryDirectory()  # kept to the end: planners build hills too
+    # the default evaluator (compiled), built afresh in a private folder
+    os.environ[SPLINE_ENV] = str(Path(cache.name, "spline"))
     dem = dem_hill()
-    hills = {"paper": PaperHill(), "dem": dem}
+    if not isinstance(dem, GridHill) or dem.spline._ctable is None:
+        raise SystemExit("--hill: a grid or DEM hill whose spline compiles (a C compiler)")
+    grid = _paper_grid(dem.shape)
+    hills: dict[str, Hill] = {"paper": PaperHill(), "dem": dem}
     pairs = {k: experiment_pairs(h, args.pairs, seed=0) for k, h in hills.items()}
-    with tempfile.TemporaryDirectory() as cache:
-        os.environ[SPLINE_ENV] = cache
-        compiled = dem_hill()
-        if not isinstance(compiled, GridHill):
-            raise SystemExit(f"--hill: a grid or DEM hill, got {type(compiled).__name__}")
-        grid = _paper_grid(compiled.shape)
-        del os.environ[SPLINE_ENV]
-        runs = {k: _simulate_times(h, pairs[k]) for k, h in hills.items()}
-        runs["dem compiled"] = _simulate_times(compiled, pairs["dem"])
-        runs["paper grid"] = _simulate_times(grid, pairs["paper"])
+    runs = _simulate_times({"paper": (hills["paper"], pairs["paper"]),
+                            "dem numpy": (numpy_dem, pairs["dem"]),
+                            "dem": (dem, pairs["dem"]),
+                            "paper grid": (grid, pairs["paper"])}, args.repeats)
     sim = {k: statistics.median(times) for k, (times, _, _) in runs.items()}
     ev = {k: statistics.mean(e) for k, (_, _, e) in runs.items()}
-    print(f"simulate, straight line (49 segments, 40 particles), {args.pairs} pairs: median "
-          f"paper {sim['paper']:.3f} s, DEM {sim['dem']:.3f} s (ratio "
-          f"{sim['dem'] / sim['paper']:.2f}), DEM with the compiled spline "
-          f"{sim['dem compiled']:.3f} s (ratio {sim['dem compiled'] / sim['paper']:.2f}; "
-          f"target <= 2); straight lines that reach flat ground, left out: paper "
-          f"{runs['paper'][1]}, DEM {runs['dem'][1]}")
-    print(f"evaluations per plan: paper {ev['paper']:.0f}, DEM {ev['dem compiled']:.0f} (ratio "
-          f"{ev['dem compiled'] / ev['paper']:.2f}); the paper hill as a {grid.shape[0]} x "
+    print(f"simulate, straight line (49 segments, 40 particles), {args.pairs} pairs, least of "
+          f"{args.repeats} interleaved runs each: median paper {sim['paper']:.3f} s, DEM "
+          f"{sim['dem']:.3f} s (compiled spline, the default; ratio "
+          f"{sim['dem'] / sim['paper']:.2f}; target <= 2), DEM with numpy "
+          f"({SPLINE_ENV}=off) {sim['dem numpy']:.3f} s (ratio "
+          f"{sim['dem numpy'] / sim['paper']:.2f}); straight lines that reach flat ground, left "
+          f"out: paper {runs['paper'][1]}, DEM {runs['dem'][1]}")
+    print(f"evaluations per plan: paper {ev['paper']:.0f}, DEM {ev['dem']:.0f} (ratio "
+          f"{ev['dem'] / ev['paper']:.2f}); the paper hill as a {grid.shape[0]} x "
           f"{grid.shape[1]} grid (compiled spline): {sim['paper grid']:.3f} s (ratio "
           f"{sim['paper grid'] / sim['paper']:.2f}), {ev['paper grid']:.0f} evaluations")
     if args.method_pairs <= 0:

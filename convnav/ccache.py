@@ -88,13 +88,28 @@ def check_cache_dir(path: Path, env: str) -> Path:
     return path
 
 
+OFF = ("", "off")  # what $CONVNAV_*_CODEGEN may be set to for "no compiled code"
+
+
 def cache_dir(explicit: str | Path | None, env: str) -> Path | None:
     """The cache directory, absolute and checked (``check_cache_dir``): the explicit one,
-    else $``env``, else None (off)."""
-    chosen = explicit if explicit is not None else os.environ.get(env) or None
-    if chosen is None:
+    else $``env``, else None (off; also for $``env`` set to "" or "off")."""
+    chosen = explicit if explicit is not None else os.environ.get(env)
+    if chosen is None or (isinstance(chosen, str) and chosen.strip().lower() in OFF):
         return None
     return check_cache_dir(Path(chosen).expanduser().absolute(), env)
+
+
+def default_cache_dir() -> Path | None:
+    """Where a cache that is on by default lives: ``$XDG_CACHE_HOME/convnav`` (an absolute
+    path), else ``~/.cache/convnav``; None without a home directory."""
+    base = os.environ.get("XDG_CACHE_HOME", "")
+    if os.path.isabs(base):
+        return Path(base, "convnav")
+    try:
+        return Path.home() / ".cache" / "convnav"
+    except (RuntimeError, KeyError):
+        return None
 
 
 def check_cache_environment() -> None:

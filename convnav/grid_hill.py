@@ -166,6 +166,11 @@ class GridHill:
         t = self.spline.table(as_points(q), 2)
         return t[..., _GRADIENT_ROWS, _GRADIENT_COLS], t[..., _HESSIAN_ROWS, _HESSIAN_COLS]
 
+    def compiled_rhs(self, live: NDArray[np.bool_], ctl: tuple[float, ...]) -> Any:
+        """The simulator's compiled right-hand side for one segment, or None
+        (``UniformSpline.compiled_rhs``)."""
+        return self.spline.compiled_rhs(live, ctl)
+
     def derivative_bounds(self, lo: ArrayLike, hi: ArrayLike
                           ) -> tuple[FloatArray, FloatArray]:
         """Bounds on ||H|| and ||dH/dq_k|| over a box (``UniformSpline.derivative_bounds``),

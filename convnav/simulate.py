@@ -47,7 +47,7 @@ from scipy.integrate import solve_ivp
 from convnav.errors import InvalidParameterError, SimulationError
 from convnav.flat import min_slope
 from convnav.formulas import rotate
-from convnav.hill import Hill
+from convnav.hill import Domain, Hill
 from convnav.pathcheck import PROVEN, REFUTED, prove_segment, segment_max_dm
 from convnav.plan import Plan
 from convnav.simresult import (
@@ -62,6 +62,7 @@ from convnav.simresult import (
 )
 from convnav.stops import (
     REACH_FRACTION,
+    GradientMemo,
     flat_event,
     leave_event,
     point_text,
@@ -81,11 +82,13 @@ SegmentObserver = Callable[[int, FloatArray, FloatArray, FloatArray, FloatArray]
 
 
 def _segment_rhs(
-    hill: Hill, npos: int, theta: float, p: float, alpha: float, moving: NDArray[np.bool_]
+    hill: Hill, npos: int, theta: float, p: float, alpha: float, moving: NDArray[np.bool_],
+    memo: GradientMemo | None = None, where: Domain | None = None,
 ) -> Callable[[float, FloatArray], FloatArray]:
     """The right-hand side for one segment: particle velocities, dPhi/dt, d(arc length)/dt,
     d(log det Phi)/dt.
     Robots where ``moving`` (n + 1,) is False stand still (they stopped on flat ground).
+    ``memo`` keeps each evaluation's gradients for the flat-ground event (``convnav.stops``).
 
     Written for speed (it is called ~700-3000 times per plan): one vectorized gradient call for
     all robots (with the nominal's Hessian in the same pass where the hill offers
@@ -94,11 +97,24 @@ def _segment_rhs(
     with).
     """
     c, s = math.cos(theta), math.sin(theta)
+    compiled = getattr(hill, "compiled_rhs", None)
+    box = reach(hill) if where is None else where
+    kernel = None if compiled is None else compiled(
+        moving, (c, s, p, alpha, box.x_min, box.x_max, box.y_min, box.y_max))
+    if kernel is not None:  # a grid hill's compiled evaluator: these formulas in C
+        def fast(t: float, z: FloatArray) -> FloatArray:
+            out, least, gap, fast.finite = kernel(z)  # type: ignore[attr-defined]
+            if memo is not None:
+                memo.keep(t, z, least=least, gap=gap)
+            return out
+
+        fast.finite = True  # type: ignore[attr-defined]
+        return fast
     half_p = -0.5 * p
     both = getattr(hill, "gradient_and_hessian", None)
     still = None if moving.all() else ~moving
 
-    def rhs(_t: float, z: FloatArray) -> FloatArray:
+    def rhs(t: float, z: FloatArray) -> FloatArray:
         pos = z[:npos].reshape(-1, 2)
         if both is not None:
             g, hs_all = both(pos)
@@ -106,6 +122,8 @@ def _segment_rhs(
         else:
             g = hill.gradient(pos)
             hs = hill.hessian(z[:2])
+        if memo is not None:
+            memo.keep(t, z, g)
         gx, gy = g[:, 0], g[:, 1]
         sc = alpha * (gx * gx + gy * gy) ** half_p
         if still is not None:
@@ -148,8 +166,10 @@ EVALUATION_BUDGET_PER_SEGMENT = 2_000
 
 def _budgeted(rhs: Callable[[float, FloatArray], FloatArray], left: int,
               segment: int) -> Callable[[float, FloatArray], FloatArray]:
-    """``rhs`` that raises SimulationError after ``left`` more evaluations."""
+    """``rhs`` that raises SimulationError after ``left`` more evaluations, or at a velocity
+    that is not finite (an ``rhs`` with the attribute ``finite`` says so itself)."""
     count = [0]
+    reports = hasattr(rhs, "finite")
 
     def f(t: float, z: FloatArray) -> FloatArray:
         count[0] += 1
@@ -158,7 +178,7 @@ def _budgeted(rhs: Callable[[float, FloatArray], FloatArray], left: int,
                 f"segment {segment}: the integrator's budget of evaluations is spent at "
                 f"t = {t:.6g} s (the plan's dynamics are too stiff or too long to follow)")
         out = rhs(t, z)
-        if not np.all(np.isfinite(out)):
+        if not (rhs.finite if reports else np.isfinite(out).all()):  # type: ignore[attr-defined]
             raise SimulationError(
                 f"segment {segment}: the controller's velocity is not finite at t = {t:.6g} s "
                 "(|grad h|^-p overflows, or grad h = 0 where a robot is)")
@@ -257,10 +277,11 @@ def simulate(
         ts_parts, ys_parts = [np.array([t0])], [y[:, None].copy()]
         tk = t0
         while True:  # until the segment's end; a robot that stops restarts the rest
-            rhs = _budgeted(_segment_rhs(hill, npos, theta, p, alpha, moving.copy()),
-                            budget - nfev, k)
-            events = [leave_event(where, npos, moving.copy()),
-                      flat_event(hill, npos, slope, moving.copy())]
+            memo = GradientMemo()
+            rhs = _budgeted(_segment_rhs(hill, npos, theta, p, alpha, moving.copy(), memo,
+                                         where), budget - nfev, k)
+            events = [leave_event(where, npos, moving.copy(), memo),
+                      flat_event(hill, npos, slope, moving.copy(), memo)]
             first = {} if step is None or not tk < t1 else {"first_step": min(step, t1 - tk)}
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
                 sol = solve_ivp(rhs, (tk, t1), y, method="RK45", rtol=rtol, atol=atol,

@@ -138,11 +138,28 @@ class UniformSpline:
         oy, ox = np.mgrid[0:4, 0:4]
         self._scale = 1.0 / (self.dx**ox * self.dy**oy)
         self._maxima: dict[tuple[int, int], FloatArray] | None = None
-        from convnav.cspline import compiled_table_function
+        self._attach_compiled()
 
-        self._ctable = compiled_table_function(degree)
+    def _attach_compiled(self) -> None:
+        """The compiled table and right-hand side (``convnav.cspline``), or None for numpy."""
+        from convnav.cspline import compiled_functions
+
+        functions = compiled_functions(self.degree)
+        self._ctable: Any = None if functions is None else functions[0]
+        self._crhs: Any = None if functions is None else functions[1]
         self._cargs: dict[int, tuple[Any, ...]] = {}
         self._cbuffers: dict[tuple[int, int, int], tuple[Any, ...]] = {}
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Without the compiled functions' pointers (``__setstate__`` loads its own)."""
+        state = dict(self.__dict__)
+        for name in ("_ctable", "_crhs", "_cargs", "_cbuffers"):
+            state.pop(name, None)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._attach_compiled()
 
     # -- numpy -----------------------------------------------------------------------------
     def table(self, q: ArrayLike, max_order: int = 2) -> FloatArray:
@@ -187,15 +204,11 @@ class UniformSpline:
         out *= self._scale[:orders, :orders]
         return out
 
-    def _compiled_table(self, flat: FloatArray, max_order: int) -> FloatArray:
-        """``table`` by the C loop of ``convnav.cspline`` (same basis matrices and sums).
-
-        The points are copied into, and the table computed in, buffers kept per thread and
-        shape with their addresses (taking an array's address costs as much as the loop
-        does for an integrator's 41 points); the caller gets a copy of the table."""
-        orders = max_order + 1
+    def _constant_args(self, orders: int) -> tuple[Any, ...]:
+        """The C functions' constant arguments for ``orders`` derivative orders, built once:
+        (kept arrays, coef, ncx, origin, step, high, orders, sx, sy)."""
         args = self._cargs.get(orders)
-        if args is None:  # the constant arguments, built once per order
+        if args is None:
             import ctypes
 
             k = self.degree
@@ -208,6 +221,26 @@ class UniformSpline:
             args = (keep, ptr[0], ctypes.c_long(self.coef.shape[1]), *ptr[1:4],
                     ctypes.c_long(orders), *ptr[4:])
             self._cargs[orders] = args
+        return args
+
+    def compiled_rhs(self, live: NDArray[np.bool_], ctl: tuple[float, ...]) -> Any:
+        """The simulator's compiled right-hand side for one segment on this surface
+        (``convnav.cspline.SegmentRhs``), or None without the compiled evaluator."""
+        if self._crhs is None:
+            return None
+        from convnav.cspline import SegmentRhs
+
+        args = self._constant_args(3)
+        return SegmentRhs(self._crhs, (*args[1:6], *args[7:]), live, ctl)
+
+    def _compiled_table(self, flat: FloatArray, max_order: int) -> FloatArray:
+        """``table`` by the C loop of ``convnav.cspline`` (same basis matrices and sums).
+
+        The points are copied into, and the table computed in, buffers kept per thread and
+        shape with their addresses (taking an array's address costs as much as the loop
+        does for an integrator's 41 points); the caller gets a copy of the table."""
+        orders = max_order + 1
+        args = self._constant_args(orders)
         n = flat.shape[0]
         key = (threading.get_ident(), n, orders)
         buffers = self._cbuffers.get(key)

@@ -20,12 +20,53 @@ from convnav.simresult import Stall
 
 FloatArray = NDArray[np.float64]
 
-def flat_event(hill: Hill, npos: int, slope: float,
-                moving: NDArray[np.bool_]) -> Callable[[float, FloatArray], float]:
-    """Terminal event: the smallest |grad h|^2 - slope^2 over the moving robots."""
-    def flat(_t: float, z: FloatArray) -> float:
-        g = hill.gradient(z[:npos].reshape(-1, 2)[moving])
-        return float(np.min(np.sum(g * g, axis=-1))) - slope * slope
+class GradientMemo:
+    """What the events need from the right-hand side's latest evaluation, with the state it
+    was taken at: every robot's gradient (the numpy path), or, over the moving robots, the
+    least |grad h|^2 and the least distance to the edge of ``reach`` (the compiled one).
+    The integrator (Dormand-Prince, first same as last) evaluates the right-hand side at
+    each accepted step's end before its events look there, so the events read these instead
+    of evaluating the hill again (a quarter of the evaluations on a grid hill)."""
+
+    __slots__ = ("g", "gap", "key", "least", "t")
+
+    def __init__(self) -> None:
+        self.keep(math.nan, np.empty(0))
+
+    def keep(self, t: float, z: FloatArray, g: FloatArray | None = None,
+             least: float = math.nan, gap: float = math.nan) -> None:
+        """Keep what was taken at (t, z) (z is compared by its bytes)."""
+        self.t, self.key, self.g, self.least, self.gap = t, z.tobytes(), g, least, gap
+
+    def _here(self, t: float, z: FloatArray) -> bool:
+        return t == self.t and z.tobytes() == self.key
+
+    def least_g2(self, t: float, z: FloatArray, moving: NDArray[np.bool_]) -> float | None:
+        """The least |grad h|^2 over the moving robots when kept at exactly (t, z), else
+        None."""
+        if not self._here(t, z):
+            return None
+        if self.g is None:
+            return self.least
+        g = self.g[moving]
+        return float(np.min(np.sum(g * g, axis=-1)))
+
+    def least_gap(self, t: float, z: FloatArray) -> float | None:
+        """The least distance of a moving robot to the edge, when kept at exactly (t, z) by
+        the compiled right-hand side; else None."""
+        return self.gap if self.g is None and self._here(t, z) else None
+
+
+def flat_event(hill: Hill, npos: int, slope: float, moving: NDArray[np.bool_],
+               memo: GradientMemo | None = None) -> Callable[[float, FloatArray], float]:
+    """Terminal event: the smallest |grad h|^2 - slope^2 over the moving robots. ``memo``:
+    the right-hand side's, used where it was taken at this very state."""
+    def flat(t: float, z: FloatArray) -> float:
+        least = None if memo is None else memo.least_g2(t, z, moving)
+        if least is None:
+            g = hill.gradient(z[:npos].reshape(-1, 2)[moving])
+            least = float(np.min(np.sum(g * g, axis=-1)))
+        return least - slope * slope
 
     flat.terminal = True  # type: ignore[attr-defined]
     flat.direction = -1  # type: ignore[attr-defined]
@@ -59,11 +100,15 @@ def inside_margins(reach: Domain, pos: FloatArray) -> FloatArray:
                       np.minimum(pos[:, 1] - reach.y_min, reach.y_max - pos[:, 1]))
 
 
-def leave_event(reach: Domain, npos: int,
-                 moving: NDArray[np.bool_]) -> Callable[[float, FloatArray], float]:
-    """Terminal event: the smallest distance of a moving robot to the edge of ``reach``."""
-    def leave(_t: float, z: FloatArray) -> float:
-        return float(np.min(inside_margins(reach, z[:npos].reshape(-1, 2)[moving])))
+def leave_event(reach: Domain, npos: int, moving: NDArray[np.bool_],
+                memo: GradientMemo | None = None) -> Callable[[float, FloatArray], float]:
+    """Terminal event: the smallest distance of a moving robot to the edge of ``reach``
+    (``memo``'s where the compiled right-hand side kept it at this very state)."""
+    def leave(t: float, z: FloatArray) -> float:
+        gap = None if memo is None else memo.least_gap(t, z)
+        if gap is None:
+            gap = float(np.min(inside_margins(reach, z[:npos].reshape(-1, 2)[moving])))
+        return gap
 
     leave.terminal = True  # type: ignore[attr-defined]
     leave.direction = -1  # type: ignore[attr-defined]
