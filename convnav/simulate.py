@@ -88,7 +88,10 @@ def _segment_rhs(
     """The right-hand side for one segment: particle velocities, dPhi/dt, d(arc length)/dt,
     d(log det Phi)/dt.
     Robots where ``moving`` (n + 1,) is False stand still (they stopped on flat ground).
-    ``memo`` keeps each evaluation's gradients for the flat-ground event (``convnav.stops``).
+    ``memo`` keeps what the flat-ground and off-map events need from each evaluation
+    (``convnav.stops``); ``where`` is the box the robots may reach (default ``reach(hill)``).
+    On a grid hill with the compiled evaluator (``convnav.cspline``) the same formulas run in
+    C; that right-hand side checks its own output and raises _NotFinite.
 
     Written for speed (it is called ~700-3000 times per plan): one vectorized gradient call for
     all robots (with the nominal's Hessian in the same pass where the hill offers
@@ -103,12 +106,14 @@ def _segment_rhs(
         moving, (c, s, p, alpha, box.x_min, box.x_max, box.y_min, box.y_max))
     if kernel is not None:  # a grid hill's compiled evaluator: these formulas in C
         def fast(t: float, z: FloatArray) -> FloatArray:
-            out, least, gap, fast.finite = kernel(z)  # type: ignore[attr-defined]
+            out, least, gap, finite = kernel(z)
+            if not finite:
+                raise _NotFinite
             if memo is not None:
                 memo.keep(t, z, least=least, gap=gap)
             return out
 
-        fast.finite = True  # type: ignore[attr-defined]
+        fast.checks_finite = True  # type: ignore[attr-defined]
         return fast
     half_p = -0.5 * p
     both = getattr(hill, "gradient_and_hessian", None)
@@ -164,12 +169,16 @@ EVALUATION_BUDGET_BASE = 50_000
 EVALUATION_BUDGET_PER_SEGMENT = 2_000
 
 
+class _NotFinite(Exception):
+    """A right-hand side that checks its own output found an entry that is not finite."""
+
+
 def _budgeted(rhs: Callable[[float, FloatArray], FloatArray], left: int,
               segment: int) -> Callable[[float, FloatArray], FloatArray]:
     """``rhs`` that raises SimulationError after ``left`` more evaluations, or at a velocity
-    that is not finite (an ``rhs`` with the attribute ``finite`` says so itself)."""
+    that is not finite (checked here unless ``rhs.checks_finite``: it raises _NotFinite)."""
     count = [0]
-    reports = hasattr(rhs, "finite")
+    checked = getattr(rhs, "checks_finite", False)
 
     def f(t: float, z: FloatArray) -> FloatArray:
         count[0] += 1
@@ -177,8 +186,11 @@ def _budgeted(rhs: Callable[[float, FloatArray], FloatArray], left: int,
             raise SimulationError(
                 f"segment {segment}: the integrator's budget of evaluations is spent at "
                 f"t = {t:.6g} s (the plan's dynamics are too stiff or too long to follow)")
-        out = rhs(t, z)
-        if not (rhs.finite if reports else np.isfinite(out).all()):  # type: ignore[attr-defined]
+        try:
+            out: FloatArray | None = rhs(t, z)
+        except _NotFinite:
+            out = None
+        if out is None or not (checked or np.isfinite(out).all()):
             raise SimulationError(
                 f"segment {segment}: the controller's velocity is not finite at t = {t:.6g} s "
                 "(|grad h|^-p overflows, or grad h = 0 where a robot is)")

@@ -17,7 +17,7 @@ from convnav.ccache import SPLINE_ENV, CacheTrustError, CodegenWarning, verified
 from convnav.cli import main
 from convnav.hill import hill_from_spec
 from convnav.plan import Plan, Segments
-from convnav.simulate import _segment_rhs, simulate
+from convnav.simulate import SimulationError, _segment_rhs, simulate
 from convnav.spline import UniformSpline
 from convnav.stops import GradientMemo, flat_event, leave_event, reach
 from tests.problems import write_small_dem
@@ -172,6 +172,13 @@ def test_simulations_with_the_compiled_right_hand_side_are_the_numpy_ones(
             assert sb.time == pytest.approx(sa.time, abs=1e-6)
         reasons += [s.reason for s in a.stalled]
     assert {"flat", "off_map"} <= set(reasons)
+    # a velocity that overflows (|grad h|^-p, p = 2000) is one line on both paths
+    steep = Plan(hill=slow.spec(), start=(36.0, 20.0), goal=(44.0, 24.0),
+                 segments=Segments(theta=[0.3], p=[2000.0], alpha=[0.01], duration=[10.0]),
+                 goal_half_width=4.0)
+    for hill in (slow, fast):
+        with pytest.raises(SimulationError, match="velocity is not finite at t = 0 s"):
+            simulate(steep, hill)
 
 
 def test_the_spline_is_compiled_by_default_into_the_user_s_cache(
