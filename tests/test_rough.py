@@ -709,3 +709,34 @@ def test_the_shooting_s_error_is_bounded_on_rough_ground_only(hill: object) -> N
     assert bounded.feasible, bounded.solver_status
     assert "step_error" in bounded.violations
     assert largest(bounded) <= tight * (1.0 + 1e-6)
+
+
+def test_the_feasibility_phase_stops_at_its_first_feasible_iterate(hill: object) -> None:
+    """Under a contraction constraint on ground that can be flat, a solve of the path term
+    alone ends at its first iterate that meets every constraint (``stop_when_feasible``):
+    fewer iterations than the full solve, the plan that iterate, every constraint met; off
+    without a constraint and on the paper hill."""
+    from dataclasses import replace
+
+    from convnav.discretization import Discretization
+    from convnav.topt.problem import Objective
+    from convnav.topt.result import FEASIBILITY_TOL
+    from convnav.topt.warm import with_slopes
+
+    options = replace(TOPT_PRESETS["m8"], grid=Discretization(n=8, dt=TOPT_PRESETS["m8"].grid.dt))
+    topt = Topt(hill)  # type: ignore[arg-type]
+    assert with_slopes(topt.work, options).stop_when_feasible is True
+    assert with_slopes(topt.work, TOPT_PRESETS["m2"]).stop_when_feasible is False
+    assert with_slopes(topt.work, replace(options, stop_when_feasible=False)
+                       ).stop_when_feasible is False
+    paper = Topt(hill_from_spec({"kind": "paper"}))
+    assert with_slopes(paper.work, options).stop_when_feasible is False
+    phase1 = replace(options, objective=Objective.SHORTEST)
+    full = topt.solve(START, GOAL, replace(phase1, stop_when_feasible=False))
+    stopped = topt.solve(START, GOAL, phase1)
+    assert full.feasible and stopped.feasible, (full.solver_status, stopped.solver_status)
+    assert "User_Requested_Stop" in stopped.solver_status
+    assert "User_Requested_Stop" not in full.solver_status
+    assert stopped.iterations < full.iterations
+    assert stopped.max_violation <= FEASIBILITY_TOL
+    assert stopped.plan.meta["options"]["stop_when_feasible"] is True

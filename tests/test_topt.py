@@ -185,6 +185,7 @@ def test_topt_on_a_grid_hill(topt: Topt) -> None:
         (lambda t: t.solve((0.0, 1.0), (0, 2), ToptOptions(mode="dx")), "`mode`"),
         (lambda t: ToptOptions(step_error=-1e-3), "`step_error`"),
         (lambda t: ToptOptions(step_error=np.nan), "`step_error`"),
+        (lambda t: ToptOptions(stop_when_feasible=1), "`stop_when_feasible`"),  # type: ignore[arg-type]
         (lambda t: t.solve((0.0, 1.0), (0, 2), backend="cplex"), "`backend`"),
         (lambda t: t.solve((np.nan, 1.0), (0, 2)), "`start`"),
     ],

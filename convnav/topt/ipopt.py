@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from convnav.topt.backend import BackendOutput, SolverCache
 from convnav.topt.codegen import compiled_nlpsol
 from convnav.topt.nlp import ToptNlp
-from convnav.topt.problem import ToptOptions
+from convnav.topt.problem import Objective, ToptOptions
 from convnav.topt.result import FEASIBILITY_TOL, Status
 
 _STATUS = {
@@ -34,6 +34,7 @@ _STATUS = {
     "Maximum_Iterations_Exceeded": Status.ITERATION_LIMIT,
     "Maximum_CpuTime_Exceeded": Status.TIME_LIMIT,
     "Maximum_WallTime_Exceeded": Status.TIME_LIMIT,
+    "User_Requested_Stop": Status.FAILED,  # stop_when_feasible: the best iterate is the plan
 }
 
 
@@ -71,7 +72,8 @@ def ipopt_options(o: ToptOptions) -> dict[str, Any]:
 
 class BestFeasible(ca.Callback):
     """IPOPT's iteration callback: keeps the lowest-objective iterate that meets every
-    constraint and bound to FEASIBILITY_TOL (``reset`` before each solve)."""
+    constraint and bound to FEASIBILITY_TOL (``reset`` before each solve), and with ``stop``
+    ends the solve there (IPOPT's User_Requested_Stop)."""
 
     def __init__(self, nx: int, ng: int) -> None:
         ca.Callback.__init__(self)
@@ -80,9 +82,10 @@ class BestFeasible(ca.Callback):
         self.construct("best_feasible", {})
 
     def reset(self, lbx: NDArray[np.float64], ubx: NDArray[np.float64],
-              lbg: NDArray[np.float64], ubg: NDArray[np.float64]) -> None:
-        """Clear the record and take this solve's bounds."""
-        self.bounds = (lbx, ubx, lbg, ubg)
+              lbg: NDArray[np.float64], ubg: NDArray[np.float64], stop: bool = False) -> None:
+        """Clear the record and take this solve's bounds and whether to stop at a feasible
+        iterate."""
+        self.bounds, self.stop = (lbx, ubx, lbg, ubg), stop
         self.best: NDArray[np.float64] | None = None
         self.best_f = np.inf
         self.best_iteration = -1
@@ -121,7 +124,7 @@ class BestFeasible(ca.Callback):
         if over <= FEASIBILITY_TOL and np.isfinite(f) and f < self.best_f:
             self.best, self.best_f, self.best_iteration = x.copy(), f, self.count
         self.count += 1
-        return [0]
+        return [1 if self.stop and self.best is not None else 0]
 
 
 def ipopt_solver(cache: SolverCache, nlp: ToptNlp, o: ToptOptions
@@ -149,7 +152,8 @@ def solve_ipopt(
 ) -> BackendOutput:
     """Minimize ``nlp`` with IPOPT from w0; the nlpsol object is cached per shape and limits."""
     (solver, watch), build_time = ipopt_solver(cache, nlp, o)
-    watch.reset(lbx, ubx, nlp.lbg, nlp.ubg)
+    watch.reset(lbx, ubx, nlp.lbg, nlp.ubg,
+                stop=bool(o.stop_when_feasible) and o.objective is Objective.SHORTEST)
     sol = solver(x0=w0, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg, p=prm)
     stats = solver.stats()
     raw = str(stats.get("return_status", "unknown"))

@@ -127,6 +127,11 @@ class ToptOptions:
     (``convnav.topt.warm.STEP_ERROR`` under a contraction constraint on ground that can
     be flat, where a segment's speed |grad h|^(1-p) can change many-fold between
     substeps; none without a constraint or on the paper hill); 0: no bound.
+    ``stop_when_feasible`` (IPOPT): a solve of the path term alone (objective SHORTEST: the
+    feasibility phase, and m1) stops at its first iterate that meets every constraint, the
+    plan being that iterate; None: the hill's (on under a contraction constraint on ground
+    that can be flat, where the feasibility phase needs only a point to start the cost
+    phase from, ``convnav.topt.warm``; off otherwise).
     """
 
     mode: Mode = Mode.NONE
@@ -147,6 +152,7 @@ class ToptOptions:
     min_slope: float | None = None
     max_slope: float | None = None
     step_error: float | None = None
+    stop_when_feasible: bool | None = None
 
     def __post_init__(self) -> None:
         for name, enum in (("mode", Mode), ("objective", Objective),
@@ -174,6 +180,9 @@ class ToptOptions:
             check_number("max_slope", self.max_slope, low=0.0)
         if self.step_error is not None:
             check_number("step_error", self.step_error, low=0.0)
+        if not (self.stop_when_feasible is None or isinstance(self.stop_when_feasible, bool)):
+            raise InvalidParameterError("`stop_when_feasible` must be true, false or None, "
+                                        f"got {self.stop_when_feasible!r}")
         check_number("time_limit", self.time_limit)
         if self.time_limit <= 0:
             raise InvalidParameterError(f"`time_limit` must be > 0, got {self.time_limit!r}")
@@ -356,7 +365,7 @@ def options_summary(options: ToptOptions) -> dict[str, Any]:
         "p_bounds": list(options.p_bounds), "n": options.grid.n, "dt": options.grid.dt,
         "transcription": options.transcription.value, "rk4_substeps": options.rk4_substeps,
         "margin": options.margin, "goal_tolerance": options.goal_tolerance,
-        "step_error": options.step_error,
+        "step_error": options.step_error, "stop_when_feasible": options.stop_when_feasible,
         "weights": {"sigma": wt.sigma, "nu": wt.nu, "gamma": wt.gamma, "rho": wt.rho,
                     "epsilon": wt.epsilon, "endpoint_max": wt.endpoint_max,
                     "endpoint_det": wt.endpoint_det},

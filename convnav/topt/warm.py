@@ -40,17 +40,20 @@ STEP_ERROR = 2e-3
 
 def with_slopes(work: Hill, options: ToptOptions) -> ToptOptions:
     """``options`` with the slope bounds that are None set from the hill (map units): the
-    flat-ground floor (``convnav.flat.planning_slope``), the steepest drivable slope, and
-    the shooting's error bound (``STEP_ERROR`` under a contraction constraint where the
-    ground can be flat)."""
-    if None not in (options.min_slope, options.max_slope, options.step_error):
+    flat-ground floor (``convnav.flat.planning_slope``), the steepest drivable slope, and,
+    under a contraction constraint where the ground can be flat, the shooting's error bound
+    (``STEP_ERROR``) and a feasibility phase that stops at its first feasible iterate."""
+    if None not in (options.min_slope, options.max_slope, options.step_error,
+                    options.stop_when_feasible):
         return options
     ceiling = max_slope(work) if options.max_slope is None else options.max_slope
     floor = planning_slope(work) if options.min_slope is None else options.min_slope
-    bounded = planning_slope(work) and options.mode is not Mode.NONE
+    bounded = bool(planning_slope(work)) and options.mode is not Mode.NONE
     error = (STEP_ERROR if bounded else 0.0) if options.step_error is None \
         else options.step_error
-    return replace(options, min_slope=floor, max_slope=ceiling or 0.0, step_error=error)
+    stop = bounded if options.stop_when_feasible is None else options.stop_when_feasible
+    return replace(options, min_slope=floor, max_slope=ceiling or 0.0, step_error=error,
+                   stop_when_feasible=stop)
 
 
 def solve_shapes(work: Hill, options: ToptOptions) -> list[ToptOptions]:
