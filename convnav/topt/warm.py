@@ -36,6 +36,9 @@ if TYPE_CHECKING:
 # pairs there (15 before); m2 (no constraint) 44 against 48 and slower (median 49.6 s
 # against 37.9 s), so the modes without a constraint keep none (docs/hills.md).
 STEP_ERROR = 2e-3
+# Under the same condition the feasibility phase stops at its first feasible iterate
+# (``ToptOptions.stop_when_feasible``): m8 on the Jacksboro crop 45 of 50 with it, 28
+# without (docs/hills.md).
 
 
 def with_slopes(work: Hill, options: ToptOptions) -> ToptOptions:
