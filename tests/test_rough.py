@@ -735,7 +735,7 @@ def test_the_feasibility_phase_stops_at_its_first_feasible_iterate(hill: object)
     full = topt.solve(START, GOAL, replace(phase1, stop_when_feasible=False))
     stopped = topt.solve(START, GOAL, phase1)
     assert full.feasible and stopped.feasible, (full.solver_status, stopped.solver_status)
-    assert "User_Requested_Stop" in stopped.solver_status
+    assert "stopped at its first feasible iterate" in stopped.solver_status
     assert "User_Requested_Stop" not in full.solver_status
     assert stopped.iterations < full.iterations
     assert stopped.max_violation <= FEASIBILITY_TOL

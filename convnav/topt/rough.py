@@ -260,6 +260,9 @@ def best_iterate(out: BackendOutput, nlp: ToptNlp, w0: np.ndarray, prm: np.ndarr
     if (out.status.converged or best is None or options.objective is not Objective.SHORTEST
             or not planning_slope(hill)):
         return out
+    why = ("stopped at its first feasible iterate (stop_when_feasible)"
+           if out.solver_status == "User_Requested_Stop" else "the plan is its best feasible "
+           "iterate")
     return replace(out, w=best, status=Status.FEASIBLE, solver_status=(
-        f"{out.solver_status}; the plan is its best feasible iterate (iteration "
-        f"{out.best_iteration}): every constraint met, not proven optimal"))
+        f"{out.solver_status}; {why} (iteration {out.best_iteration}): every constraint met, "
+        "not proven optimal"))
