@@ -101,9 +101,10 @@ def _segment_rhs(
     """
     c, s = math.cos(theta), math.sin(theta)
     compiled = getattr(hill, "compiled_rhs", None)
-    box = reach(hill) if where is None else where
-    kernel = None if compiled is None else compiled(
-        moving, (c, s, p, alpha, box.x_min, box.x_max, box.y_min, box.y_max))
+    kernel = None
+    if compiled is not None:
+        box = reach(hill) if where is None else where
+        kernel = compiled(moving, (c, s, p, alpha, box.x_min, box.x_max, box.y_min, box.y_max))
     if kernel is not None:  # a grid hill's compiled evaluator: these formulas in C
         def fast(t: float, z: FloatArray) -> FloatArray:
             out, least, gap, finite = kernel(z)
