@@ -28,6 +28,11 @@ Spec fields (``hill_from_spec``; every name is checked and errors name ``hill.<f
 * ``min_slope_deg`` (1): the slope below which ground counts as flat (``convnav.flat``);
 * ``max_slope_deg`` (20, the robot's measured limit): the steepest slope plans may cross;
 * ``degree`` (5): the spline degree, 3 or 5;
+* ``nodata``: the stored value that marks a cell without data (a GeoTIFF's ``GDAL_NODATA``
+  tag when absent; null: none). Cells without data (that value, NaN or infinite) are
+  refused with the file's rows and columns that hold them, to be cropped out. With no
+  ``nodata`` given, a raster holding one of the usual markers (NODATA_MARKERS: SRTM's
+  -32768, -9999, float32's lowest) is refused too, so that a void never becomes a cliff;
 * ``sha256``: the SHA-256 of the processed heights, checked when given, always written.
 
 A plan written on a DEM records its source by an absolute path (or the sample's name) and
@@ -58,7 +63,10 @@ SAMPLES = ("jacksboro_fault_dem.npz",)
 SUFFIXES = (".npy", ".npz", ".tif", ".tiff")
 DEM_FIELDS = ("kind", "path", "sample", "array", "cell_m", "z_unit_m", "first_row", "crop",
               "resample_m", "smooth_m", "plan_unit_m", "origin", "min_slope_deg",
-              "max_slope_deg", "degree", "sha256")
+              "max_slope_deg", "degree", "nodata", "sha256")
+# values that mark a void in common DEM products (SRTM's int16 voids, ArcGIS/ASCII grids,
+# GDAL's float32 default), refused unless ``nodata`` says otherwise
+NODATA_MARKERS = (-32768.0, -32767.0, -9999.0, float(np.finfo(np.float32).min))
 
 
 def _number(spec: dict[str, Any], key: str, default: float | None, *, low: float = 0.0,
@@ -154,7 +162,8 @@ def _read_npz(p: Path, name: str | None) -> NDArray[Any]:
         raise HillError(f"DEM file {p} is not a readable .npz archive ({exc})") from None
 
 
-def _read_tiff(p: Path) -> NDArray[Any]:
+def _read_tiff(p: Path) -> tuple[NDArray[Any], float | None]:
+    """A GeoTIFF's first page and its GDAL_NODATA value (None without the tag)."""
     try:
         import tifffile
     except ImportError:
@@ -165,13 +174,22 @@ def _read_tiff(p: Path) -> NDArray[Any]:
             page = tf.pages[0]
             check_raster_shape(tuple(page.shape), f"DEM file {p}")
             arr = page.asarray()
+            tag = getattr(page, "tags", {}).get("GDAL_NODATA")
+            raw = None if tag is None else tag.value
     except HillError:
         raise
     except Exception as exc:  # tifffile raises many kinds for a damaged file
         raise HillError(f"DEM file {p} is not a readable GeoTIFF ({exc})") from None
     if arr.dtype.kind not in "iuf":
         raise HillError(f"DEM file {p}: heights must be real numbers, got dtype {arr.dtype}")
-    return np.asarray(arr)
+    nodata = None
+    if raw is not None:
+        try:
+            nodata = float(str(raw).strip().strip("\x00"))
+        except ValueError:
+            raise HillError(f"DEM file {p}: its GDAL_NODATA tag {str(raw)[:40]!r} is not a "
+                            "number; give `hill.nodata`") from None
+    return np.asarray(arr), nodata
 
 
 def source_path(spec: dict[str, Any], base_dir: str | Path | None) -> Path:
@@ -196,8 +214,9 @@ def source_path(spec: dict[str, Any], base_dir: str | Path | None) -> Path:
     return p.absolute()
 
 
-def read_raster(p: Path, array: str | None) -> NDArray[Any]:
-    """The raster of a DEM file, as stored (rows as in the file)."""
+def read_raster(p: Path, array: str | None) -> tuple[NDArray[Any], float | None]:
+    """The raster of a DEM file, as stored (rows as in the file), and the no-data value
+    the file declares (a GeoTIFF's GDAL_NODATA tag; None for the others)."""
     suffix = p.suffix.lower()
     if suffix not in SUFFIXES:
         raise HillError(f"DEM file {p}: the name must end in one of {list(SUFFIXES)}")
@@ -206,10 +225,40 @@ def read_raster(p: Path, array: str | None) -> NDArray[Any]:
     _regular_file(p, "DEM file")
     if suffix == ".npy":
         with open(p, "rb") as fh:
-            return read_npy_stream(fh, f"DEM file {p}")
+            return read_npy_stream(fh, f"DEM file {p}"), None
     if suffix == ".npz":
-        return _read_npz(p, array)
+        return _read_npz(p, array), None
     return _read_tiff(p)
+
+
+def check_voids(z: NDArray[Any], nodata: float | None, declared: bool, where: str,
+                offset: tuple[int, int] = (0, 0)) -> None:
+    """Refuse a raster with cells without data: not finite, equal to ``nodata``, or, when no
+    no-data value is ``declared``, equal to one of NODATA_MARKERS. The message names how
+    many and the file's rows and columns (``offset``: the crop's first row and column)
+    that hold them."""
+    a = np.asarray(z, dtype=float)
+    void = ~np.isfinite(a)
+    marker = None
+    if nodata is not None:
+        void |= a == nodata
+    elif not declared:
+        for m in NODATA_MARKERS:
+            if np.any(a == m):
+                marker = m
+                void |= a == m
+    if not np.any(void):
+        return
+    rows, cols = np.nonzero(void)
+    box = (f"rows {offset[0] + rows.min()}-{offset[0] + rows.max()}, columns "
+           f"{offset[1] + cols.min()}-{offset[1] + cols.max()} as stored")
+    n = int(void.sum())
+    one = n == 1
+    what = (f"{'holds' if one else 'hold'} {marker:g}, a usual no-data marker (set "
+            "`hill.nodata` to it, or to null if it is a real height)" if marker is not None
+            else f"{'has' if one else 'have'} no data")
+    raise HillError(f"{where}: {n} cell{'' if one else 's'} {what}, within {box}; choose a "
+                    "`hill.crop` without them")
 
 
 def _crop(z: NDArray[Any], crop: Any) -> NDArray[Any]:
@@ -310,12 +359,15 @@ def dem_from_spec(spec: dict[str, Any], base_dir: str | Path | None = None) -> D
     if max_slope is not None and max_slope <= min_slope:
         raise HillError(f"`hill.max_slope_deg` ({max_slope:g}) must exceed `hill.min_slope_deg` "
                         f"({min_slope:g})")
-    raw = _crop(read_raster(path, array), spec.get("crop"))
+    stored, tagged = read_raster(path, array)
+    declared = "nodata" in spec
+    nodata = (_number(spec, "nodata", None, low=-math.inf, strict=False) if declared
+              else tagged)
+    raw = _crop(stored, spec.get("crop"))
+    crop = spec.get("crop")
+    check_voids(raw, nodata, declared, f"DEM {path}",
+                (crop[0], crop[2]) if crop is not None else (0, 0))
     z = np.asarray(raw, dtype=float) * z_unit
-    if not np.all(np.isfinite(z)):
-        bad = int(np.sum(~np.isfinite(z)))
-        raise HillError(f"DEM {path}: {bad} cells are not finite (no-data); choose a "
-                        "`hill.crop` without them")
     if first == "north":
         z = z[::-1]
     if resample is not None:

@@ -115,6 +115,39 @@ def test_npz_geotiff_crop_resample_and_the_shipped_sample(tmp_path: Path) -> Non
     assert sample.shape == (51, 51) and sample.domain.x_max == pytest.approx(50 * 74.48)
 
 
+def test_cells_without_data_are_refused_with_where_they_are(tmp_path: Path) -> None:
+    z = small_dem_heights()
+    void = z.copy()
+    void[3:5, 7] = -32768.0  # an SRTM void
+    np.save(tmp_path / "v.npy", void)
+    spec = {"kind": "dem", "path": str(tmp_path / "v.npy"), "cell_m": 2}
+    with pytest.raises(HillError, match=r"2 cells hold -32768, a usual no-data marker .*"
+                                        r"rows 3-4, columns 7-7 as stored"):
+        hill_from_spec(spec)
+    with pytest.raises(HillError, match=r"2 cells have no data, within rows 3-4"):
+        hill_from_spec({**spec, "nodata": -32768})
+    # null: the user says they are heights; a crop without them is a hill
+    assert hill_from_spec({**spec, "nodata": None}).shape == z.shape
+    assert hill_from_spec({**spec, "crop": [5, 25, 0, 25]}).shape == (20, 25)
+    with pytest.raises(HillError, match=r"1 cell has no data, within rows 4-4, columns 7-7"):
+        hill_from_spec({**spec, "nodata": -32768, "crop": [4, 25, 0, 25]})
+    nan = z.copy()
+    nan[10, 2] = np.nan
+    np.save(tmp_path / "n.npy", nan)
+    with pytest.raises(HillError, match=r"1 cell has no data, within rows 10-10, columns 2-2"):
+        hill_from_spec({"kind": "dem", "path": str(tmp_path / "n.npy"), "cell_m": 2})
+    with pytest.raises(HillError, match=r"`hill.nodata` must be a finite number"):
+        hill_from_spec({**spec, "nodata": "-32768"})
+    tifffile = pytest.importorskip("tifffile")
+    tagged = z.astype(np.float32)
+    tagged[0, 0] = -500.0  # a GeoTIFF's own marker, from its GDAL_NODATA tag
+    tifffile.imwrite(tmp_path / "t.tif", tagged, extratags=[(42113, "s", 0, "-500", True)])
+    tif = {"kind": "dem", "path": str(tmp_path / "t.tif"), "cell_m": 2}
+    with pytest.raises(HillError, match=r"1 cell has no data, within rows 0-0, columns 0-0"):
+        hill_from_spec(tif)
+    assert hill_from_spec({**tif, "nodata": None}).shape == z.shape
+
+
 def test_flat_ground_stops_particles_and_names_the_point_for_the_nominal(
         dem: tuple[Path, object]) -> None:
     _, hill = dem
