@@ -120,10 +120,22 @@ class HillCalls(Protocol):
 AnyHillFunctions = HillFunctions | CellHillFunctions | HillCalls
 
 
+# Grid cells above which T-OPT's NLP is not built by cell: its table of cell records costs
+# ~1.2 kB a cell to build (a 1500 x 1500 DEM: 2.7 GB and 44 s on the 2-core machine), while
+# the B-spline node needs the coefficients alone (2.36x the time per iteration on the
+# Jacksboro crop, benchmarks/results_topt_cells.txt). 1e6 cells: about 1.2 GB.
+MAX_CELL_RECORDS = 1_000_000
+
+
 def cell_functions(hill: Hill) -> tuple[CellHillFunctions, CellHillFunctions] | None:
-    """The symbolic and the lookup CellHillFunctions of a grid hill or its map-units form,
-    else None."""
-    if not isinstance(getattr(hill, "inner", hill), GridHill):
+    """The symbolic and the lookup CellHillFunctions of a grid hill or its map-units form;
+    None for other hills and for grids of more than MAX_CELL_RECORDS cells (the NLP then
+    goes through the B-spline node, ``HillFunctions``)."""
+    inner = getattr(hill, "inner", hill)
+    if not isinstance(inner, GridHill):
+        return None
+    ny, nx = inner.spline.shape
+    if (ny - 1) * (nx - 1) > MAX_CELL_RECORDS:
         return None
     return CellHillFunctions(hill, symbolic=True), CellHillFunctions(hill, symbolic=False)
 

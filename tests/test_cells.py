@@ -95,3 +95,23 @@ def test_the_nlp_by_cell_is_the_nlp_through_the_spline(preset: str) -> None:
         np.testing.assert_allclose(
             np.asarray(ca.densify(by_cell.hess_lagrangian(w, prm, lam))),
             np.asarray(ca.densify(plain.hess_lagrangian(w, prm, lam))), rtol=1e-7, atol=1e-7)
+
+
+def test_a_grid_beyond_the_record_bound_goes_through_the_spline_node(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A grid with more cells than MAX_CELL_RECORDS gets no by-cell NLP (its table would
+    cost ~1.2 kB a cell), and T-OPT on it still plans, through the B-spline node."""
+    import convnav.symbolic as sym
+    from convnav.topt import Topt
+
+    hill = _hill()
+    ny, nx = hill.spline.shape
+    assert cell_functions(hill) is not None
+    monkeypatch.setattr(sym, "MAX_CELL_RECORDS", (ny - 1) * (nx - 1) - 1)
+    assert cell_functions(hill) is None
+    options = replace(topt_preset("m1"), grid=Discretization(n=6, dt=200.0))
+    solver = Topt(hill)
+    res = solver.solve((-1.0, 0.8), (-0.6, 1.0), options)
+    built = list(solver._nlps.values())
+    assert built and all(nlp.derivatives is None for nlp in built)
+    assert res.feasible, res.solver_status
