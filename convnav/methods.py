@@ -202,8 +202,9 @@ def solve_topt(solver: Any, start: ArrayLike, goal: ArrayLike, options: Any, *,
     from convnav.topt.rough import REFINE_MIN_TIME
 
     deadline = Deadline(options.time_limit)
-    res = solver.solve(start, goal, options, method=method, **kwargs)
-    if res.feasible or res.certificate is not None or kwargs.get("init") is not None:
+    init = kwargs.pop("init", None)  # the retry passes its own
+    res = solver.solve(start, goal, options, method=method, init=init, **kwargs)
+    if res.feasible or res.certificate is not None or init is not None:
         return res, {}
     if options.path_wise:
         name, rrt_opts = "cr-rrt", replace(RRT_PRESETS["m6"], p_min=options.p_min,

@@ -175,6 +175,25 @@ def test_flat_ground_stops_particles_and_names_the_point_for_the_nominal(
         np.testing.assert_allclose(res.particle_ends[st.particle - 1], st.point, atol=1e-9)
 
 
+def test_the_plan_command_retries_a_failed_topt_solve_from_b_rrt(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """On a tilted plane D_a is 0 everywhere (H = 0), so m8's solve fails; ``convnav plan``
+    then retries from a B-RRT plan, as the experiment does, and reports both in one JSON
+    object with exit 1 (it raised a TypeError before: ``init`` passed twice)."""
+    y, x = np.mgrid[0:12, 0:12] * 30.0
+    np.save(tmp_path / "plane.npy", 0.2 * x + 0.1 * y)
+    spec = tmp_path / "plane.json"
+    spec.write_text(json.dumps({"kind": "dem", "path": str(tmp_path / "plane.npy"),
+                                "cell_m": 30}))
+    out = tmp_path / "p.json"
+    rc = main(["plan", "--method", "m8", "--hill", str(spec), "--start", "60", "60",
+               "--goal", "250", "200", "--n", "6", "--out", str(out), "--json"])
+    report = json.loads(capsys.readouterr().out)
+    assert rc == 1 and not out.exists()
+    assert report["feasible"] is False and report["first_status"] == report["status"]
+    assert report["fallback"] == "b-rrt" and report["rrt_found"] is True
+
+
 def test_planners_keep_off_flat_ground_and_reach_the_goal(dem: tuple[Path, object]) -> None:
     _, hill = dem
     start, goal = (40.0, 6.0), (30.0, 40.0)
