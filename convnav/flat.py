@@ -17,7 +17,9 @@ slope is at least 45 degrees everywhere, so it has no flat ground). What happens
   T-OPT bounds |grad h| from below by ``PLANNING_FACTOR`` (3) times the threshold at every
   waypoint and RK4 substep, and the RRTs drop the candidate actions (and RRT* branches)
   whose midpoint or end is below it, so that the uncertainty cloud around a plan keeps
-  some room too; a start or goal on flat ground is refused;
+  some room too; a start on flat ground is refused by every planner
+  (``convnav.planning.PlanningProblem``), while a goal square is reached on its ground
+  that is not flat;
 * a physics robot that senses a slope below the threshold stops its wheels.
 
 Steep ground. On a hill with physical units (a DEM, where slopes are the terrain's own),

@@ -103,7 +103,7 @@ class GridHill:
         in .npy and that starts with the .npy magic string (nothing else is opened)."""
         import stat
 
-        from convnav.dem import read_npy_stream
+        from convnav.raster import read_npy_stream
 
         p = Path(path)
         if p.suffix != ".npy":

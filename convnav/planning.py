@@ -4,10 +4,13 @@
 
 The goal is the square |x - gx| <= eta, |y - gy| <= eta with eta = ``goal_half_width``
 (plan units), as in PLAN_FORMAT.md. Construction checks that start and goal are finite
-points inside the hill's domain and that eta > 0, so no planner repeats those checks.
+points inside the hill's domain, that the start is not on flat ground (``convnav.flat``:
+the controller is undefined there) and that eta > 0, so no planner repeats those checks.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -33,6 +36,16 @@ def _endpoint(hill: Hill, name: str, point: ArrayLike) -> FloatArray:
             f"`{name}` {a.tolist()} lies outside the map "
             f"[{d.x_min}, {d.x_max}] x [{d.y_min}, {d.y_max}]"
         )
+    if name == "start":
+        from convnav.flat import is_flat, min_slope
+
+        if bool(is_flat(hill, a)):
+            deg = [math.degrees(math.atan(s)) for s in (float(np.hypot(*hill.gradient(a))),
+                                                        min_slope(hill))]
+            raise InvalidParameterError(
+                f"`start` {a.tolist()} lies on flat ground (slope {deg[0]:.3g} deg, under the "
+                f"hill's {deg[1]:.3g} deg: the controller has no slope to steer by there, "
+                "convnav.flat)")
     a.setflags(write=False)
     return a
 

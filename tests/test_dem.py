@@ -12,14 +12,15 @@ import pytest
 
 from convnav.cli import main
 from convnav.contraction import curvature_cells
-from convnav.dem import MAX_DEM_CELLS, heights_digest, jacksboro_spec
-from convnav.errors import HillError
+from convnav.dem import heights_digest, jacksboro_spec
+from convnav.errors import HillError, InvalidParameterError
 from convnav.flat import min_slope, planning_slope
 from convnav.hill import hill_from_spec
 from convnav.methods import plan_method
 from convnav.plan import Plan, Segments
 from convnav.planfile import read_plan
 from convnav.planners.bias import bias_scale
+from convnav.raster import MAX_DEM_CELLS
 from convnav.scale import default_goal_half_width, plan_scale, working_hill
 from convnav.simulate import SimulationError, simulate
 from tests.problems import small_dem_heights, write_small_dem
@@ -192,6 +193,24 @@ def test_the_plan_command_retries_a_failed_topt_solve_from_b_rrt(
     assert rc == 1 and not out.exists()
     assert report["feasible"] is False and report["first_status"] == report["status"]
     assert report["fallback"] == "b-rrt" and report["rrt_found"] is True
+
+
+def test_a_start_on_flat_ground_is_refused_by_every_planner(
+        dem: tuple[Path, object], capsys: pytest.CaptureFixture[str]) -> None:
+    """The basin floor at (8, 8) is flat: the controller is undefined there, so every
+    planner refuses it at once, in one line naming the start (before: T-OPT and B-RRT spent
+    their 30 s limits, T-OPT on NaN)."""
+    path, hill = dem
+    for method in ("m1", "m3", "m8", "straight"):
+        with pytest.raises(InvalidParameterError, match=r"`start` \[8.0, 8.0\] lies on flat "
+                                                        r"ground \(slope 0.\d+ deg, under "
+                                                        r"the hill's 1 deg"):
+            plan_method(method, hill, (8.0, 8.0), (30.0, 40.0))  # type: ignore[arg-type]
+    rc = main(["plan", "--method", "m3", "--hill", str(path), "--start", "8", "8", "--goal",
+               "30", "40", "--out", str(path.parent / "never.json")])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "--start [8.0, 8.0] lies on flat" in err
+    assert not (path.parent / "never.json").exists()
 
 
 def test_planners_keep_off_flat_ground_and_reach_the_goal(dem: tuple[Path, object]) -> None:
