@@ -213,6 +213,27 @@ def test_a_start_on_flat_ground_is_refused_by_every_planner(
     assert not (path.parent / "never.json").exists()
 
 
+def test_rrt_actions_are_at_most_a_cell_long_on_a_large_dem(tmp_path: Path) -> None:
+    """On a DEM whose map unit spans many cells the presets' action (0.025 map units) is cut
+    to one cell (``MAX_ACTION_CELLS``), so that the checks at each action's midpoint and
+    end fall within half a cell; on the small DEM (0.25 cells) it is the preset's."""
+    from convnav.planners.presets import RRT_PRESETS
+    from convnav.planners.search import MAX_ACTION_CELLS, plan_rrt, within_cells
+
+    y, x = np.mgrid[0:161, 0:161] * 10.0
+    np.save(tmp_path / "big.npy", 0.15 * x + 0.1 * y + 8.0 * np.sin(x / 90.0))
+    hill = hill_from_spec({"kind": "dem", "path": str(tmp_path / "big.npy"), "cell_m": 10})
+    s = plan_scale(hill)  # 640 m a map unit: the preset's action is 16 m, 1.6 cells
+    preset = RRT_PRESETS["m3"]
+    assert preset.action_size * s > 10.0 * MAX_ACTION_CELLS
+    assert within_cells(hill, preset, s).action_size == pytest.approx(10.0 / s, rel=1e-12)
+    res = plan_rrt(hill, (300.0, 300.0), (600.0, 500.0), preset, seed=0, method="m3")
+    assert res.found and res.plan is not None
+    assert res.plan.meta["action_size"] == pytest.approx(10.0 / s, rel=1e-12)
+    small = hill_from_spec(json.loads(write_small_dem(tmp_path).read_text()), tmp_path)
+    assert within_cells(small, preset, plan_scale(small)) == preset
+
+
 def test_planners_keep_off_flat_ground_and_reach_the_goal(dem: tuple[Path, object]) -> None:
     _, hill = dem
     start, goal = (40.0, 6.0), (30.0, 40.0)

@@ -120,11 +120,29 @@ def plan_rrt(
     return replace(res, restarts=restarts, rejected_plan=rejected)
 
 
+# An action is at most this many grid cells long: its flat and steep checks (midpoint and
+# end) then fall at most half a cell apart. The presets' 0.025 map units are 0.4-0.5 of a
+# cell on the crops convnav was measured on; on the whole Jacksboro DEM (25 x 35 km) they
+# are 3.5 cells, and every B-RRT path found on 4 pairs crossed flat ground between checks.
+MAX_ACTION_CELLS = 1.0
+
+
+def within_cells(hill: Hill, options: RrtOptions, scale: float) -> RrtOptions:
+    """``options`` with the action size (map units; ``scale`` plan units each) cut to
+    MAX_ACTION_CELLS of a grid hill's smaller cell side; unchanged on other hills."""
+    spline = getattr(hill, "spline", None)
+    if spline is None:
+        return options
+    cap = MAX_ACTION_CELLS * min(spline.dx, spline.dy) / scale
+    return options if options.action_size <= cap else replace(options, action_size=cap)
+
+
 def _search_once(hill: Hill, start: ArrayLike, goal: ArrayLike, options: RrtOptions,
                  rng: np.random.Generator, method: str | None, keep_tree: bool,
                  kernels: CompiledKernels | None, eta: float) -> RrtResult:
     """One search in map units, its result in the user's, its path's execution checked."""
     work, s = working_hill(hill)
+    options = within_cells(hill, options, s)
     if s == 1.0:
         return executed_check(hill, _search(
             hill, start, goal, options, seed=rng, method=method, keep_tree=keep_tree,
