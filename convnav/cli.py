@@ -98,6 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
                           'DEM {"kind": "dem", ...} (default: the paper hill). Off the paper '
                           "hill, pairs are drawn on usable ground, 0.3-0.8 of the map's "
                           "smaller side apart (convnav.trials)")
+    exp.add_argument("--distance", type=float, nargs=2, default=None, metavar=("LOW", "HIGH"),
+                     help="off the paper hill: the pairs' distance range, fractions of the "
+                          "map's smaller side (0.3 0.8)")
     fig = sub.add_parser("figures", help="redraw DIR/figures/ from a stored experiment")
     fig.add_argument("dir", help="an experiment folder")
     return parser
@@ -181,7 +184,8 @@ def _experiment(args: argparse.Namespace) -> int:
     hill = None if args.hill is None else load_hill(args.hill).spec()
     config = ExperimentConfig(trials=args.trials, seed=args.seed,
                               methods=parse_methods(args.methods), extras=not args.no_extras,
-                              hill=hill)
+                              hill=hill, distance=None if args.distance is None
+                              else tuple(args.distance))
     totals: dict[str, int] = {}
     for unit in experiment_units(config):
         totals[progress_group(unit)] = totals.get(progress_group(unit), 0) + 1

@@ -80,9 +80,14 @@ def terrain_pairs(hill: Hill, n: int, seed: int = 0,
     return np.asarray(out)
 
 
-def experiment_pairs(hill: Hill, n: int, seed: int = 0) -> NDArray[np.float64]:
+def experiment_pairs(hill: Hill, n: int, seed: int = 0,
+                     distance: tuple[float, float] | None = None) -> NDArray[np.float64]:
     """The experiment's pairs: the paper's uniform draw on the paper hill, else
-    ``terrain_pairs``."""
+    ``terrain_pairs`` (``distance``: its range, DEFAULT_DISTANCE when None; the paper
+    hill's draw has none, and a range given for it is refused)."""
     if not getattr(hill, "has_flat_ground", True):
+        if distance is not None:
+            raise InvalidParameterError("`distance` applies to terrain pairs (a grid or DEM "
+                                        "hill); the paper hill's pairs are uniform on its map")
         return random_pairs(hill, n, seed)
-    return terrain_pairs(hill, n, seed)
+    return terrain_pairs(hill, n, seed, DEFAULT_DISTANCE if distance is None else distance)

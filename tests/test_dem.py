@@ -324,6 +324,32 @@ def test_experiment_pairs_are_joined_by_drivable_ground(tmp_path: Path) -> None:
         assert ground.connects(a, b) == (ground.path(a, b) is not None)
 
 
+def test_the_experiment_draws_its_pairs_at_the_distance_it_is_given(
+        dem: tuple[Path, object], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``convnav experiment --distance LOW HIGH`` draws terrain pairs that far apart
+    (fractions of the map's smaller side) and records the range in config.json; a range
+    for the paper hill, or an inverted one, is one line with exit 2 and no folder."""
+    from convnav.experiment import ExperimentConfig
+    from convnav.experiment.run import experiment_units
+
+    path, hill = dem
+    side = 48.0  # the small DEM's 25 x 25 nodes of 2 m
+    for rng in ((0.1, 0.2), (0.6, 0.9)):
+        cfg = ExperimentConfig(trials=8, seed=2, methods=("m3",), extras=False,
+                               hill=hill.spec(), distance=rng)  # type: ignore[attr-defined]
+        gap = [np.hypot(*np.subtract(u.goal, u.start)) / side for u in experiment_units(cfg)]
+        assert len(gap) == 8 and rng[0] <= min(gap) and max(gap) <= rng[1]
+        assert cfg.to_json()["distance"] == list(rng)
+    assert "distance" not in ExperimentConfig(trials=2, hill=hill.spec()).to_json()  # type: ignore[attr-defined]
+    for args, why in ((["--distance", "0.2", "0.1", "--hill", str(path)], "low < high"),
+                      (["--distance", "0.1", "0.2"], "on a paper hill")):
+        rc = main(["experiment", "--trials", "2", "--methods", "m3", *args, "--out",
+                   str(tmp_path / "never")])
+        err = capsys.readouterr().err
+        assert rc == 2 and err.count("\n") == 1 and why in err
+        assert not (tmp_path / "never").exists()
+
+
 def test_a_band_of_flat_ground_thinner_than_the_lattice_is_not_jumped(tmp_path: Path) -> None:
     """A one-cell level terrace across a slope: the ground the planners may drive ends at it
     on both sides, so nothing joins west and east, whether the lattice's moves or a point's

@@ -81,6 +81,9 @@ class ExperimentConfig:
     radius: float | None = None  # None: the hill's default goal half width (0.05 on the paper's)
     extras: bool = True  # the Pareto sweep and Fig. 2's extra B-RRT runs
     hill: Mapping[str, Any] | None = None  # a hill spec; None: the paper hill
+    # the pairs' distance range off the paper hill (fractions of the map's smaller side);
+    # None: convnav.trials.DEFAULT_DISTANCE
+    distance: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         check_integer("trials", self.trials, low=1, high=MAX_TRIALS)
@@ -94,6 +97,15 @@ class ExperimentConfig:
             raise InvalidParameterError(f"methods: repeated in {','.join(self.methods)}")
         spec = dict(self.hill) if self.hill is not None else PaperHill().spec()
         object.__setattr__(self, "hill", spec)
+        if self.distance is not None:
+            lo, hi = (check_number("distance", float(v), low=0.0, strict=False)
+                      for v in self.distance)
+            if not (lo < hi and (self.hill or {}).get("kind") != "paper"):
+                raise InvalidParameterError(
+                    f"distance: [low, high] with 0 <= low < high, for a grid or DEM hill "
+                    f"(the paper hill's pairs are uniform on its map); got {list(self.distance)}"
+                    f" on a {(self.hill or {}).get('kind')} hill")
+            object.__setattr__(self, "distance", (lo, hi))
         if self.radius is None:
             object.__setattr__(self, "radius", default_goal_half_width(self.build_hill()))
         check_number("radius", self.radius, low=0.0, strict=True)
@@ -116,7 +128,8 @@ class ExperimentConfig:
                 "hill": self.hill_spec,
                 "pareto_rho": list(PARETO_RHO) if self.extras else [],
                 "pareto_trials": PARETO_TRIALS, "figure_rrt_seeds": FIGURE_RRT_SEEDS,
-                "parameters": {m: preset_parameters(m) for m in self.methods}}
+                "parameters": {m: preset_parameters(m) for m in self.methods},
+                **({} if self.distance is None else {"distance": list(self.distance)})}
 
 
 _HILLS: dict[str, Hill] = {}

@@ -162,7 +162,7 @@ def run_unit(unit: Unit) -> dict[str, Any]:
 
 def experiment_units(c: ExperimentConfig) -> list[Unit]:
     """Every unit of the experiment, in order: the trials of each method, then the extras."""
-    pairs = experiment_pairs(c.build_hill(), c.trials, c.seed)
+    pairs = experiment_pairs(c.build_hill(), c.trials, c.seed, c.distance)
     key = json.dumps(c.hill_spec, sort_keys=True)
     radius = c.radius
     assert radius is not None  # resolved by the config
