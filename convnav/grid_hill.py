@@ -101,21 +101,12 @@ class GridHill:
     ) -> GridHill:
         """Load heights of shape (ny, nx) from a .npy file: a regular file whose name ends
         in .npy and that starts with the .npy magic string (nothing else is opened)."""
-        import stat
-
-        from convnav.raster import read_npy_stream
+        from convnav.raster import read_npy_stream, regular_file
 
         p = Path(path)
         if p.suffix != ".npy":
             raise HillError(f"grid hill file {p}: the name must end in .npy")
-        try:
-            st = p.stat()
-        except FileNotFoundError:
-            raise HillError(f"grid hill file not found: {p}") from None
-        except OSError as exc:
-            raise HillError(f"grid hill file {p}: {exc.strerror or exc}") from None
-        if not stat.S_ISREG(st.st_mode):
-            raise HillError(f"grid hill file {p} is not a regular file")
+        regular_file(p, "grid hill file")
         try:
             with open(p, "rb") as fh:
                 if fh.read(6) != b"\x93NUMPY":

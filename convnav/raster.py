@@ -23,7 +23,9 @@ SUFFIXES = (".npy", ".npz", ".tif", ".tiff")
 NODATA_MARKERS = (-32768.0, -32767.0, -9999.0, float(np.finfo(np.float32).min))
 
 
-def _regular_file(p: Path, what: str) -> None:
+def regular_file(p: Path, what: str) -> None:
+    """Refuse a path that is missing, not a regular file (a FIFO or device is never
+    opened) or larger than MAX_DEM_FILE_BYTES, naming ``what`` and the path."""
     try:
         st = p.stat()
     except FileNotFoundError:
@@ -128,7 +130,7 @@ def read_raster(p: Path, array: str | None) -> tuple[NDArray[Any], float | None]
         raise HillError(f"DEM file {p}: the name must end in one of {list(SUFFIXES)}")
     if array is not None and suffix != ".npz":
         raise HillError("`hill.array` applies to a .npz file only")
-    _regular_file(p, "DEM file")
+    regular_file(p, "DEM file")
     if suffix == ".npy":
         with open(p, "rb") as fh:
             return read_npy_stream(fh, f"DEM file {p}"), None
