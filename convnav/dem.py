@@ -60,6 +60,8 @@ SAMPLES = ("jacksboro_fault_dem.npz",)
 DEM_FIELDS = ("kind", "path", "sample", "array", "cell_m", "z_unit_m", "first_row", "crop",
               "resample_m", "smooth_m", "plan_unit_m", "origin", "min_slope_deg",
               "max_slope_deg", "degree", "nodata", "sha256")
+
+
 def _number(spec: dict[str, Any], key: str, default: float | None, *, low: float = 0.0,
             strict: bool = True, high: float | None = None) -> float | None:
     v = spec.get(key, default)

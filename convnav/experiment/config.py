@@ -98,7 +98,10 @@ class ExperimentConfig:
         spec = dict(self.hill) if self.hill is not None else PaperHill().spec()
         object.__setattr__(self, "hill", spec)
         if self.distance is not None:
-            lo, hi = (check_number("distance", float(v), low=0.0, strict=False)
+            if not isinstance(self.distance, tuple | list) or len(self.distance) != 2:
+                raise InvalidParameterError(f"distance: [low, high], two numbers, got "
+                                            f"{self.distance!r}")
+            lo, hi = (check_number("distance", v, low=0.0, strict=False)
                       for v in self.distance)
             if not (lo < hi and (self.hill or {}).get("kind") != "paper"):
                 raise InvalidParameterError(
