@@ -144,17 +144,26 @@ def check_voids(z: NDArray[Any], nodata: float | None, declared: bool, where: st
     """Refuse a raster with cells without data: not finite, equal to ``nodata``, or, when no
     no-data value is ``declared``, equal to one of NODATA_MARKERS. The message names how
     many and the file's rows and columns (``offset``: the crop's first row and column)
-    that hold them."""
-    a = np.asarray(z, dtype=float)
-    void = ~np.isfinite(a)
+    that hold them. A value is compared in the raster's own type: a float32 raster's
+    lowest value matches its tag written to 15 digits (-3.40282346638529e+38)."""
+    a = np.asarray(z)
+
+    def equal(value: float) -> NDArray[np.bool_]:
+        if a.dtype.kind != "f":
+            return np.asarray(a == value)
+        with np.errstate(over="ignore"):  # a value beyond the type's range matches none
+            cast = a.dtype.type(value)
+        return np.asarray((a == cast) & np.isfinite(cast))
+
+    void = ~np.isfinite(a) if a.dtype.kind == "f" else np.zeros(a.shape, dtype=bool)
     marker = None
     if nodata is not None:
-        void |= a == nodata
+        void |= equal(nodata)
     elif not declared:
         for m in NODATA_MARKERS:
-            if np.any(a == m):
+            if np.any(equal(m)):
                 marker = m
-                void |= a == m
+                void |= equal(m)
     if not np.any(void):
         return
     rows, cols = np.nonzero(void)

@@ -147,6 +147,12 @@ def test_cells_without_data_are_refused_with_where_they_are(tmp_path: Path) -> N
     with pytest.raises(HillError, match=r"1 cell has no data, within rows 0-0, columns 0-0"):
         hill_from_spec(tif)
     assert hill_from_spec({**tif, "nodata": None}).shape == z.shape
+    # GDAL writes float32's lowest to 15 digits: it still marks the cells that hold it
+    tagged[0, 0] = np.finfo(np.float32).min
+    tifffile.imwrite(tmp_path / "t.tif", tagged,
+                     extratags=[(42113, "s", 0, "-3.40282346638529e+38", True)])
+    with pytest.raises(HillError, match=r"1 cell has no data, within rows 0-0, columns 0-0"):
+        hill_from_spec(tif)
 
 
 def test_flat_ground_stops_particles_and_names_the_point_for_the_nominal(
