@@ -212,8 +212,8 @@ def dem_from_spec(spec: dict[str, Any], base_dir: str | Path | None = None) -> D
     declared = "nodata" in spec
     nodata = (_number(spec, "nodata", None, low=-math.inf, strict=False) if declared
               else tagged)
-    raw = _crop(stored, spec.get("crop"))
     crop = spec.get("crop")
+    raw = _crop(stored, crop)
     check_voids(raw, nodata, declared, f"DEM {path}",
                 (crop[0], crop[2]) if crop is not None else (0, 0))
     z = np.asarray(raw, dtype=float) * z_unit

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from convnav.errors import InvalidParameterError, check_number
+from convnav.flat import is_flat, min_slope
 from convnav.hill import Hill
 from convnav.plan import DEFAULT_GOAL_HALF_WIDTH
 
@@ -36,16 +37,13 @@ def _endpoint(hill: Hill, name: str, point: ArrayLike) -> FloatArray:
             f"`{name}` {a.tolist()} lies outside the map "
             f"[{d.x_min}, {d.x_max}] x [{d.y_min}, {d.y_max}]"
         )
-    if name == "start":
-        from convnav.flat import is_flat, min_slope
-
-        if bool(is_flat(hill, a)):
-            deg = [math.degrees(math.atan(s)) for s in (float(np.hypot(*hill.gradient(a))),
-                                                        min_slope(hill))]
-            raise InvalidParameterError(
-                f"`start` {a.tolist()} lies on flat ground (slope {deg[0]:.3g} deg, under the "
-                f"hill's {deg[1]:.3g} deg: the controller has no slope to steer by there, "
-                "convnav.flat)")
+    if name == "start" and bool(is_flat(hill, a)):
+        deg = [math.degrees(math.atan(s)) for s in (float(np.hypot(*hill.gradient(a))),
+                                                    min_slope(hill))]
+        raise InvalidParameterError(
+            f"`start` {a.tolist()} lies on flat ground (slope {deg[0]:.3g} deg, under the "
+            f"hill's {deg[1]:.3g} deg: the controller has no slope to steer by there, "
+            "convnav.flat)")
     a.setflags(write=False)
     return a
 

@@ -161,9 +161,10 @@ def check_voids(z: NDArray[Any], nodata: float | None, declared: bool, where: st
         void |= equal(nodata)
     elif not declared:
         for m in NODATA_MARKERS:
-            if np.any(equal(m)):
+            found = equal(m)
+            if np.any(found):
                 marker = m
-                void |= equal(m)
+                void |= found
     if not np.any(void):
         return
     rows, cols = np.nonzero(void)

@@ -103,11 +103,11 @@ class ExperimentConfig:
                                             f"{self.distance!r}")
             lo, hi = (check_number("distance", v, low=0.0, strict=False)
                       for v in self.distance)
-            if not (lo < hi and (self.hill or {}).get("kind") != "paper"):
+            if not (lo < hi and spec.get("kind") != "paper"):
                 raise InvalidParameterError(
                     f"distance: [low, high] with 0 <= low < high, for a grid or DEM hill "
                     f"(the paper hill's pairs are uniform on its map); got {list(self.distance)}"
-                    f" on a {(self.hill or {}).get('kind')} hill")
+                    f" on a {spec.get('kind')} hill")
             object.__setattr__(self, "distance", (lo, hi))
         if self.radius is None:
             object.__setattr__(self, "radius", default_goal_half_width(self.build_hill()))
