@@ -124,6 +124,27 @@ def test_bad_endpoints_and_seed_are_refused() -> None:
         plan_rrt(PAPER, START, GOAL, seed=1.5)  # type: ignore[arg-type]
 
 
+def _embedded_error(hill: PaperHill, q: np.ndarray, theta: np.ndarray,
+                    length: float) -> np.ndarray:
+    """Sum over two RK4 steps of dq/ds = R(theta) g/|g| of (h/6)^2 |k4 - f(next)|^2."""
+    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+
+    def f(z: np.ndarray) -> np.ndarray:
+        g = hill.gradient(z)
+        g = g / np.linalg.norm(g, axis=-1, keepdims=True)
+        return np.concatenate([c * g[:, :1] - s * g[:, 1:], s * g[:, :1] + c * g[:, 1:]], 1)
+
+    h, z, total = length / 2, np.array(q, dtype=float), np.zeros(len(theta))
+    for _ in range(2):
+        k1 = f(z)
+        k2 = f(z + 0.5 * h * k1)
+        k3 = f(z + 0.5 * h * k2)
+        k4 = f(z + h * k3)
+        z = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        total += (h / 6) ** 2 * np.sum((k4 - f(z)) ** 2, axis=-1)
+    return total
+
+
 def test_compiled_kernels_match_numpy_references(kernels: CompiledKernels) -> None:
     rng = np.random.default_rng(3)
     q = np.array([0.3, 1.2])
@@ -151,7 +172,7 @@ def test_compiled_kernels_match_numpy_references(kernels: CompiledKernels) -> No
     expect_path = np.linalg.norm(ends - 1.0, axis=1) * np.exp(1.5 * da)
     expect_path[ref_path >= 0] = np.inf
     np.testing.assert_allclose(score_path, expect_path, rtol=1e-12)
-    br_da, br_dm, br_path, br_int, br_slope, br_steep = kernels.branches(
+    br_da, br_dm, br_path, br_int, br_slope, br_steep, _ = kernels.branches(
         qs[:5].copy(), th[:5], np.full(5, 0.025), np.array([p[0], p[0], p[0]]))
     # the smallest |grad h|^2 on the way (midpoint and end), and the floor that uses it
     ref_slope = np.minimum(np.sum(PAPER.gradient(mid) ** 2, -1),
@@ -174,6 +195,16 @@ def test_compiled_kernels_match_numpy_references(kernels: CompiledKernels) -> No
     np.testing.assert_allclose(br_da[:, 0], unit_speed_divergence(PAPER, qs[:5], th[:5], p[0])[0],
                                atol=1e-12)
     assert np.all(br_dm <= br_path) and br_int.shape == (5, 3)
+    # the RK4 steps' embedded error estimate, from the arc-length field by hand (on actions
+    # long enough for it to stand above round-off)
+    ref_err = _embedded_error(PAPER, qs, th, 0.4)
+    *_, long_err = kernels.branches(qs[:5].copy(), th[:5], np.full(5, 0.4), np.full(3, p[0]))
+    np.testing.assert_allclose(long_err[:, 0], ref_err[:5], rtol=1e-7)
+    tol = float(np.sqrt(np.median(ref_err))) / 0.4
+    *_, score_err = kernels.candidates(q, th, p, 0.4, np.array([1.0, 1.0]), 1.5,
+                                       (-2, 2, 0, 2.5), 0.0, 0.0, np.inf, tol)
+    assert 0 < np.isinf(score_err).sum() < th.size
+    np.testing.assert_array_equal(np.isinf(score_err), ref_err > (tol * 0.4) ** 2)
     nodes = q + rng.normal(scale=0.01, size=(11, 2))
     target = q + np.array([0.012, -0.004])
     th_c, ln_c, res_c = kernels.steer(nodes, target)
@@ -238,7 +269,7 @@ def test_choose_parent_lets_the_nearest_node_compete_only_in_the_biased_extensio
     for extension, competes in ((StarExtension.BIASED, True), (StarExtension.NEAREST, False)):
         o = replace(rrt_preset("m4"), star_extension=extension)
         parent, edge = _best_parent(kernels, tree, o, 0, new, dear, powers,
-                                    tree.within(new, o.rewire_radius), (0.0, np.inf))
+                                    tree.within(new, o.rewire_radius), (0.0, np.inf, np.inf))
         assert parent == 0
         if competes:  # the root's exact branch to `new` replaces the dear edge
             assert edge.cost < dear.cost and edge.p in STAR_POWERS

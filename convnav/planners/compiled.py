@@ -41,11 +41,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from convnav.ccache import RRT_ENV, cache_dir, compiled_library
-from convnav.formulas import divergences
+from convnav.formulas import divergences, rotate
 from convnav.hill import Hill
 from convnav.planners.propagate import SUBSTEPS
 from convnav.planners.rrt import Constraint
-from convnav.symbolic import HillCalls, HillFunctions, arc_flow, unit_speed_jacobian
+from convnav.symbolic import HillCalls, HillFunctions, Sym, arc_flow, unit_speed_jacobian
 
 # Newton steps of the compiled steering, from the chord guess: on 3000 random branches of the
 # paper hill, 3 steps brought every branch up to 0.025 long (the presets' r) below the 1e-9
@@ -145,10 +145,9 @@ def _action(fun: HillFunctions, q: ca.SX, th: ca.SX, powers: ca.SX, a: ca.SX,
     evaluations are built once for all k powers; ``known``: (g, H) at q."""
     shared = _Shared(fun, None if known is None else (q, *known))
     assert SUBSTEPS == 2  # the midpoint below is the state after the first RK4 step
-    mid, i1 = arc_flow(shared, q, th, powers, a / 2, 1)
-    shared.grad_hess(mid)  # first, so that the flow's gradient there is this call's
-    end, i2 = arc_flow(shared, mid, th, powers, a / 2, 1)
-    shared.grad_hess(end)
+    c, s = ca.cos(th), ca.sin(th)
+    mid, i1, e1 = _arc_step(shared, q, c, s, powers, a / 2)
+    end, i2, e2 = _arc_step(shared, mid, c, s, powers, a / 2)
     da, dm, dm_path = [], [], []
     for j in range(powers.shape[0]):
         da_j, dm_j = _unit_divergences(shared, q, th, powers[j])
@@ -159,7 +158,30 @@ def _action(fun: HillFunctions, q: ca.SX, th: ca.SX, powers: ca.SX, a: ca.SX,
     # the smallest |grad h|^2 on the way (midpoint and end; the start is a node)
     mid2, end2 = ca.sumsqr(shared.grad(mid)), ca.sumsqr(shared.grad(end))
     return (end, i1 + i2, ca.vertcat(*da), ca.vertcat(*dm), ca.vertcat(*dm_path),
-            ca.fmin(mid2, end2), ca.fmax(mid2, end2))
+            ca.fmin(mid2, end2), ca.fmax(mid2, end2), e1 + e2)
+
+
+def _arc_step(shared: _Shared, z: ca.SX, c: ca.SX, s: ca.SX, powers: ca.SX, h: ca.SX
+              ) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """One RK4 step of ``arc_flow`` (operation for operation) from z, of length h: the new
+    state, I on the way at each power, and the squared local error estimate of the
+    embedded third-order pair, (h/6)^2 |k4 - f(z_next)|^2 (``symbolic.substeps_with_error``;
+    f(z_next) is the next step's k1, and its gradient is the one ``grad_hess`` gives)."""
+
+    def f(y: ca.SX) -> tuple[Sym, Sym]:
+        g = shared.grad(y)
+        n = ca.sqrt(ca.dot(g, g))
+        x1, y1 = rotate(c, s, g[0] / n, g[1] / n)
+        return ca.vertcat(x1, y1), ca.power(n, powers - 1.0)
+
+    k1, j1 = f(z)
+    k2, j2 = f(z + 0.5 * h * k1)
+    k3, j3 = f(z + 0.5 * h * k2)
+    k4, j4 = f(z + h * k3)
+    nxt = z + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    shared.grad_hess(nxt)  # first, so that the flow's gradient there is this call's
+    return nxt, (h / 6.0) * (j1 + 2.0 * j2 + 2.0 * j3 + j4), \
+        (h / 6.0) ** 2 * ca.sumsqr(k4 - f(nxt)[0])
 
 
 ENV = RRT_ENV
@@ -251,13 +273,14 @@ class CompiledKernels:
         self, q: NDArray[np.float64], theta: NDArray[np.float64], p: NDArray[np.float64],
         length: float, sample: NDArray[np.float64], bias: float,
         box: tuple[float, float, float, float], code: float, slope_floor: float = 0.0,
-        slope_ceiling: float = np.inf,
+        slope_ceiling: float = np.inf, step_error: float = np.inf,
     ) -> tuple[NDArray[np.float64], ...]:
         """For candidates from one node q (2,): ends (C, 2), I (C,), D_a (C,), D_m (C,) and
         the selection score |end - sample| exp(bias D_a), +inf where the end leaves ``box``
         (x_min, x_max, y_min, y_max), the constraint of ``code`` (``kernel_code``) fails or
         |grad h| leaves [``slope_floor``, ``slope_ceiling``] on the way (flat or steep ground,
-        ``convnav.flat``)."""
+        ``convnav.flat``) or the RK4 steps' error estimate (``_arc_step``, the root of the
+        sum of their squares) exceeds ``step_error`` times the length."""
         c = theta.size
         f = self._maps.get(c)
         if f is None:
@@ -273,19 +296,21 @@ class CompiledKernels:
         buf[10 + 2 * c] = code
         buf[11 + 2 * c] = slope_floor * slope_floor
         buf[12 + 2 * c] = min(slope_ceiling, 1e150) ** 2
+        buf[13 + 2 * c] = min(step_error, 1e150) ** 2
         out = f.run()
         return (out[: 2 * c].reshape(c, 2), out[2 * c:3 * c], out[3 * c:4 * c],
                 out[4 * c:5 * c], out[5 * c:])
 
     def _flat(self, c: int) -> _Buffered:
         """All c candidates as one SX function of one flat input, common terms shared."""
-        x = ca.SX.sym("x", 3 + 2 * c + 10)
+        x = ca.SX.sym("x", 3 + 2 * c + 11)
         q, th, p, a = x[0:2], x[2:2 + c].T, x[2 + c:2 + 2 * c].T, x[2 + 2 * c]
         rest = x[3 + 2 * c:]
         sample, bias, box, mode = rest[0:2], rest[2], rest[3:7], rest[7]
-        floor2, ceiling2 = rest[8], rest[9]
+        floor2, ceiling2, error2 = rest[8], rest[9], rest[10]
         g0, h0 = self._fun.grad_hess(q)  # once for all candidates (they share the start)
-        end, integral, da, dm, dm_path, slope2, steep2 = self._one.map(c)(q, th, p, a, g0, h0)
+        end, integral, da, dm, dm_path, slope2, steep2, err2 = self._one.map(c)(q, th, p, a,
+                                                                                 g0, h0)
         dist = ca.sqrt((end[0, :] - sample[0]) ** 2 + (end[1, :] - sample[1]) ** 2)
         score = dist * ca.exp(bias * da)
         inside = (end[0, :] >= box[0]) * (end[0, :] <= box[1]) * (end[1, :] >= box[2]) \
@@ -293,8 +318,8 @@ class CompiledKernels:
         allowed = ca.if_else(mode == KERNEL_CODES[Constraint.DM], dm < 0,
                              ca.if_else(mode == KERNEL_CODES[Constraint.DA], da < 0,
                                         ca.if_else(mode == PATH_DM_CODE, dm_path < 0, 1)))
-        score = ca.if_else(inside * allowed * (slope2 >= floor2) * (steep2 <= ceiling2), score,
-                           np.inf)
+        score = ca.if_else(inside * allowed * (slope2 >= floor2) * (steep2 <= ceiling2)
+                           * (err2 <= error2 * a * a), score, np.inf)
         out = ca.vertcat(ca.vec(end), integral.T, da.T, dm.T, score.T)
         return self._buffered(f"cand{c}", [x], ca.cse(out) if self._cse else out)
 
@@ -304,7 +329,8 @@ class CompiledKernels:
     ) -> tuple[NDArray[np.float64], ...]:
         """For branches (B,) and each of the 3 powers: D_a, D_m at unit speed, the
         path-wise D_m, I = int |g|^(p-1) ds, and the smallest and largest |grad h|^2 on
-        the way (the same at every power), each shape (B, 3)."""
+        the way and the squared RK4 error estimate (``_arc_step``; these three the same at
+        every power), each shape (B, 3)."""
         b = nodes.shape[0]
         size = next((n for n in STEER_SIZES if n >= b), None)
         if size is None:
@@ -317,12 +343,12 @@ class CompiledKernels:
             x = ca.SX.sym("x", 4 * size + 3)
             qs = ca.reshape(x[: 2 * size], 2, size)
             th, ln, pw = x[2 * size:3 * size].T, x[3 * size:4 * size].T, x[4 * size:]
-            _, integral, da, dm, dm_path, slope2, steep2 = self._one_powers.map(size)(
+            _, integral, da, dm, dm_path, slope2, steep2, err2 = self._one_powers.map(size)(
                 qs, th, pw, ln)
             outs = []
             for k in range(len(STAR_BRANCH_POWERS)):
                 outs += [da[k, :].T, dm[k, :].T, dm_path[k, :].T, integral[k, :].T, slope2.T,
-                         steep2.T]
+                         steep2.T, err2.T]
             out = ca.vertcat(*outs)
             f = self._branch_maps[size] = self._buffered(f"branch{size}", [x],
                                                          ca.cse(out) if self._cse else out)
@@ -330,8 +356,8 @@ class CompiledKernels:
         at = _padded(f.x, at, theta, size, 0.0)
         at = _padded(f.x, at, length, size, 1e-3)
         f.x[at:] = powers
-        blocks = f.run().reshape(18, size)[:, :b]
-        return tuple(blocks[j::6].T.copy() for j in range(6))
+        blocks = f.run().reshape(21, size)[:, :b]
+        return tuple(blocks[j::7].T.copy() for j in range(7))
 
     def steer(self, nodes: NDArray[np.float64], target: NDArray[np.float64]) -> tuple[
             NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:

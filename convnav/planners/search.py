@@ -124,7 +124,14 @@ def plan_rrt(
 # end) then fall at most half a cell apart. The presets' 0.025 map units are 0.4-0.5 of a
 # cell on the crops convnav was measured on; on the whole Jacksboro DEM (25 x 35 km) they
 # are 3.5 cells, and every B-RRT path found on 4 pairs crossed flat ground between checks.
-MAX_ACTION_CELLS = 1.0
+MAX_ACTION_CELLS = 0.5
+# On ground that can be flat, an action (or RRT* branch) whose two RK4 steps' embedded error
+# estimate (``compiled._arc_step``) exceeds this fraction of its length is dropped: the
+# tree keeps only actions that the executed robot follows. Measured on the topobathy DEM
+# (2.4 km cells): a few percent of the actions of a found path missed their node by 30-900%
+# of their length in an accurate integration, each one crossing flat ground between the
+# checked midpoint and end, and the executed robot stopped there.
+ACTION_ERROR = 0.01
 
 
 def within_cells(hill: Hill, options: RrtOptions, scale: float) -> RrtOptions:
@@ -143,10 +150,11 @@ def _search_once(hill: Hill, start: ArrayLike, goal: ArrayLike, options: RrtOpti
     """One search in map units, its result in the user's, its path's execution checked."""
     work, s = working_hill(hill)
     options = within_cells(hill, options, s)
+    reaim = options.constraint is Constraint.NONE
     if s == 1.0:
         return executed_check(hill, _search(
             hill, start, goal, options, seed=rng, method=method, keep_tree=keep_tree,
-            kernels=kernels, goal_half_width=eta), options.time_limit)
+            kernels=kernels, goal_half_width=eta), options.time_limit, reaim)
     res = _search(work, np.asarray(start, dtype=float) / s, np.asarray(goal, dtype=float) / s,
                   options, seed=rng, method=method, keep_tree=keep_tree, kernels=kernels,
                   goal_half_width=eta / s)
@@ -154,7 +162,7 @@ def _search_once(hill: Hill, start: ArrayLike, goal: ArrayLike, options: RrtOpti
         res.tree.pos[:] *= s
     plan = None if res.plan is None else scale_plan(
         res.plan, s, hill.spec(), {**res.plan.meta, "map_units": {"scale": s}})
-    return executed_check(hill, replace(res, plan=plan), options.time_limit)
+    return executed_check(hill, replace(res, plan=plan), options.time_limit, reaim)
 
 
 def _search(
@@ -191,8 +199,11 @@ def _search(
                              certificate=cert)
     code = kernel_code(options.constraint, options.path_wise)
     ceiling = max_slope(hill)
-    # candidates and branches keep off flat ground and, on a DEM, off ground too steep
-    floor = (planning_slope(hill), np.inf if ceiling is None else ceiling)
+    # candidates and branches keep off flat ground and, on a DEM, off ground too steep,
+    # and where the ground can be flat their RK4 steps keep within ACTION_ERROR
+    slope = planning_slope(hill)
+    floor = (slope, np.inf if ceiling is None else ceiling,
+             ACTION_ERROR if slope > 0.0 else np.inf)
     # the 3 powers a branch kernel tries: {0, 1, 2} within the bounds, repeated to 3
     star_powers = np.resize([p for p in STAR_POWERS if lo <= p <= hi] or [lo], 3)
     # RRT* extends like KD-RRT (nearest end wins, its bias acts in the branch costs) unless
@@ -281,17 +292,18 @@ def _neighbours(tree: Tree, options: RrtOptions, q: NDArray[np.float64],
 def _cheapest_branches(
     kern: CompiledKernels, options: RrtOptions, origins: NDArray[np.float64],
     th: NDArray[np.float64], length: NDArray[np.float64], branch_powers: NDArray[np.float64],
-    floor: tuple[float, float],
+    floor: tuple[float, float, float],
 ) -> tuple[NDArray[np.float64], NDArray[np.int_], NDArray[np.float64]]:
     """Each exact branch's cost at its cheapest allowed power (inf where none is allowed),
     that power's column and I at every power: branch cost = length exp(b D_a)."""
-    da, dm, dm_path, integral, slope2, steep2 = kern.branches(origins, th, length,
+    da, dm, dm_path, integral, slope2, steep2, err2 = kern.branches(origins, th, length,
                                                               branch_powers)
     cost = length[:, None] * np.exp(options.bias * da)
     cost[~constraint_allows(options.constraint, da,
                             dm_path if options.path_wise else dm)] = np.inf
     cost[slope2 < floor[0] ** 2] = np.inf  # the branch crosses flat ground
     cost[steep2 > floor[1] ** 2] = np.inf  # ... or steep ground
+    cost[err2 > (floor[2] * length[:, None]) ** 2] = np.inf  # ... or is integrated badly
     pick = np.argmin(cost, axis=1)
     return cost[np.arange(pick.size), pick], pick, integral
 
@@ -299,7 +311,7 @@ def _cheapest_branches(
 def _best_parent(
     kern: CompiledKernels, tree: Tree, options: RrtOptions, nearest: int,
     new: NDArray[np.float64], edge: Edge, star_powers: NDArray[np.float64],
-    around: NDArray[np.int_], floor: tuple[float, float],
+    around: NDArray[np.int_], floor: tuple[float, float, float],
 ) -> tuple[int, Edge]:
     """RRT*'s choice of parent for the candidate: the cheapest exact branch from a node
     within r, or the candidate's own edge when none is cheaper. With the biased extension
@@ -335,7 +347,7 @@ def _best_parent(
 
 def _rewire(kern: CompiledKernels, tree: Tree, options: RrtOptions, k: int,
             star_powers: NDArray[np.float64], around: NDArray[np.int_],
-            floor: tuple[float, float]) -> None:
+            floor: tuple[float, float, float]) -> None:
     """RRT*'s second half: near nodes (``around``, those within r of the new node k before
     it was added) that are cheaper to reach through k take an exact branch from it (same
     branch cost and constraint as above)."""
