@@ -219,10 +219,11 @@ def test_a_start_on_flat_ground_is_refused_by_every_planner(
     assert not (path.parent / "never.json").exists()
 
 
-def test_rrt_actions_are_at_most_a_cell_long_on_a_large_dem(tmp_path: Path) -> None:
+def test_rrt_actions_are_at_most_half_a_cell_long_on_a_large_dem(tmp_path: Path) -> None:
     """On a DEM whose map unit spans many cells the presets' action (0.025 map units) is cut
-    to one cell (``MAX_ACTION_CELLS``), so that the checks at each action's midpoint and
-    end fall within half a cell; on the small DEM (0.25 cells) it is the preset's."""
+    to half a cell (``MAX_ACTION_CELLS``), so that the checks at each action's midpoint and
+    end fall within a quarter of a cell; on the small DEM (0.25 cells) it is the
+    preset's."""
     from convnav.planners.presets import RRT_PRESETS
     from convnav.planners.search import MAX_ACTION_CELLS, plan_rrt, within_cells
 
@@ -232,12 +233,42 @@ def test_rrt_actions_are_at_most_a_cell_long_on_a_large_dem(tmp_path: Path) -> N
     s = plan_scale(hill)  # 640 m a map unit: the preset's action is 16 m, 1.6 cells
     preset = RRT_PRESETS["m3"]
     assert preset.action_size * s > 10.0 * MAX_ACTION_CELLS
-    assert within_cells(hill, preset, s).action_size == pytest.approx(10.0 / s, rel=1e-12)
+    cap = 10.0 * MAX_ACTION_CELLS / s
+    assert MAX_ACTION_CELLS == 0.5
+    assert within_cells(hill, preset, s).action_size == pytest.approx(cap, rel=1e-12)
     res = plan_rrt(hill, (300.0, 300.0), (600.0, 500.0), preset, seed=0, method="m3")
     assert res.found and res.plan is not None
-    assert res.plan.meta["action_size"] == pytest.approx(10.0 / s, rel=1e-12)
+    assert res.plan.meta["action_size"] == pytest.approx(cap, rel=1e-12)
     small = hill_from_spec(json.loads(write_small_dem(tmp_path).read_text()), tmp_path)
     assert within_cells(small, preset, plan_scale(small)) == preset
+
+
+def test_a_b_rrt_path_the_executed_robot_leaves_is_re_aimed_through_its_nodes(
+        dem: tuple[Path, object]) -> None:
+    """A found path whose executed robot misses the goal (here: headings put 0.1 rad off,
+    as the tree's two RK4 steps per action can on a coarse DEM) is re-aimed on the
+    accurate integrator through the tree's nodes and found, where the search has no
+    contraction constraint; without re-aiming it is rejected."""
+    from dataclasses import replace
+
+    from convnav.planners.executed import executed_check
+    from convnav.planners.presets import RRT_PRESETS
+    from convnav.planners.search import plan_rrt
+
+    _, hill = dem
+    res = plan_rrt(hill, (40.0, 6.0), (30.0, 40.0), RRT_PRESETS["m3"], seed=1,  # type: ignore[arg-type]
+                   method="m3")
+    assert res.found and res.plan is not None
+    seg = res.plan.segments
+    off = replace(res.plan, segments=replace(seg, theta=np.asarray(seg.theta) + 0.1))
+    assert not simulate(off, hill, particles=3).goal_reached  # type: ignore[arg-type]
+    bad = replace(res, plan=off, solve_time_s=0.0)
+    rejected = executed_check(hill, bad, 60.0)  # type: ignore[arg-type]
+    assert not rejected.found and rejected.rejected_plan is off
+    fixed = executed_check(hill, bad, 60.0, reaim=True)  # type: ignore[arg-type]
+    assert fixed.found and fixed.plan is not None and fixed.plan.meta["reaimed"]["followed"]
+    assert simulate(fixed.plan, hill, particles=3).goal_reached  # type: ignore[arg-type]
+    assert np.max(np.abs(np.asarray(fixed.plan.segments.theta) - seg.theta)) < 0.2
 
 
 def test_planners_keep_off_flat_ground_and_reach_the_goal(dem: tuple[Path, object]) -> None:
