@@ -162,9 +162,9 @@ def test_runs_leave_room_for_the_re_aiming_and_it_stops_at_the_deadline() -> Non
 
     from convnav.grid_hill import GridHill
     from convnav.plan import Segments
+    from convnav.reshoot import reshoot
     from convnav.topt import rough
     from convnav.topt.deadline import END_CHECK_S, FINISH_FACTOR, Clock
-    from convnav.topt.reshoot import reshoot
 
     options = TOPT_PRESETS["m1"]
     clock = Clock()

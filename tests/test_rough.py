@@ -16,11 +16,11 @@ from convnav.controller import power_field
 from convnav.flat import planning_slope
 from convnav.hill import hill_from_spec
 from convnav.plan import Plan, Segments
+from convnav.reshoot import reshoot
 from convnav.scale import working_hill
 from convnav.simulate import simulate
 from convnav.topt.presets import TOPT_PRESETS
 from convnav.topt.problem import ToptOptions, crosses_bounds
-from convnav.topt.reshoot import reshoot
 from convnav.topt.solve import Topt
 from tests.problems import write_small_dem
 
@@ -278,9 +278,9 @@ def test_b_rrt_searches_again_after_a_rejected_path(hill: object, m3_found: Any,
     real = search.executed_check
     calls: list[int] = []
 
-    def reject_first(h: object, res: object, limit: float) -> object:
+    def reject_first(h: object, res: object, limit: float, reaim: bool = False) -> object:
         calls.append(1)
-        out = real(h, res, limit)  # type: ignore[arg-type]
+        out = real(h, res, limit, reaim)  # type: ignore[arg-type]
         if len(calls) == 1 and out.plan is not None:
             return search.replace(out, found=False, plan=None, rejected_plan=out.plan,
                                   reason="rejected for the test")
@@ -340,7 +340,7 @@ def test_a_path_rejected_after_the_whole_time_limit_ends_the_search(
 
     options = RRT_PRESETS["m3"]
 
-    def over_time(h: object, res: object, limit: float) -> object:
+    def over_time(h: object, res: object, limit: float, reaim: bool = False) -> object:
         return search.replace(res, found=False, plan=None, rejected_plan=res.plan,  # type: ignore[attr-defined]
                               reason="rejected for the test", solve_time_s=limit + 0.01)
 
@@ -367,7 +367,7 @@ def test_a_segment_that_only_comes_close_is_followed_from_where_it_ends(
     """Newton switched off (NEWTON_STEPS = 0): controls a little off end near their
     waypoints (followed, not reached), and each next segment starts where the one before
     really ended; far off, the plan is not followed."""
-    import convnav.topt.reshoot as rs
+    import convnav.reshoot as rs
 
     k = 4
     seg = Segments(theta=np.linspace(-0.3, 0.3, k), p=np.full(k, 1.2),
@@ -391,8 +391,8 @@ def test_a_segment_that_only_comes_close_is_followed_from_where_it_ends(
 def test_the_mode_constraint_is_checked_where_the_executed_robot_starts(hill: object) -> None:
     """``violated_at_executed_starts`` against D_a and D_m of the executed field by central
     differences of ``power_field`` (per unit speed), at random starts and controls."""
+    from convnav.reshoot import Reshoot
     from convnav.topt.problem import Mode
-    from convnav.topt.reshoot import Reshoot
     from convnav.topt.rough import violated_at_executed_starts
 
     rng = np.random.default_rng(5)

@@ -30,7 +30,7 @@ def executed_check(hill: Hill, res: RrtResult, time_limit: float,
     load), so that the planner keeps its limit; the path is then kept but not found.
 
     ``reaim`` (searches without a contraction constraint): a path that fails so is first
-    re-aimed as T-OPT's plans are (``convnav.topt.reshoot``: each action's heading and gain
+    re-aimed as T-OPT's plans are (``convnav.reshoot``: each action's heading and gain
     corrected on an accurate integrator, from where the executed robot really is, so that
     it passes through the tree's nodes), and found when the re-aimed plan passes. Measured
     on the topobathy DEM (2.4 km cells), the tree's two RK4 steps per action miss the
@@ -75,10 +75,10 @@ def _failure(hill: Hill, plan: Plan, watch: Callable[..., None]) -> str | None:
 
 
 def _reaimed(hill: Hill, plan: Plan, deadline: float) -> Plan | None:
-    """The plan re-aimed through its nodes (``convnav.topt.reshoot``), or None where the
+    """The plan re-aimed through its nodes (``convnav.reshoot``), or None where the
     executed robot cannot be put on them before ``deadline``."""
     from convnav.flat import min_slope
-    from convnav.topt.reshoot import EXECUTION_FACTOR, reshoot
+    from convnav.reshoot import EXECUTION_FACTOR, reshoot
 
     if plan.waypoints is None:
         return None

@@ -26,7 +26,7 @@ from convnav.topt.result import Status
 # at least a few iterations to be of use)
 MIN_RUN_S = 1.0
 STEP_S = 5.0  # limits above it are rounded down to whole steps: solvers are cached per limit
-# On rough ground each run is followed by re-aiming its segments (convnav.topt.reshoot); a
+# On rough ground each run is followed by re-aiming its segments (convnav.reshoot); a
 # run is given what is left less this multiple of the slowest re-aiming so far. Measured on
 # the Jacksboro crop, m2 pair 0: 2.65 s after the feasibility phase, 5.92 s after the cost
 # phase (2.2x; its path turns further from the first's), and the executed-end check 1.7 s.

@@ -1,6 +1,6 @@
 """T-OPT on rough terrain: finer shooting where the executed robot leaves the optimized path.
 
-After a solve on ground that can be flat, ``convnav.topt.reshoot`` re-aims every segment so
+After a solve on ground that can be flat, ``convnav.reshoot`` re-aims every segment so
 that the executed robot passes through the waypoints. Where it cannot (the accurate flow of
 a segment crosses flat ground or a critical point between the RK4 substeps that the NLP
 checked), the problem is solved again from that solution with twice the RK4 substeps, up to
@@ -29,11 +29,11 @@ from convnav.controller import power_field
 from convnav.divergence import divergence_heading
 from convnav.flat import planning_slope
 from convnav.hill import Hill
+from convnav.reshoot import PowerRepair, Reshoot
 from convnav.topt.backend import BackendOutput
 from convnav.topt.deadline import STEP_S, capped_limit
 from convnav.topt.nlp import ToptNlp
 from convnav.topt.problem import Guess, Mode, Objective, ToptOptions
-from convnav.topt.reshoot import PowerRepair, Reshoot
 from convnav.topt.result import Status, ToptResult, with_effort
 
 MAX_RK4_SUBSTEPS = 8
@@ -57,7 +57,7 @@ def spent(res: ToptResult) -> float:
 
 def followed(res: ToptResult) -> bool:
     """Whether the executed robot follows the plan's waypoints (True where not checked):
-    ``convnav.topt.reshoot.Reshoot.followed``, and the mode's constraint holds where it
+    ``convnav.reshoot.Reshoot.followed``, and the mode's constraint holds where it
     really starts each segment (``violated_at_executed_starts``)."""
     fix = res.stats.get("reshoot", {})
     return bool(fix.get("followed", fix.get("reached", True)))

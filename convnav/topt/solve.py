@@ -25,6 +25,7 @@ from convnav.flat import min_slope, planning_slope
 from convnav.hill import Hill
 from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan
 from convnav.planning import PlanningProblem
+from convnav.reshoot import EXECUTION_FACTOR, reshoot
 from convnav.scale import default_goal_half_width, working_hill
 from convnav.symbolic import HillFunctions, cell_functions
 from convnav.topt import rough
@@ -51,7 +52,6 @@ from convnav.topt.problem import (
     straight_line_guess,
     terrain_guess,
 )
-from convnav.topt.reshoot import EXECUTION_FACTOR, reshoot
 from convnav.topt.result import FEASIBILITY_TOL, Status, ToptResult, solve_summary, with_effort
 from convnav.topt.shared import shared_nlps
 from convnav.topt.units import init_in_map_units, result_in_plan_units

@@ -1,4 +1,6 @@
-"""Re-aiming T-OPT's segments at its waypoints with an accurate integrator.
+"""Re-aiming a plan's segments at its waypoints with an accurate integrator: T-OPT's after
+each solve on rough ground (``convnav.topt.rough``), and a B-RRT path's whose executed robot
+leaves the tree's nodes (``convnav.planners.executed``).
 
 T-OPT ties consecutive waypoints by a few RK4 steps of each segment's controller. On rough
 terrain (a DEM's valleys, near flat ground) that shooting is accurate to centimetres per
