@@ -219,11 +219,10 @@ def test_a_start_on_flat_ground_is_refused_by_every_planner(
     assert not (path.parent / "never.json").exists()
 
 
-def test_rrt_actions_are_at_most_half_a_cell_long_on_a_large_dem(tmp_path: Path) -> None:
+def test_rrt_actions_are_at_most_a_cell_long_on_a_large_dem(tmp_path: Path) -> None:
     """On a DEM whose map unit spans many cells the presets' action (0.025 map units) is cut
-    to half a cell (``MAX_ACTION_CELLS``), so that the checks at each action's midpoint and
-    end fall within a quarter of a cell; on the small DEM (0.25 cells) it is the
-    preset's."""
+    to one cell (``MAX_ACTION_CELLS``), so that the checks at each action's midpoint and
+    end fall within half a cell; on the small DEM (0.25 cells) it is the preset's."""
     from convnav.planners.presets import RRT_PRESETS
     from convnav.planners.search import MAX_ACTION_CELLS, plan_rrt, within_cells
 
@@ -234,7 +233,7 @@ def test_rrt_actions_are_at_most_half_a_cell_long_on_a_large_dem(tmp_path: Path)
     preset = RRT_PRESETS["m3"]
     assert preset.action_size * s > 10.0 * MAX_ACTION_CELLS
     cap = 10.0 * MAX_ACTION_CELLS / s
-    assert MAX_ACTION_CELLS == 0.5
+    assert MAX_ACTION_CELLS == 1.0
     assert within_cells(hill, preset, s).action_size == pytest.approx(cap, rel=1e-12)
     res = plan_rrt(hill, (300.0, 300.0), (600.0, 500.0), preset, seed=0, method="m3")
     assert res.found and res.plan is not None

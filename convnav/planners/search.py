@@ -124,7 +124,9 @@ def plan_rrt(
 # end) then fall at most half a cell apart. The presets' 0.025 map units are 0.4-0.5 of a
 # cell on the crops convnav was measured on; on the whole Jacksboro DEM (25 x 35 km) they
 # are 3.5 cells, and every B-RRT path found on 4 pairs crossed flat ground between checks.
-MAX_ACTION_CELLS = 0.5
+# Half a cell was tried with ACTION_ERROR below: on topobathy (seed 1) it left 19 of 50
+# pairs at the 30 s budget, of which a one-cell cap planned 7 of the first 8.
+MAX_ACTION_CELLS = 1.0
 # On ground that can be flat, an action (or RRT* branch) whose two RK4 steps' embedded error
 # estimate (``compiled._arc_step``) exceeds this fraction of its length is dropped: the
 # tree keeps only actions that the executed robot follows. Measured on the topobathy DEM
