@@ -124,15 +124,13 @@ def plan_rrt(
 # end) then fall at most half a cell apart. The presets' 0.025 map units are 0.4-0.5 of a
 # cell on the crops convnav was measured on; on the whole Jacksboro DEM (25 x 35 km) they
 # are 3.5 cells, and every B-RRT path found on 4 pairs crossed flat ground between checks.
-# Half a cell was tried with ACTION_ERROR below: on topobathy (seed 1) it left 19 of 50
-# pairs at the 30 s budget, of which a one-cell cap planned 7 of the first 8.
+# Half a cell (tried with ACTION_ERROR): 19 of 50 topobathy pairs (seed 1) at the budget.
 MAX_ACTION_CELLS = 1.0
 # On ground that can be flat, an action (or RRT* branch) whose two RK4 steps' embedded error
-# estimate (``compiled._arc_step``) exceeds this fraction of its length is dropped: the
-# tree keeps only actions that the executed robot follows. Measured on the topobathy DEM
-# (2.4 km cells): a few percent of the actions of a found path missed their node by 30-900%
-# of their length in an accurate integration, each one crossing flat ground between the
-# checked midpoint and end, and the executed robot stopped there.
+# estimate (``compiled._arc_step``) exceeds this fraction of its length is dropped, so the
+# tree keeps actions the executed robot follows. On the topobathy DEM (2.4 km cells) a few
+# actions of each found path missed their node by 30-900% of their length in an accurate
+# integration, crossing flat ground between the checked midpoint and end.
 ACTION_ERROR = 0.01
 
 
