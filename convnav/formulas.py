@@ -47,10 +47,18 @@ def rk4(f: Rhs, z: Expr, h: Expr, steps: int) -> tuple[Expr, Expr]:
     Returns (z(steps h), I)."""
     integral: Expr = 0.0
     for _ in range(steps):
-        k1, i1 = f(z)
-        k2, i2 = f(z + 0.5 * h * k1)
-        k3, i3 = f(z + 0.5 * h * k2)
-        k4, i4 = f(z + h * k3)
-        integral = integral + (h / 6.0) * (i1 + 2.0 * i2 + 2.0 * i3 + i4)
-        z = z + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        z, step_integral, _ = rk4_step(f, z, h)
+        integral = integral + step_integral
     return z, integral
+
+
+def rk4_step(f: Rhs, z: Expr, h: Expr) -> tuple[Expr, Expr, Expr]:
+    """One step of ``rk4``: (the new z, I over the step, the step's k4). k4 against the
+    field at the new z gives the embedded third-order pair's error estimate,
+    (h/6) |k4 - f(z_next)|."""
+    k1, i1 = f(z)
+    k2, i2 = f(z + 0.5 * h * k1)
+    k3, i3 = f(z + 0.5 * h * k2)
+    k4, i4 = f(z + h * k3)
+    return (z + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4),
+            (h / 6.0) * (i1 + 2.0 * i2 + 2.0 * i3 + i4), k4)

@@ -253,7 +253,14 @@ def arc_flow(fun: AnyHillFunctions, q: Sym, theta: Sym, p: Sym, length: Sym,
     """The action (theta, p) from q by arc length: dq/ds = R(theta) g / |g| for ``length``
     plan units (RK4, ``substeps`` steps), and I = int |g|^(p - 1) ds on the way
     (``convnav.planners.propagate`` is the numpy form)."""
-    c, s = ca.cos(theta), ca.sin(theta)
+    return rk4(arc_field(fun, ca.cos(theta), ca.sin(theta), p), q, length / substeps,
+               substeps)
+
+
+def arc_field(fun: AnyHillFunctions, c: Sym, s: Sym, p: Sym
+              ) -> Callable[[Sym], tuple[Sym, Sym]]:
+    """``arc_flow``'s right-hand side, given cos and sin of theta: z -> (R(theta) g / |g|,
+    |g|^(p - 1))."""
 
     def f(z: Sym) -> tuple[Sym, Sym]:
         g = fun.grad(z)
@@ -261,4 +268,4 @@ def arc_flow(fun: AnyHillFunctions, q: Sym, theta: Sym, p: Sym, length: Sym,
         x, y = rotate(c, s, g[0] / n, g[1] / n)
         return ca.vertcat(x, y), n ** (p - 1.0)
 
-    return rk4(f, q, length / substeps, substeps)
+    return f

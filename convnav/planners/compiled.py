@@ -41,11 +41,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from convnav.ccache import RRT_ENV, cache_dir, compiled_library
-from convnav.formulas import divergences, rotate
+from convnav.formulas import divergences, rk4_step
 from convnav.hill import Hill
 from convnav.planners.propagate import SUBSTEPS
 from convnav.planners.rrt import Constraint
-from convnav.symbolic import HillCalls, HillFunctions, Sym, arc_flow, unit_speed_jacobian
+from convnav.symbolic import (
+    HillCalls,
+    HillFunctions,
+    arc_field,
+    arc_flow,
+    unit_speed_jacobian,
+)
 
 # Newton steps of the compiled steering, from the chord guess: on 3000 random branches of the
 # paper hill, 3 steps brought every branch up to 0.025 long (the presets' r) below the 1e-9
@@ -163,25 +169,14 @@ def _action(fun: HillFunctions, q: ca.SX, th: ca.SX, powers: ca.SX, a: ca.SX,
 
 def _arc_step(shared: _Shared, z: ca.SX, c: ca.SX, s: ca.SX, powers: ca.SX, h: ca.SX
               ) -> tuple[ca.SX, ca.SX, ca.SX]:
-    """One RK4 step of ``arc_flow`` (operation for operation) from z, of length h: the new
-    state, I on the way at each power, and the squared local error estimate of the
-    embedded third-order pair, (h/6)^2 |k4 - f(z_next)|^2 (``symbolic.substeps_with_error``;
-    f(z_next) is the next step's k1, and its gradient is the one ``grad_hess`` gives)."""
-
-    def f(y: ca.SX) -> tuple[Sym, Sym]:
-        g = shared.grad(y)
-        n = ca.sqrt(ca.dot(g, g))
-        x1, y1 = rotate(c, s, g[0] / n, g[1] / n)
-        return ca.vertcat(x1, y1), ca.power(n, powers - 1.0)
-
-    k1, j1 = f(z)
-    k2, j2 = f(z + 0.5 * h * k1)
-    k3, j3 = f(z + 0.5 * h * k2)
-    k4, j4 = f(z + h * k3)
-    nxt = z + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    """One RK4 step of ``arc_flow`` from z, of length h: the new state, I on the way at each
+    power, and the squared local error estimate of the embedded third-order pair,
+    (h/6)^2 |k4 - f(z_next)|^2 (``symbolic.substeps_with_error``; f(z_next) is the next
+    step's k1, and its gradient is the one ``grad_hess`` gives)."""
+    f = arc_field(shared, c, s, powers)
+    nxt, integral, k4 = rk4_step(f, z, h)
     shared.grad_hess(nxt)  # first, so that the flow's gradient there is this call's
-    return nxt, (h / 6.0) * (j1 + 2.0 * j2 + 2.0 * j3 + j4), \
-        (h / 6.0) ** 2 * ca.sumsqr(k4 - f(nxt)[0])
+    return nxt, integral, (h / 6.0) ** 2 * ca.sumsqr(k4 - f(nxt)[0])
 
 
 ENV = RRT_ENV
