@@ -62,7 +62,9 @@ def add_plan_parser(sub: Any) -> None:
     plan.add_argument("--hill", default=None, metavar="SPEC.json",
                       help="the hill: a JSON file holding a plan file's hill object "
                            '(default {"kind": "paper"})')
-    plan.add_argument("--n", type=int, default=None, help="T-OPT waypoints N (50; 2 to 2000)")
+    plan.add_argument("--n", type=int, default=None,
+                      help="T-OPT waypoints N (50, split into shorter segments on a coarse "
+                           "raster's long pairs; 2 to 2000)")
     plan.add_argument("--dt", type=finite_number, default=None,
                       help="T-OPT time step dt [s] between waypoints (50; in (0, 1e6])")
     plan.add_argument("--p-min", type=finite_number, default=None,
@@ -171,6 +173,8 @@ def topt_options(args: argparse.Namespace) -> Any:
 
     base = ToptOptions() if args.method == "topt" else topt_preset(args.method)
     changes: dict[str, Any] = {"grid": _grid(args), **_powers(args)}
+    if any(getattr(args, name) is not None for name in GRID_FLAGS):
+        changes["segment_cells"] = 0.0  # the grid asked for, not split (convnav.topt.coarse)
     for name in ("mode", "transcription"):
         if getattr(args, name) is not None:
             changes[name] = getattr(args, name)

@@ -36,12 +36,13 @@ from convnav.metrics import acceleration_cost
 from convnav.planfile import plan_to_json
 from convnav.simulate import simulate
 from convnav.topt import Topt
+from convnav.topt.coarse import split_grid
 from convnav.topt.presets import TOPT_PRESETS
 from convnav.trials import experiment_pairs
 
 # One Topt per process and hill, so that each worker compiles the NLPs once.
 _TOPT: dict[str, Any] = {}
-_PREPARED: set[tuple[str, str]] = set()  # (hill, preset) built ahead in this process
+_PREPARED: set[tuple[str, str, int]] = set()  # (hill, preset, N) built ahead in this process
 
 
 def _topt(hill_key: str) -> Any:
@@ -50,16 +51,19 @@ def _topt(hill_key: str) -> Any:
     return _TOPT[hill_key]
 
 
-def _prepare(hill_key: str, preset: str) -> float | None:
-    """On rough ground, the seconds spent building what ``preset``'s solves may need in this
-    process, before its first trial here and outside its time (``convnav.topt.warm``);
-    None when built already or on a smooth hill (its one shape is built by the first
-    solve, within its time)."""
+def _prepare(hill_key: str, preset: str, start: Any, goal: Any) -> float | None:
+    """On rough ground, the seconds spent building what ``preset``'s solves from ``start``
+    to ``goal`` may need in this process, before the first trial here on its grid (a coarse
+    raster's pairs differ: ``convnav.topt.coarse``) and outside its time
+    (``convnav.topt.warm``); None when built already or on a smooth hill (its one shape is
+    built by the first solve, within its time)."""
     topt = _topt(hill_key)
-    if (hill_key, preset) in _PREPARED or not planning_slope(topt.work):
+    options = split_grid(topt.hill, start, goal, TOPT_PRESETS[preset])
+    key = (hill_key, preset, options.grid.n)
+    if key in _PREPARED or not planning_slope(topt.work):
         return None
-    _PREPARED.add((hill_key, preset))
-    return float(topt.prepare(TOPT_PRESETS[preset]))
+    _PREPARED.add(key)
+    return float(topt.prepare(options))
 
 
 class UnitKind(StrEnum):
@@ -120,7 +124,8 @@ def run_unit(unit: Unit) -> dict[str, Any]:
     plan_text = None
     try:
         preset = "m2" if unit.kind == "pareto" else topt_preset(unit.method)
-        if preset is not None and (setup := _prepare(unit.hill, preset)) is not None:
+        setup = None if preset is None else _prepare(unit.hill, preset, unit.start, unit.goal)
+        if setup is not None:
             row["setup_s"] = setup
         if unit.kind == "pareto":
             opts = TOPT_PRESETS["m2"]

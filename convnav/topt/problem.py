@@ -132,6 +132,9 @@ class ToptOptions:
     plan being that iterate; None: the hill's (on under a contraction constraint on ground
     that can be flat, where the feasibility phase needs only a point to start the cost
     phase from, ``convnav.topt.warm``; off otherwise).
+    ``segment_cells``: on a grid hill that can be flat, the most cells of the straight line
+    from start to goal per segment before the grid is split into shorter segments of the
+    same horizon (None: ``convnav.topt.coarse.SEGMENT_CELLS``; 0: the grid as given).
     """
 
     mode: Mode = Mode.NONE
@@ -153,6 +156,7 @@ class ToptOptions:
     max_slope: float | None = None
     step_error: float | None = None
     stop_when_feasible: bool | None = None
+    segment_cells: float | None = None
 
     def __post_init__(self) -> None:
         for name, enum in (("mode", Mode), ("objective", Objective),
@@ -180,6 +184,8 @@ class ToptOptions:
             check_number("max_slope", self.max_slope, low=0.0)
         if self.step_error is not None:
             check_number("step_error", self.step_error, low=0.0)
+        if self.segment_cells is not None:
+            check_number("segment_cells", self.segment_cells, low=0.0)
         if not (self.stop_when_feasible is None or isinstance(self.stop_when_feasible, bool)):
             raise InvalidParameterError("`stop_when_feasible` must be true, false or None, "
                                         f"got {self.stop_when_feasible!r}")

@@ -32,6 +32,7 @@ from convnav.topt import rough
 from convnav.topt.assess import proven_path
 from convnav.topt.backend import Backend, BackendOutput
 from convnav.topt.backends import REGISTRY
+from convnav.topt.coarse import split_grid
 from convnav.topt.codegen import codegen_dir
 from convnav.topt.deadline import Clock
 from convnav.topt.endpoint_solve import solve_endpoint
@@ -91,8 +92,7 @@ class Topt:
 
     def prepare(self, options: ToptOptions | None = None, backend: str = "ipopt") -> float:
         """Build now, outside any solve's limit, what solves with ``options`` may build on
-        this hill (every refinement's shapes on rough ground: ``convnav.topt.warm``);
-        returns the seconds spent."""
+        this hill (``convnav.topt.warm``; its grid: ``coarse.split_grid``); the seconds."""
         return prepare(self, options or ToptOptions(), backend)
 
     def _affords(self, options: ToptOptions) -> bool:  # time left to build and run it?
@@ -128,9 +128,10 @@ class Topt:
         eta = default_goal_half_width(self.hill) if goal_half_width is None else goal_half_width
         PlanningProblem(self.hill, start, goal, eta)  # checked in the user's units
         s = self.scale
+        options = split_grid(self.hill, start, goal, options or ToptOptions())  # coarse rasters
         # on rough ground the re-aiming after the last run and the executed-end check follow
         reserve = rough.FINISH_RESERVE if planning_slope(self.work) else 0.0
-        with self._clock.running((options or ToptOptions()).time_limit, reserve):
+        with self._clock.running(options.time_limit, reserve):
             res = self._solve(np.asarray(start, dtype=float) / s,
                               np.asarray(goal, dtype=float) / s, options, backend=backend,
                               method=method, goal_half_width=eta / s,
@@ -220,9 +221,9 @@ class Topt:
                              method: str | None) -> ToptResult:
         """A solver that declares the problem infeasible at an iterate meeting every
         constraint has proved nothing (IPOPT's restoration phase can stop so): solve once
-        more from that iterate. Seen on 1 of 200 m2 pairs (experiment trial 52: violation
-        1.8e-12 at "Infeasible_Problem_Detected"; converged from its own iterate). The
-        claim stays in ``stats["earlier_solves"]`` and its effort is counted."""
+        more from that iterate. Seen on 1 of 200 m2 pairs (trial 52: violation 1.8e-12 at
+        "Infeasible_Problem_Detected"; converged from its own iterate); the claim stays in
+        ``stats["earlier_solves"]``, its effort counted."""
         point = Guess(claimed.positions, claimed.velocities, claimed.powers,
                       "feasible iterate of a claimed infeasibility")
         again = self._solve_once(problem, options, backend, point, method)
@@ -268,8 +269,7 @@ class Topt:
         found = Guess(first.positions, first.velocities, first.powers, "dm_feasibility_phase")
         skip = None
         if not first.feasible:
-            # No feasible path: report phase 1's ending (on the full problem where its NLP is
-            # built already).
+            # no feasible path: phase 1's ending (on the full problem where its NLP is built)
             status = Status.FAILED if first.status.usable else first.status
             skip = (status, f"feasibility phase ended {first.status.value}: "
                             f"{first.solver_status}")
