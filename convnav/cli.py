@@ -27,11 +27,13 @@ import math
 import os
 import sys
 from collections.abc import Sequence
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from convnav.console import (
     EXIT_BAD_INPUT,
     EXIT_INTERRUPTED,
+    EXIT_NOT_FOUND,
     EXIT_OK,
     PLAN_EXITS,
     Parser,
@@ -248,6 +250,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # the reader went away (e.g. `| head`): nothing left to say
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
+    except BrokenProcessPool:  # a worker killed from outside, the system's OOM killer above all
+        print("convnav: error: a worker process died (killed by the system: out of memory?); "
+              "finished work is kept, and the experiment resumes when run again with the same "
+              "arguments (fewer --jobs need less memory)", file=sys.stderr)
+        return EXIT_NOT_FOUND
     except KeyboardInterrupt:
         note = (" (an experiment resumes when run again with the same arguments)"
                 if getattr(args, "command", None) == "experiment" else "")

@@ -1,20 +1,22 @@
 """T-OPT's grid on coarse rasters: more, shorter segments where a segment would span cells.
 
 A segment holds one heading and power, and the ground under a grid hill changes from cell to
-cell. On the topobathy DEM (2.4 km cells) the default grid's 49 segments span 0.55-1.3 cells
-of a pair's straight line, and m1 planned exactly the pairs at or under 0.71 cells per
-segment (4 of the first 10 pairs, seed 0); the solutions of the rest were feasible at the
-NLP's RK4 substeps and not followed by the executed robot, and more substeps alone did not
-help (0 of 6). Every crop pair of the Jacksboro DEM is at 0.5 cells per segment or under.
+cell. On the topobathy DEM (2.4 km cells) the default grid's 49 segments span 0.55-1.4 cells
+of a pair's straight line, and m1 planned exactly the first 10 pairs (seed 0) at or under
+0.71 cells per segment (4 of them); the solutions of the rest were feasible at the NLP's RK4
+substeps and not followed by the executed robot, and more substeps alone did not help (0 of
+6). The crops' pairs span 0.26-0.8 cells per segment, and m1 plans 47-50 of their 50.
 
-So on a grid hill that can be flat, a problem whose straight line from the start to the
-goal centre is longer than ``SEGMENT_CELLS`` cells per segment is solved on the grid split
-k-fold: N - 1 = k (N0 - 1) segments of dt0 / k, the same horizon, so that velocities, and
-the balance of the cost's terms, are those of the grid asked for (the acceleration term
-|v_{i+1} - v_i|^2 of a split segment is smaller, as the change of velocity is spread over k
-segments). k is the smallest that meets the bound, at most ``MAX_SPLIT`` (the NLP and its
-build grow with N: m1's three shapes took 38 s to build at N = 99, 2 cores). Where the
-bound is not met at MAX_SPLIT the result still solves, at that grid.
+So on a grid hill that can be flat, a problem on the default grid whose straight line from
+the start to the goal centre spans more than ``SEGMENT_CELLS`` (0.8, so that the crops'
+pairs keep the default grid) cells per segment is solved on that grid split k-fold:
+N - 1 = k (N0 - 1) segments of dt0 / k. The horizon is the same, and so are the velocities
+and the balance of the cost's terms (the acceleration term |v_{i+1} - v_i|^2 of a split
+segment is smaller, the change of velocity being spread over k segments). k is the
+smallest that meets the bound, at most ``MAX_SPLIT`` (the NLP and its build grow with N:
+m1's three shapes took 45 s to build at N = 99, 2 cores); beyond it the problem is solved
+at k = MAX_SPLIT. A grid other than the default is kept unless
+``ToptOptions.segment_cells`` is set; the plan's ``meta.options`` says which grid ran.
 """
 
 from __future__ import annotations
@@ -36,9 +38,12 @@ MAX_SPLIT = 4
 
 def grid_split(hill: Hill, start: ArrayLike, goal: ArrayLike, options: ToptOptions) -> int:
     """k for this problem (module docstring); 1 where nothing is split: a hill that is not
-    a grid or has no flat ground, or ``options.segment_cells`` 0."""
+    a grid or has no flat ground, ``options.segment_cells`` 0, or None (the default) with a
+    grid other than the default one (a grid asked for is kept)."""
     spline = getattr(hill, "spline", None)
-    cells = SEGMENT_CELLS if options.segment_cells is None else options.segment_cells
+    cells = options.segment_cells
+    if cells is None:
+        cells = SEGMENT_CELLS if options.grid == Discretization() else 0.0
     if spline is None or cells == 0.0 or not planning_slope(hill):
         return 1
     span = float(np.linalg.norm(np.subtract(goal, start, dtype=float)))

@@ -134,7 +134,8 @@ class ToptOptions:
     phase from, ``convnav.topt.warm``; off otherwise).
     ``segment_cells``: on a grid hill that can be flat, the most cells of the straight line
     from start to goal per segment before the grid is split into shorter segments of the
-    same horizon (None: ``convnav.topt.coarse.SEGMENT_CELLS``; 0: the grid as given).
+    same horizon (None: ``convnav.topt.coarse.SEGMENT_CELLS`` on the default grid, and a
+    grid asked for kept as it is; 0: the grid as given).
     """
 
     mode: Mode = Mode.NONE

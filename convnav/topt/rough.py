@@ -4,7 +4,7 @@ After a solve on ground that can be flat, ``convnav.reshoot`` re-aims every segm
 that the executed robot passes through the waypoints. Where it cannot (the accurate flow of
 a segment crosses flat ground or a critical point between the RK4 substeps that the NLP
 checked), the problem is solved again from that solution with twice the RK4 substeps, up to
-MAX_RK4_SUBSTEPS and within what is left of the time limit. A plan that re-aiming breaks
+``substep_cap`` and within what is left of the time limit. A plan that re-aiming breaks
 (its mode's constraint fails where the executed robot really starts a segment) is solved
 again with a wider margin (MARGIN_GROWTH). A plan still not followed is reported as failed,
 with the segment named.
@@ -26,6 +26,7 @@ from dataclasses import replace
 import numpy as np
 
 from convnav.controller import power_field
+from convnav.discretization import Discretization
 from convnav.divergence import divergence_heading
 from convnav.flat import planning_slope
 from convnav.hill import Hill
@@ -42,6 +43,17 @@ REFINE_MIN_TIME = STEP_S  # s: a further solve starts only with this much of the
 # the executed-end check (``deadline.Clock.running``; measured on the Jacksboro DEM, 2 cores
 # under load: 1.3 s and up to 2.8 s; without it m2 ran 58-66 s against 60)
 FINISH_RESERVE = 6.0
+
+
+def substep_cap(options: ToptOptions) -> int:
+    """The most RK4 substeps refinement takes ``options`` to: MAX_RK4_SUBSTEPS, or fewer on
+    a grid of more segments than the default (a coarse raster's split grid,
+    ``convnav.topt.coarse``), so that the NLP's RK4 steps over the horizon, and its build's
+    memory, stay within the default grid's at MAX_RK4_SUBSTEPS: on topobathy a worker that
+    built m2's and m8's shapes at N = 50 and N = 99 up to 8 substeps reached 12 GB, and the
+    experiment's two workers ran out of memory."""
+    steps = MAX_RK4_SUBSTEPS * Discretization().segments
+    return max(options.rk4_substeps, min(MAX_RK4_SUBSTEPS, steps // options.grid.segments))
 
 
 def time_left(limit: float, used: float) -> float:
@@ -140,7 +152,7 @@ def refine_until_followed(res: ToptResult, options: ToptOptions,
     runs one solve with the given options from a guess; ``affords`` says whether the time
     left covers one (its NLP's build included: ``convnav.topt.deadline.Clock.affords``)."""
     limit, short = options.time_limit, ""
-    while (res.feasible and not followed(res) and options.rk4_substeps < MAX_RK4_SUBSTEPS
+    while (res.feasible and not followed(res) and 2 * options.rk4_substeps <= substep_cap(options)
            and limit - spent(res) >= REFINE_MIN_TIME):
         finer = replace(options, rk4_substeps=2 * options.rk4_substeps,
                         time_limit=time_left(limit, spent(res)))

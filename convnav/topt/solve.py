@@ -95,12 +95,15 @@ class Topt:
         this hill (``convnav.topt.warm``; its grid: ``coarse.split_grid``); the seconds."""
         return prepare(self, options or ToptOptions(), backend)
 
+    def forget(self) -> None:
+        """Drop every problem built on this hill in this process (memory: ``prepare``)."""
+        self._nlps.clear()
+        self._solvers.clear()
+
     def _affords(self, options: ToptOptions) -> bool:  # time left to build and run it?
         return self._clock.affords(options, options.shape_key in self._nlps)
 
-    def cached_solver(
-        self, key: tuple[object, ...], build: Callable[[], Any]
-    ) -> tuple[Any, float]:
+    def cached_solver(self, key: tuple[object, ...], build: Callable[[], Any]) -> tuple[Any, float]:
         """A backend's compiled solver object, built on first use, and the seconds spent
         building it in this call (0 when it was cached)."""
         if key in self._solvers:
@@ -109,17 +112,9 @@ class Topt:
         self._solvers[key] = build()
         return self._solvers[key], time.perf_counter() - t
 
-    def solve(
-        self,
-        start: ArrayLike,
-        goal: ArrayLike,
-        options: ToptOptions | None = None,
-        *,
-        backend: str = "ipopt",
-        init: Plan | Guess | None = None,
-        method: str | None = None,
-        goal_half_width: float | None = None,
-    ) -> ToptResult:
+    def solve(self, start: ArrayLike, goal: ArrayLike, options: ToptOptions | None = None, *,
+              backend: str = "ipopt", init: Plan | Guess | None = None,
+              method: str | None = None, goal_half_width: float | None = None) -> ToptResult:
         """Solve one T-OPT problem from ``start`` to the goal square of half width
         ``goal_half_width`` (plan units; default ``default_goal_half_width``) around
         ``goal``. Never raises for an infeasible problem: the result's status says what

@@ -23,7 +23,7 @@ from convnav.contraction import curvature_cells
 from convnav.flat import max_slope, planning_slope
 from convnav.hill import Hill
 from convnav.topt.problem import Mode, Objective, ToptOptions
-from convnav.topt.rough import MAX_RK4_SUBSTEPS
+from convnav.topt.rough import substep_cap
 
 if TYPE_CHECKING:
     from convnav.topt.solve import Topt
@@ -62,17 +62,17 @@ def with_slopes(work: Hill, options: ToptOptions) -> ToptOptions:
 def solve_shapes(work: Hill, options: ToptOptions) -> list[ToptOptions]:
     """The shapes a solve with ``options`` (slopes set) may build: its own; on rough ground
     also its feasibility phase's (the path term alone) and both at every RK4 substep count
-    that refinement reaches (doubling while under MAX_RK4_SUBSTEPS). The end-point
+    that refinement reaches (doubling up to ``rough.substep_cap``). The end-point
     objective builds its own problems (``convnav.topt.endpoint_solve``): none here."""
     if options.objective is Objective.ENDPOINT:
         return []
     if not planning_slope(work):
         return [options]
-    out, k = [], options.rk4_substeps
+    out, k, cap = [], options.rk4_substeps, substep_cap(options)
     while True:
         out += [replace(options, rk4_substeps=k, objective=objective)
                 for objective in dict.fromkeys((Objective.SHORTEST, options.objective))]
-        if k >= MAX_RK4_SUBSTEPS:
+        if 2 * k > cap:
             return out
         k *= 2
 
