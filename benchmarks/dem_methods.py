@@ -2,8 +2,9 @@
 experiment's seeded pairs (``experiment_pairs``, seed 0; RRT seed = pair index), then
 ``simulate``; prints the status, the time, whether T-OPT's retry from B-RRT ran
 (``fallback``, ``first_status``) and whether the nominal robot ends in its goal square.
-As ``convnav experiment`` does, a T-OPT method's shapes are built first (``Topt.prepare``,
-its time printed apart) unless ``--no-prepare``.
+As ``convnav experiment`` does, a T-OPT method's shapes are built before its first pair on
+each grid (``Topt.prepare``, ``convnav.topt.coarse``; the time printed apart) unless
+``--no-prepare``.
 
     .venv/bin/python benchmarks/dem_methods.py [--method m2] [--first 0] [--pairs 10]
         [--hill SPEC.json] [--no-prepare]
@@ -21,6 +22,7 @@ from convnav.methods import plan_method, topt_preset
 from convnav.plancmd import load_hill
 from convnav.simulate import SimulationError, simulate
 from convnav.topt import Topt
+from convnav.topt.coarse import split_grid
 from convnav.topt.presets import TOPT_PRESETS
 from convnav.trials import experiment_pairs
 
@@ -38,10 +40,15 @@ def main() -> None:
     pairs = experiment_pairs(hill, args.first + args.pairs, seed=0)
     solver = Topt(hill)
     preset = topt_preset(args.method)
-    if preset is not None and not args.no_prepare:
-        print(f"prepare {args.method}: {solver.prepare(TOPT_PRESETS[preset]):.1f} s", flush=True)
+    grids: set[int] = set()
     in_goal = 0
     for i in range(args.first, args.first + args.pairs):
+        if preset is not None and not args.no_prepare:  # each pair's grid (topt.coarse)
+            options = split_grid(hill, pairs[i][0], pairs[i][1], TOPT_PRESETS[preset])
+            if options.grid.n not in grids:
+                grids.add(options.grid.n)
+                print(f"prepare {args.method} at N = {options.grid.n}: "
+                      f"{solver.prepare(options):.1f} s", flush=True)
         t0 = time.perf_counter()
         r = plan_method(args.method, hill, *pairs[i], seed=i, topt=solver)
         st = r.stats
