@@ -49,9 +49,9 @@ def substep_cap(options: ToptOptions) -> int:
     """The most RK4 substeps refinement takes ``options`` to: MAX_RK4_SUBSTEPS, or fewer on
     a grid of more segments than the default (a coarse raster's split grid,
     ``convnav.topt.coarse``), so that the NLP's RK4 steps over the horizon, and its build's
-    memory, stay within the default grid's at MAX_RK4_SUBSTEPS: on topobathy a worker that
-    built m2's and m8's shapes at N = 50 and N = 99 up to 8 substeps reached 12 GB, and the
-    experiment's two workers ran out of memory."""
+    memory, stay within the default grid's at MAX_RK4_SUBSTEPS: on topobathy an experiment
+    worker building m2's and m8's shapes at N = 50 and N = 99 up to 8 substeps was killed
+    out of memory at 12 GB (two workers, 24 GB)."""
     steps = MAX_RK4_SUBSTEPS * Discretization().segments
     return max(options.rk4_substeps, min(MAX_RK4_SUBSTEPS, steps // options.grid.segments))
 

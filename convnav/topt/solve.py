@@ -92,7 +92,7 @@ class Topt:
 
     def prepare(self, options: ToptOptions | None = None, backend: str = "ipopt") -> float:
         """Build now, outside any solve's limit, what solves with ``options`` may build on
-        this hill (``convnav.topt.warm``; its grid: ``coarse.split_grid``); the seconds."""
+        this hill (``warm``; on the grid given: a pair's is ``coarse.split_grid``'s); seconds."""
         return prepare(self, options or ToptOptions(), backend)
 
     def forget(self) -> None:
