@@ -190,3 +190,9 @@ class GridHill:
 
             out["sha256"] = heights_digest(self._heights)
         return out
+
+
+def cell_side(hill: object) -> float | None:
+    """A grid hill's smaller cell side (its plan units), None for a hill without a grid."""
+    spline = getattr(hill, "spline", None)
+    return None if spline is None else float(min(spline.dx, spline.dy))

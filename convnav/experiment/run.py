@@ -62,7 +62,7 @@ def _prepare(hill_key: str, preset: str, start: Any, goal: Any) -> float | None:
     key = (hill_key, preset, options.grid.n)
     if key in _PREPARED or not planning_slope(topt.work):
         return None
-    if any(k[:2] == (hill_key, p) for k in _PREPARED for p in TOPT_PRESETS if p != preset):
+    if any(k[0] == hill_key and k[1] != preset for k in _PREPARED):
         # one preset's problems at a time: on topobathy m8's and m2's at N = 50 and 99 took
         # 16 GB in one worker, and two workers ran out of memory (a method's trials run
         # together, so few are built again)

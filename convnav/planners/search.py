@@ -13,6 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 from convnav.contraction import certify, curvature_cells
 from convnav.errors import InvalidParameterError
 from convnav.flat import max_slope, planning_slope
+from convnav.grid_hill import cell_side
 from convnav.hill import Domain, Hill
 from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan, Segments
 from convnav.planners.bias import bias_scale
@@ -137,10 +138,10 @@ ACTION_ERROR = 0.01
 def within_cells(hill: Hill, options: RrtOptions, scale: float) -> RrtOptions:
     """``options`` with the action size (map units; ``scale`` plan units each) cut to
     MAX_ACTION_CELLS of a grid hill's smaller cell side; unchanged on other hills."""
-    spline = getattr(hill, "spline", None)
-    if spline is None:
+    side = cell_side(hill)
+    if side is None:
         return options
-    cap = MAX_ACTION_CELLS * min(spline.dx, spline.dy) / scale
+    cap = MAX_ACTION_CELLS * side / scale
     return options if options.action_size <= cap else replace(options, action_size=cap)
 
 

@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike
 
 from convnav.discretization import MAX_WAYPOINTS, Discretization
 from convnav.flat import planning_slope
+from convnav.grid_hill import cell_side
 from convnav.hill import Hill
 from convnav.topt.problem import ToptOptions
 
@@ -40,16 +41,16 @@ def grid_split(hill: Hill, start: ArrayLike, goal: ArrayLike, options: ToptOptio
     """k for this problem (module docstring); 1 where nothing is split: a hill that is not
     a grid or has no flat ground, ``options.segment_cells`` 0, or None (the default) with a
     grid other than the default one (a grid asked for is kept)."""
-    spline = getattr(hill, "spline", None)
+    side = cell_side(hill)
     cells = options.segment_cells
     if cells is None:
         cells = SEGMENT_CELLS if options.grid == Discretization() else 0.0
-    if spline is None or cells == 0.0 or not planning_slope(hill):
+    if side is None or cells == 0.0 or not planning_slope(hill):
         return 1
     span = float(np.linalg.norm(np.subtract(goal, start, dtype=float)))
-    need = span / (cells * min(spline.dx, spline.dy) * options.grid.segments)
-    most = min(MAX_SPLIT, (MAX_WAYPOINTS - 1) // options.grid.segments)
-    return int(min(max(math.ceil(need), 1), max(most, 1)))
+    need = span / (cells * side * options.grid.segments)
+    most = min(MAX_SPLIT, (MAX_WAYPOINTS - 1) // options.grid.segments)  # >= 1
+    return int(min(max(math.ceil(need), 1), most))
 
 
 def split_grid(hill: Hill, start: ArrayLike, goal: ArrayLike,
