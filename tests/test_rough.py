@@ -740,3 +740,37 @@ def test_the_feasibility_phase_stops_at_its_first_feasible_iterate(hill: object)
     assert stopped.iterations < full.iterations
     assert stopped.max_violation <= FEASIBILITY_TOL
     assert stopped.plan.meta["options"]["stop_when_feasible"] is True
+
+
+def test_refinement_bounds_the_path_term_s_shooting_error(hill: object) -> None:
+    """Finer shooting (``rough.finer_shooting``) doubles the RK4 substeps and, for the path
+    term alone on ground that can be flat, adds the shooting's error bound that the
+    constrained modes start with; m2's cost, m8's own bound and the paper hill are left as
+    they are, and ``prepare`` builds the bounded shapes."""
+    from dataclasses import replace
+
+    from convnav.discretization import Discretization
+    from convnav.topt.problem import Objective
+    from convnav.topt.rough import finer_shooting
+    from convnav.topt.warm import STEP_ERROR, solve_shapes, with_slopes
+
+    work = Topt(hill).work  # type: ignore[arg-type]
+    m1 = with_slopes(work, TOPT_PRESETS["m1"])
+    assert m1.step_error is None  # the hill's: no bound at the first solve
+    assert finer_shooting(with_slopes(work, replace(TOPT_PRESETS["m1"], step_error=0.0))
+                          ).step_error == 0.0  # asked for: none, ever
+    once = finer_shooting(m1)
+    assert (once.rk4_substeps, once.step_error) == (4, STEP_ERROR)
+    assert (finer_shooting(once).rk4_substeps, finer_shooting(once).step_error) == (
+        8, STEP_ERROR)
+    m2 = with_slopes(work, TOPT_PRESETS["m2"])
+    assert (finer_shooting(m2).rk4_substeps, finer_shooting(m2).step_error) == (4, 0.0)
+    assert finer_shooting(replace(m2, objective=Objective.SHORTEST)).step_error == 0.0
+    m8 = with_slopes(work, replace(TOPT_PRESETS["m8"], step_error=1e-2))
+    assert finer_shooting(m8).step_error == 1e-2
+    paper = with_slopes(Topt(hill_from_spec({"kind": "paper"})).work, TOPT_PRESETS["m1"])
+    assert finer_shooting(paper).step_error == 0.0
+    options = replace(TOPT_PRESETS["m2"], grid=Discretization(n=8, dt=TOPT_PRESETS["m2"].grid.dt))
+    shapes = solve_shapes(work, with_slopes(work, replace(options, objective=Objective.SHORTEST)))
+    assert [(o.rk4_substeps, o.step_error) for o in shapes] == [
+        (2, None), (4, STEP_ERROR), (8, STEP_ERROR)]

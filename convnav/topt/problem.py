@@ -126,7 +126,9 @@ class ToptOptions:
     steps' squared estimates, ``convnav.symbolic.substeps_with_error``); None: the hill's
     (``convnav.topt.warm.STEP_ERROR`` under a contraction constraint on ground that can
     be flat, where a segment's speed |grad h|^(1-p) can change many-fold between
-    substeps; none without a constraint or on the paper hill); 0: no bound.
+    substeps; for the path term alone (m1), none at first and STEP_ERROR once refined,
+    ``convnav.topt.rough.finer_shooting``; none for m2 and on the paper hill); 0: no
+    bound.
     ``stop_when_feasible`` (IPOPT): a solve of the path term alone (objective SHORTEST: the
     feasibility phase, and m1) stops at its first iterate that meets every constraint, the
     plan being that iterate; None: the hill's (on under a contraction constraint on ground

@@ -4,7 +4,9 @@ After a solve on ground that can be flat, ``convnav.reshoot`` re-aims every segm
 that the executed robot passes through the waypoints. Where it cannot (the accurate flow of
 a segment crosses flat ground or a critical point between the RK4 substeps that the NLP
 checked), the problem is solved again from that solution with twice the RK4 substeps, up to
-``substep_cap`` and within what is left of the time limit. A plan that re-aiming breaks
+``substep_cap`` and within what is left of the time limit; a solve of the path term alone
+(m1, and every feasibility phase) also gets the shooting's error bound then
+(``finer_shooting``). A plan that re-aiming breaks
 (its mode's constraint fails where the executed robot really starts a segment) is solved
 again with a wider margin (MARGIN_GROWTH). A plan still not followed is reported as failed,
 with the segment named.
@@ -54,6 +56,22 @@ def substep_cap(options: ToptOptions) -> int:
     out of memory at 12 GB (two workers, 24 GB)."""
     steps = MAX_RK4_SUBSTEPS * Discretization().segments
     return max(options.rk4_substeps, min(MAX_RK4_SUBSTEPS, steps // options.grid.segments))
+
+
+def finer_shooting(options: ToptOptions) -> ToptOptions:
+    """The options of the next refinement: twice the RK4 substeps, and for the path term
+    alone on ground that can be flat, the shooting's error bound that the constrained
+    modes have from the start (``warm.STEP_ERROR``), where it is the hill's (None: m1;
+    an explicit 0 is kept, and so is m2's feasibility phase, whose 0 is m2's). Measured on
+    matplotlib's topobathy DEM (2.4 km cells), m1 on 50 pairs: 35 planned with it against
+    31 without; with the bound from the first solve on, 32 (docs/hills.md)."""
+    from convnav.topt.warm import STEP_ERROR
+
+    finer = replace(options, rk4_substeps=2 * options.rk4_substeps)
+    if (options.step_error is None and options.objective is Objective.SHORTEST
+            and options.min_slope):
+        finer = replace(finer, step_error=STEP_ERROR)
+    return finer
 
 
 def time_left(limit: float, used: float) -> float:
@@ -154,8 +172,7 @@ def refine_until_followed(res: ToptResult, options: ToptOptions,
     limit, short = options.time_limit, ""
     while (res.feasible and not followed(res) and 2 * options.rk4_substeps <= substep_cap(options)
            and limit - spent(res) >= REFINE_MIN_TIME):
-        finer = replace(options, rk4_substeps=2 * options.rk4_substeps,
-                        time_limit=time_left(limit, spent(res)))
+        finer = replace(finer_shooting(options), time_limit=time_left(limit, spent(res)))
         if not affords(finer):
             short = f"; no time left to build and solve it at {finer.rk4_substeps} substeps"
             break

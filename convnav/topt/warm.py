@@ -23,7 +23,7 @@ from convnav.contraction import curvature_cells
 from convnav.flat import max_slope, planning_slope
 from convnav.hill import Hill
 from convnav.topt.problem import Mode, Objective, ToptOptions
-from convnav.topt.rough import substep_cap
+from convnav.topt.rough import finer_shooting, substep_cap
 
 if TYPE_CHECKING:
     from convnav.topt.solve import Topt
@@ -34,7 +34,8 @@ if TYPE_CHECKING:
 # end was 0.015 from the accurate one (pair 7: estimate 0.034), its path down to 0.7-1.4
 # of the flat threshold; the median segment's error was 2e-7. With it m8 planned 28 of 50
 # pairs there (15 before); m2 (no constraint) 44 against 48 and slower (median 49.6 s
-# against 37.9 s), so the modes without a constraint keep none (docs/hills.md).
+# against 37.9 s), so the modes without a constraint start without it; the path term
+# alone gets it when refined (``rough.finer_shooting``).
 STEP_ERROR = 2e-3
 # Under the same condition the feasibility phase stops at its first feasible iterate
 # (``ToptOptions.stop_when_feasible``): m8 on the Jacksboro crop 45 of 50 with it, 28
@@ -45,15 +46,18 @@ def with_slopes(work: Hill, options: ToptOptions) -> ToptOptions:
     """``options`` with the slope bounds that are None set from the hill (map units): the
     flat-ground floor (``convnav.flat.planning_slope``), the steepest drivable slope, and,
     under a contraction constraint where the ground can be flat, the shooting's error bound
-    (``STEP_ERROR``) and a feasibility phase that stops at its first feasible iterate."""
+    (``STEP_ERROR``) and a feasibility phase that stops at its first feasible iterate. For
+    the path term alone there, ``step_error`` stays None: no bound until refined."""
     if None not in (options.min_slope, options.max_slope, options.step_error,
                     options.stop_when_feasible):
         return options
     ceiling = max_slope(work) if options.max_slope is None else options.max_slope
     floor = planning_slope(work) if options.min_slope is None else options.min_slope
     bounded = bool(planning_slope(work)) and options.mode is not Mode.NONE
-    error = (STEP_ERROR if bounded else 0.0) if options.step_error is None \
-        else options.step_error
+    # the path term alone (m1): none, and STEP_ERROR once refined (``rough.finer_shooting``)
+    refined = bool(planning_slope(work)) and options.objective is Objective.SHORTEST
+    error = (STEP_ERROR if bounded else None if refined else 0.0) \
+        if options.step_error is None else options.step_error
     stop = bounded if options.stop_when_feasible is None else options.stop_when_feasible
     return replace(options, min_slope=floor, max_slope=ceiling or 0.0, step_error=error,
                    stop_when_feasible=stop)
@@ -68,13 +72,14 @@ def solve_shapes(work: Hill, options: ToptOptions) -> list[ToptOptions]:
         return []
     if not planning_slope(work):
         return [options]
-    out, k, cap = [], options.rk4_substeps, substep_cap(options)
+    out, cap = [], substep_cap(options)
+    shapes = [replace(options, objective=objective)
+              for objective in dict.fromkeys((Objective.SHORTEST, options.objective))]
     while True:
-        out += [replace(options, rk4_substeps=k, objective=objective)
-                for objective in dict.fromkeys((Objective.SHORTEST, options.objective))]
-        if 2 * k > cap:
+        out += shapes
+        if 2 * shapes[0].rk4_substeps > cap:
             return out
-        k *= 2
+        shapes = [finer_shooting(shape) for shape in shapes]
 
 
 def prepare(topt: Topt, options: ToptOptions, backend: str) -> float:
