@@ -4,9 +4,8 @@ After a solve on ground that can be flat, ``convnav.reshoot`` re-aims every segm
 that the executed robot passes through the waypoints. Where it cannot (the accurate flow of
 a segment crosses flat ground or a critical point between the RK4 substeps that the NLP
 checked), the problem is solved again from that solution with twice the RK4 substeps, up to
-``substep_cap`` and within what is left of the time limit; a solve of the path term alone
-(m1, and every feasibility phase) also gets the shooting's error bound then
-(``finer_shooting``). A plan that re-aiming breaks
+``substep_cap`` and within what is left of the time limit; m1 also gets the shooting's
+error bound then (``finer_shooting``). A plan that re-aiming breaks
 (its mode's constraint fails where the executed robot really starts a segment) is solved
 again with a wider margin (MARGIN_GROWTH). A plan still not followed is reported as failed,
 with the segment named.
@@ -61,8 +60,9 @@ def substep_cap(options: ToptOptions) -> int:
 def finer_shooting(options: ToptOptions) -> ToptOptions:
     """The options of the next refinement: twice the RK4 substeps, and for the path term
     alone on ground that can be flat, the shooting's error bound that the constrained
-    modes have from the start (``warm.STEP_ERROR``), where it is the hill's (None: m1;
-    an explicit 0 is kept, and so is m2's feasibility phase, whose 0 is m2's). Measured on
+    modes have from the start (``warm.STEP_ERROR``), where ``step_error`` is None (the
+    hill's: m1's on such ground). An explicit 0 is kept, and so is m2's feasibility phase,
+    which inherits m2's 0. Measured on
     matplotlib's topobathy DEM (2.4 km cells), m1 on 50 pairs: 35 planned with it against
     31 without; with the bound from the first solve on, 32 (docs/hills.md)."""
     from convnav.topt.warm import STEP_ERROR
