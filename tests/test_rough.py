@@ -774,3 +774,26 @@ def test_refinement_bounds_the_path_term_s_shooting_error(hill: object) -> None:
     shapes = solve_shapes(work, with_slopes(work, replace(options, objective=Objective.SHORTEST)))
     assert [(o.rk4_substeps, o.step_error) for o in shapes] == [
         (2, None), (4, STEP_ERROR), (8, STEP_ERROR)]
+    # refinement itself goes through it: a plan never followed is solved at (4, bound),
+    # then (8, bound); one followed after the first refinement stops there
+    from convnav.hill import PaperHill
+    from convnav.topt import rough
+
+    base = Topt(PaperHill()).solve((-1.0, 0.4), (1.2, 1.9), TOPT_PRESETS["m1"])
+    assert base.feasible
+
+    def fixed(followed: bool) -> Any:
+        return replace(base, stats={"reshoot": {"followed": followed, "max_miss": 1e-9,
+                                                "failed_at": None if followed else 3,
+                                                "max_relative_miss": 0.0}})
+
+    for follows_at, calls in ((8, [(4, STEP_ERROR), (8, STEP_ERROR)]), (4, [(4, STEP_ERROR)])):
+        seen: list[tuple[int, float | None]] = []
+
+        def solve(o: Any, _g: Any, follows_at: int = follows_at,
+                  seen: list = seen) -> Any:
+            seen.append((o.rk4_substeps, o.step_error))
+            return fixed(o.rk4_substeps >= follows_at)
+
+        rough.refine_until_followed(fixed(False), m1, solve)
+        assert seen == calls
