@@ -3,7 +3,9 @@
 ``map_units(fn, units, ...)`` yields (unit, fn(unit)) as each finishes, in completion order.
 ``fn`` must be a module-level function and units picklable (spawned workers import them);
 results are identical whichever executor runs them, because each unit carries its own
-seed.
+seed. A pool's workers end themselves when the process that started them is gone
+(``_watch_parent``): a parent killed alone (SIGTERM, SIGKILL) used to leave them idle,
+each holding its problems' memory (4.3 GB apiece for T-OPT on topobathy), until killed.
 """
 
 from __future__ import annotations
@@ -15,6 +17,22 @@ from convnav.errors import InvalidParameterError
 
 U = TypeVar("U")
 EXECUTORS = ("process", "dask")
+PARENT_POLL_S = 1.0  # how often a pool worker checks that its parent is alive
+
+
+def _watch_parent(parent: int) -> None:
+    """A pool worker's initializer: a daemon thread that ends this process (exit status
+    1) once its parent process ``parent`` is gone, i.e. it has been given another one."""
+    import os
+    import threading
+    import time
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="convnav-parent-watch", daemon=True).start()
 
 
 def map_units(fn: Callable[[U], Any], units: Sequence[U], *, jobs: int = 1,
@@ -38,10 +56,12 @@ def _pool_map(fn: Callable[[U], Any], units: Sequence[U],
             yield u, fn(u)
         return
     import multiprocessing as mp
+    import os
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ctx = mp.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_watch_parent,
+                             initargs=(os.getpid(),)) as pool:
         futures = {pool.submit(fn, u): u for u in units}
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
