@@ -10,6 +10,9 @@ each holding its problems' memory (4.3 GB apiece for T-OPT on topobathy), until 
 
 from __future__ import annotations
 
+import os
+import threading
+import time
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any, TypeVar
 
@@ -23,9 +26,6 @@ PARENT_POLL_S = 1.0  # how often a pool worker checks that its parent is alive
 def _watch_parent(parent: int) -> None:
     """A pool worker's initializer: a daemon thread that ends this process (exit status
     1) once its parent process ``parent`` is gone, i.e. it has been given another one."""
-    import os
-    import threading
-    import time
 
     def watch() -> None:
         while os.getppid() == parent:
@@ -56,7 +56,6 @@ def _pool_map(fn: Callable[[U], Any], units: Sequence[U],
             yield u, fn(u)
         return
     import multiprocessing as mp
-    import os
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ctx = mp.get_context("spawn")

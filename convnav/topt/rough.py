@@ -62,9 +62,9 @@ def finer_shooting(options: ToptOptions) -> ToptOptions:
     alone on ground that can be flat, the shooting's error bound that the constrained
     modes have from the start (``warm.STEP_ERROR``), where ``step_error`` is None (the
     hill's: m1's on such ground). An explicit 0 is kept, and so is m2's feasibility phase,
-    which inherits m2's 0. Measured on
-    matplotlib's topobathy DEM (2.4 km cells), m1 on 50 pairs: 35 planned with it against
-    31 without; with the bound from the first solve on, 32 (docs/hills.md)."""
+    which inherits m2's 0. Measured on matplotlib's topobathy DEM (2.4 km cells), m1 on 50
+    pairs: 35 planned with it against 31 without; with the bound from the first solve on,
+    32 (docs/hills.md)."""
     from convnav.topt.warm import STEP_ERROR
 
     finer = replace(options, rk4_substeps=2 * options.rk4_substeps)

@@ -53,10 +53,11 @@ def with_slopes(work: Hill, options: ToptOptions) -> ToptOptions:
         return options
     ceiling = max_slope(work) if options.max_slope is None else options.max_slope
     floor = planning_slope(work) if options.min_slope is None else options.min_slope
-    bounded = bool(planning_slope(work)) and options.mode is not Mode.NONE
+    can_be_flat = bool(planning_slope(work))  # the hill's, whatever min_slope is asked for
+    bounded = can_be_flat and options.mode is not Mode.NONE
     # the path term alone (m1): none, and STEP_ERROR once refined (``rough.finer_shooting``)
-    refined = bool(planning_slope(work)) and options.objective is Objective.SHORTEST
-    error = (STEP_ERROR if bounded else None if refined else 0.0) \
+    later = can_be_flat and options.objective is Objective.SHORTEST
+    error = (STEP_ERROR if bounded else None if later else 0.0) \
         if options.step_error is None else options.step_error
     stop = bounded if options.stop_when_feasible is None else options.stop_when_feasible
     return replace(options, min_slope=floor, max_slope=ceiling or 0.0, step_error=error,
