@@ -301,6 +301,54 @@ def test_b_rrt_searches_again_after_a_rejected_path(hill: object, m3_found: Any,
     assert simulate(res.plan, hill, particles=3).goal_reached  # type: ignore[arg-type]
 
 
+def test_b_rrt_grows_its_tree_on_without_the_segment_the_robot_could_not_follow(
+        hill: object, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A path rejected at a known segment (here: the first path, at its third segment, by a
+    check made to reject it) is searched for again on the same tree, without the node that
+    segment reached and its subtree: the returned tree holds every other node of the first
+    tree, in order, and none of the dropped ones; the new path does not pass through the
+    dropped node; the same seed gives the same result."""
+    import convnav.planners.search as search
+    from convnav.planners.presets import RRT_PRESETS
+
+    real = search.executed_check
+    first: list[Any] = []
+
+    def reject_first(h: object, res: Any, limit: float, reaim: bool = False) -> object:
+        out = real(h, res, limit, reaim)  # type: ignore[arg-type]
+        if not first and out.plan is not None:
+            first.append(res)
+            return search.replace(out, found=False, plan=None, rejected_plan=out.plan,
+                                  reason="rejected for the test", failed_segment=2)
+        return out
+
+    options = search.replace(RRT_PRESETS["m3"], time_limit=600.0)
+    monkeypatch.setattr(search, "executed_check", reject_first)
+    res = search.plan_rrt(hill, START, NEAR, options, seed=0, method="m3",  # type: ignore[arg-type]
+                          keep_tree=True)
+    assert res.found and res.restarts == 1 and res.tree is not None, res.reason
+    old = first[0].tree
+    path = old.path_to(int(np.flatnonzero(np.all(
+        np.abs(old.positions - np.array(NEAR)) <= first[0].plan.goal_half_width, axis=1))[0]))
+    assert first[0].plan.waypoints.shape[0] == path.size  # the root, then each segment's end
+    dropped = {int(path[3])}
+    stack = [int(path[3])]
+    while stack:
+        stack.extend(old.children[stack.pop()])
+        dropped.update(stack)
+    kept = [j for j in range(old.size) if j not in dropped]
+    np.testing.assert_array_equal(res.tree.positions[: len(kept)], old.positions[kept])
+    assert res.tree.size > len(kept)  # grown on
+    dropped_at = old.positions[sorted(dropped)]
+    assert not np.any(np.all(np.isin(res.tree.positions, dropped_at), axis=1))
+    assert not np.any(np.all(np.isin(res.plan.waypoints, old.positions[path[3]]), axis=1))
+    first.clear()
+    again = search.plan_rrt(hill, START, NEAR, options, seed=0, method="m3")  # type: ignore[arg-type]
+    assert again.found and again.tree is None
+    np.testing.assert_array_equal(again.plan.segments.theta, res.plan.segments.theta)
+    assert simulate(res.plan, hill, particles=3).goal_reached  # type: ignore[arg-type]
+
+
 def test_a_shortest_solve_cut_off_keeps_its_best_feasible_iterate_on_rough_ground(
         hill: object) -> None:
     """On ground that can be flat, the path term stopped at its iteration limit after

@@ -124,9 +124,11 @@ def test_bad_endpoints_and_seed_are_refused() -> None:
         plan_rrt(PAPER, START, GOAL, seed=1.5)  # type: ignore[arg-type]
 
 
-def _embedded_error(hill: PaperHill, q: np.ndarray, theta: np.ndarray,
-                    length: float) -> np.ndarray:
-    """Sum over two RK4 steps of dq/ds = R(theta) g/|g| of (h/6)^2 |k4 - f(next)|^2."""
+def _action_error(hill: PaperHill, q: np.ndarray, theta: np.ndarray,
+                  length: float) -> np.ndarray:
+    """The larger of: the sum over two RK4 steps of dq/ds = R(theta) g/|g| of
+    (h/6)^2 |k4 - f(next)|^2 (the embedded pair), and the step doubling's |two steps - one
+    step|^2 / 15^2."""
     c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
 
     def f(z: np.ndarray) -> np.ndarray:
@@ -134,15 +136,19 @@ def _embedded_error(hill: PaperHill, q: np.ndarray, theta: np.ndarray,
         g = g / np.linalg.norm(g, axis=-1, keepdims=True)
         return np.concatenate([c * g[:, :1] - s * g[:, 1:], s * g[:, :1] + c * g[:, 1:]], 1)
 
-    h, z, total = length / 2, np.array(q, dtype=float), np.zeros(len(theta))
-    for _ in range(2):
+    def step(z: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
         k1 = f(z)
         k2 = f(z + 0.5 * h * k1)
         k3 = f(z + 0.5 * h * k2)
         k4 = f(z + h * k3)
-        z = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        total += (h / 6) ** 2 * np.sum((k4 - f(z)) ** 2, axis=-1)
-    return total
+        nxt = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return nxt, (h / 6) ** 2 * np.sum((k4 - f(nxt)) ** 2, axis=-1)
+
+    q = np.array(q, dtype=float)
+    mid, e1 = step(q, length / 2)
+    end, e2 = step(mid, length / 2)
+    whole, _ = step(q, length)
+    return np.maximum(e1 + e2, np.sum((end - whole) ** 2, axis=-1) / 225.0)
 
 
 def test_compiled_kernels_match_numpy_references(kernels: CompiledKernels) -> None:
@@ -195,11 +201,11 @@ def test_compiled_kernels_match_numpy_references(kernels: CompiledKernels) -> No
     np.testing.assert_allclose(br_da[:, 0], unit_speed_divergence(PAPER, qs[:5], th[:5], p[0])[0],
                                atol=1e-12)
     assert np.all(br_dm <= br_path) and br_int.shape == (5, 3)
-    # the RK4 steps' embedded error estimate, from the arc-length field by hand (on actions
-    # long enough for it to stand above round-off)
-    ref_err = _embedded_error(PAPER, qs, th, 0.4)
-    *_, long_err = kernels.branches(qs[:5].copy(), th[:5], np.full(5, 0.4), np.full(3, p[0]))
-    np.testing.assert_allclose(long_err[:, 0], ref_err[:5], rtol=1e-7)
+    # the action's error estimate, from the arc-length field by hand (on actions long enough
+    # for it to stand above round-off)
+    ref_err = _action_error(PAPER, qs, th, 0.4)
+    *_, long_err = kernels.branches(qs.copy(), th, np.full(16, 0.4), np.full(3, p[0]))
+    np.testing.assert_allclose(long_err[:, 0], ref_err, rtol=1e-7)  # 2 of 16: the doubling's
     tol = float(np.sqrt(np.median(ref_err))) / 0.4
     *_, score_err = kernels.candidates(q, th, p, 0.4, np.array([1.0, 1.0]), 1.5,
                                        (-2, 2, 0, 2.5), 0.0, 0.0, np.inf, tol)
@@ -251,6 +257,41 @@ def test_tree_index_matches_brute_force_as_it_grows() -> None:
         kinds.add(len(tree._blocks))
         assert len(tree._blocks) <= 2  # a query visits two k-d trees at most, at any size
     assert kinds == {0, 1, 2}  # brute force alone, the large tree, and large + middle
+
+
+def test_a_tree_copied_without_a_subtree_keeps_every_other_path() -> None:
+    """``Tree.copy(drop)``: the nodes off the dropped subtree keep their order, position,
+    action and cost, and each one's path from the root is the same sequence of positions;
+    a reparented node (its parent added after it) is remapped too; the root cannot go."""
+    from convnav.planners.tree import Tree
+
+    rng = np.random.default_rng(5)
+    tree = Tree(np.zeros(2))
+    for _ in range(3000):
+        tree.add(rng.uniform(-2, 2, 2), int(rng.integers(tree.size)), float(rng.uniform()),
+                 1.0, 0.0, 1.0, 0.1, float(rng.uniform()))
+    late = tree.add(np.array([9.0, 9.0]), 0, 0.0, 1.0, 0.0, 1.0, 0.1, 0.5)
+    tree.reparent(7, late, 0.3, 1.0, 0.0, 1.0, 0.1, 0.7)  # node 7 now below a later node
+    drop = int(tree.children[0][1])
+    gone = set(tree.path_to(drop).tolist()[-1:])
+    stack = [drop]
+    while stack:
+        j = stack.pop()
+        gone.add(j)
+        stack.extend(tree.children[j])
+    out = tree.copy(drop=drop)
+    kept = [j for j in range(tree.size) if j not in gone]
+    assert out.size == len(kept) and 7 in kept
+    np.testing.assert_array_equal(out.positions, tree.positions[kept])
+    np.testing.assert_array_equal(out.cost[: out.size], tree.cost[kept])
+    np.testing.assert_array_equal(out.theta[: out.size], tree.theta[kept])
+    for new, old in enumerate(kept):
+        np.testing.assert_array_equal(out.pos[out.path_to(new)], tree.pos[tree.path_to(old)])
+    assert sum(len(c) for c in out.children) == out.size - 1  # every node but the root
+    whole = tree.copy()
+    assert whole.size == tree.size and whole.nearest(np.array([9.0, 9.0])) == late
+    with pytest.raises(ValueError, match="root"):
+        tree.copy(drop=0)
 
 
 def test_choose_parent_lets_the_nearest_node_compete_only_in_the_biased_extension(

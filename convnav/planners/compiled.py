@@ -147,8 +147,12 @@ def _action(fun: HillFunctions, q: ca.SX, th: ca.SX, powers: ca.SX, a: ca.SX,
             known: tuple[ca.SX, ca.SX] | None = None) -> tuple[ca.SX, ...]:
     """The action (theta, length a) from q at each of ``powers`` (k,): its end (2,), and
     (k,) each of I, D_a and D_m at q, the path-wise D_m, then the smallest and largest
-    |grad h|^2 on the way (scalars: the flow does not depend on p). The flow and the hill's
-    evaluations are built once for all k powers; ``known``: (g, H) at q."""
+    |grad h|^2 on the way (scalars: the flow does not depend on p), and the squared error
+    estimate of the two RK4 steps: the larger of the embedded pair's (``_arc_step``) and the
+    step doubling's, |two steps - one step of length a|^2 / 15^2 (three more evaluations of
+    the field; the embedded pair alone let actions that pass by a critical point miss their
+    node by 20% of their length at an estimate under 1%, on topobathy). The flow and the
+    hill's evaluations are built once for all k powers; ``known``: (g, H) at q."""
     shared = _Shared(fun, None if known is None else (q, *known))
     assert SUBSTEPS == 2  # the midpoint below is the state after the first RK4 step
     c, s = ca.cos(th), ca.sin(th)
@@ -163,8 +167,10 @@ def _action(fun: HillFunctions, q: ca.SX, th: ca.SX, powers: ca.SX, a: ca.SX,
                                              _unit_divergences(shared, end, th, powers[j])[1])))
     # the smallest |grad h|^2 on the way (midpoint and end; the start is a node)
     mid2, end2 = ca.sumsqr(shared.grad(mid)), ca.sumsqr(shared.grad(end))
+    whole = rk4_step(arc_field(shared, c, s, powers), q, a)[0]  # k1 is the first step's
+    doubling = ca.sumsqr(end - whole) / 15.0 ** 2
     return (end, i1 + i2, ca.vertcat(*da), ca.vertcat(*dm), ca.vertcat(*dm_path),
-            ca.fmin(mid2, end2), ca.fmax(mid2, end2), e1 + e2)
+            ca.fmin(mid2, end2), ca.fmax(mid2, end2), ca.fmax(e1 + e2, doubling))
 
 
 def _arc_step(shared: _Shared, z: ca.SX, c: ca.SX, s: ca.SX, powers: ca.SX, h: ca.SX

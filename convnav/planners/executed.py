@@ -46,46 +46,59 @@ def executed_check(hill: Hill, res: RrtResult, time_limit: float,
         if time.perf_counter() > deadline:
             raise _OutOfTime(k)
 
-    why = _failure(hill, res.plan, watch)
+    why, failed = _failure(hill, res.plan, watch)
     if why is not None and reaim and time.perf_counter() < deadline:
-        fixed = _reaimed(hill, res.plan, deadline)
-        if fixed is not None and _failure(hill, fixed, watch) is None:
+        fixed, unfollowed = _reaimed(hill, res.plan, deadline)
+        if fixed is not None and _failure(hill, fixed, watch)[0] is None:
             return replace(res, plan=fixed,
                            solve_time_s=res.solve_time_s + time.perf_counter() - t0)
+        failed = unfollowed if unfollowed is not None else failed
     if why is None:
         return replace(res, solve_time_s=res.solve_time_s + time.perf_counter() - t0)
     return replace(res, found=False, plan=None, rejected_plan=res.plan, reason=why,
+                   failed_segment=failed,
                    solve_time_s=res.solve_time_s + time.perf_counter() - t0)
 
 
-def _failure(hill: Hill, plan: Plan, watch: Callable[..., None]) -> str | None:
-    """Why the plan's executed robot (``convnav.simulate``, 3 particles) fails, or None."""
+def _failure(hill: Hill, plan: Plan, watch: Callable[..., None]
+             ) -> tuple[str | None, int | None]:
+    """Why the plan's executed robot (``convnav.simulate``, 3 particles) fails, or None,
+    and the segment where it stopped (None where it ran every segment or was not
+    checked)."""
     from convnav.simulate import SimulationError, simulate
 
+    done = [0]  # segments the executed robot has finished
+
+    def count(k: int, *rest: object) -> None:
+        watch(k, *rest)
+        done[0] = k + 1
+
     try:
-        sim = simulate(plan, hill, particles=3, prove=False, observer=watch)
+        sim = simulate(plan, hill, particles=3, prove=False, observer=count)
     except _OutOfTime as exc:
         return (f"time budget exhausted while the found path's executed robot was run "
-                f"(segment {exc.args[0]} of {len(plan.segments)}; not checked)")
+                f"(segment {exc.args[0]} of {len(plan.segments)}; not checked)"), None
     except SimulationError as exc:
-        return f"the found path's executed robot stops: {exc}"
+        return f"the found path's executed robot stops: {exc}", done[0]
     if sim.goal_reached:
-        return None
-    return "the found path's executed robot (convnav.simulate) ends outside the goal square"
+        return None, None
+    return ("the found path's executed robot (convnav.simulate) ends outside the goal "
+            "square"), None
 
 
-def _reaimed(hill: Hill, plan: Plan, deadline: float) -> Plan | None:
+def _reaimed(hill: Hill, plan: Plan, deadline: float) -> tuple[Plan | None, int | None]:
     """The plan re-aimed through its nodes (``convnav.reshoot``), or None where the
-    executed robot cannot be put on them before ``deadline``."""
+    executed robot cannot be put on them before ``deadline``, with the segment that it
+    could not be aimed along (None where that is not known)."""
     from convnav.flat import min_slope
     from convnav.reshoot import EXECUTION_FACTOR, reshoot
 
     if plan.waypoints is None:
-        return None
+        return None, None
     fix = reshoot(hill, plan.segments, plan.waypoints,
                   floor=EXECUTION_FACTOR * min_slope(hill),
                   left=lambda: deadline - time.perf_counter())
     if not fix.followed:
-        return None
+        return None, None if fix.out_of_time else fix.failed_at
     return replace(plan, segments=fix.segments,
-                   meta={**plan.meta, "reaimed": fix.summary()})
+                   meta={**plan.meta, "reaimed": fix.summary()}), None

@@ -144,7 +144,9 @@ class RrtResult:
     """Outcome of a search. ``plan`` is None when no path was found; the statistics are
     there either way. ``rejected_plan``: a path the tree found whose executed robot failed
     (``convnav.planners.search``), kept as a guess for other planners when no later search
-    found one that passes; ``restarts``: the searches run again after such a path."""
+    found one that passes; ``restarts``: the searches run again after such a path;
+    ``failed_segment``: the rejected path's segment that its executed robot could not
+    follow (re-aimed, or run as it is), None where it is not known."""
 
     found: bool
     plan: Plan | None
@@ -161,6 +163,7 @@ class RrtResult:
     certificate: Certificate | None = None
     rejected_plan: Plan | None = None
     restarts: int = 0
+    failed_segment: int | None = None
 
     def summary(self) -> dict[str, object]:
         """The search statistics as a JSON-ready object."""

@@ -11,13 +11,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from convnav.contraction import certify, curvature_cells
-from convnav.errors import InvalidParameterError
 from convnav.flat import max_slope, planning_slope
 from convnav.grid_hill import cell_side
-from convnav.hill import Domain, Hill
+from convnav.hill import Hill
 from convnav.plan import DEFAULT_GOAL_HALF_WIDTH, Plan, Segments
 from convnav.planners.bias import bias_scale
 from convnav.planners.compiled import CompiledKernels, kernel_code, kernels_for
+from convnav.planners.draws import Draws, as_rng
 from convnav.planners.executed import executed_check
 from convnav.planners.rrt import (
     STAR_POWERS,
@@ -43,46 +43,6 @@ class Edge(NamedTuple):
     cost: float
 
 
-def _rng(seed: int | np.random.Generator | None) -> np.random.Generator:
-    if isinstance(seed, np.random.Generator):
-        return seed
-    if seed is None or isinstance(seed, bool) or not isinstance(seed, int | np.integer):
-        raise InvalidParameterError(
-            f"`seed` must be an integer or a numpy Generator, got {seed!r}")
-    return np.random.default_rng(int(seed))
-
-
-class _Draws:
-    """The random numbers of the search, drawn from the Generator in blocks (one call per
-    block instead of four per iteration): a uniform u for goal sampling, the sample point,
-    and the candidates' headings and powers."""
-
-    BLOCK = 256
-
-    def __init__(self, rng: np.random.Generator, dom: Domain, c: int, lo: float,
-                 hi: float) -> None:
-        self.rng, self.dom, self.c, self.lo, self.hi = rng, dom, c, lo, hi
-        self.k = self.BLOCK
-
-    def _refill(self) -> None:
-        n, c, d = self.BLOCK, self.c, self.dom
-        self.u = self.rng.random(n)
-        self.samples = np.stack([self.rng.uniform(d.x_min, d.x_max, n),
-                                 self.rng.uniform(d.y_min, d.y_max, n)], -1)
-        self.theta = self.rng.uniform(-np.pi, np.pi, (n, c))
-        self.powers = (self.rng.uniform(self.lo, self.hi, (n, c)) if self.hi > self.lo
-                       else np.full((n, c), self.lo))
-        self.k = 0
-
-    def next(self) -> tuple[float, NDArray[np.float64], NDArray[np.float64],
-                            NDArray[np.float64]]:
-        if self.k == self.BLOCK:
-            self._refill()
-        k = self.k
-        self.k += 1
-        return float(self.u[k]), self.samples[k], self.theta[k], self.powers[k]
-
-
 def plan_rrt(
     hill: Hill, start: ArrayLike, goal: ArrayLike, options: RrtOptions | None = None, *,
     seed: int | np.random.Generator = 0, method: str | None = None, keep_tree: bool = False,
@@ -98,10 +58,12 @@ def plan_rrt(
     eta = default_goal_half_width(hill) if goal_half_width is None else goal_half_width
     PlanningProblem(hill, start, goal, eta)  # checked in the user's units
     options = options or RrtOptions()
-    rng = _rng(seed)
-    res = _search_once(hill, start, goal, options, rng, method, keep_tree, kernels, eta)
+    rng = as_rng(seed)
+    res, grown = _search_once(hill, start, goal, options, rng, method, kernels, eta, None)
     # A path whose executed robot fails is searched for again, with the same generator and
-    # what is left of the budgets, until one passes or the budgets are spent.
+    # what is left of the budgets, until one passes or the budgets are spent: the tree
+    # grows on without the segment the robot could not follow (``grown``), or, where that
+    # segment is not known, a new tree is grown.
     restarts, rejected, why = 0, res.rejected_plan, res.reason
     while res.rejected_plan is not None:
         spent_s, spent_it = res.solve_time_s, res.iterations
@@ -110,10 +72,12 @@ def plan_rrt(
         left = replace(options, time_limit=options.time_limit - spent_s,
                        max_iter=options.max_iter - spent_it)
         restarts += 1
-        res = _search_once(hill, start, goal, left, rng, method, keep_tree, kernels, eta)
+        res, grown = _search_once(hill, start, goal, left, rng, method, kernels, eta, grown)
         rejected = res.rejected_plan or rejected
         res = replace(res, solve_time_s=spent_s + res.solve_time_s,
                       iterations=spent_it + res.iterations)
+    if not keep_tree:
+        res = replace(res, tree=None)
     if rejected is None or res.found:
         return replace(res, restarts=restarts, rejected_plan=None)
     if res.rejected_plan is None:  # the last search found nothing: say why the path failed
@@ -127,11 +91,12 @@ def plan_rrt(
 # are 3.5 cells, and every B-RRT path found on 4 pairs crossed flat ground between checks.
 # Half a cell (tried with ACTION_ERROR): 19 of 50 topobathy pairs (seed 1) at the budget.
 MAX_ACTION_CELLS = 1.0
-# On ground that can be flat, an action (or RRT* branch) whose two RK4 steps' embedded error
-# estimate (``compiled._arc_step``) exceeds this fraction of its length is dropped, so the
-# tree keeps actions the executed robot follows. On the topobathy DEM (2.4 km cells) a few
-# actions of each found path missed their node by 30-900% of their length in an accurate
-# integration, crossing flat ground between the checked midpoint and end.
+# On ground that can be flat, an action (or RRT* branch) whose two RK4 steps' error estimate
+# (the embedded pair's or the step doubling's, the larger: ``compiled._action``) exceeds
+# this fraction of its length is dropped, so the tree keeps actions the executed robot
+# follows. On the topobathy DEM (2.4 km cells) a few actions of each found path missed their
+# node by 30-900% of their length in an accurate integration, crossing flat ground between
+# the checked midpoint and end; with the embedded pair alone, by up to 20%.
 ACTION_ERROR = 0.01
 
 
@@ -146,35 +111,44 @@ def within_cells(hill: Hill, options: RrtOptions, scale: float) -> RrtOptions:
 
 
 def _search_once(hill: Hill, start: ArrayLike, goal: ArrayLike, options: RrtOptions,
-                 rng: np.random.Generator, method: str | None, keep_tree: bool,
-                 kernels: CompiledKernels | None, eta: float) -> RrtResult:
-    """One search in map units, its result in the user's, its path's execution checked."""
+                 rng: np.random.Generator, method: str | None,
+                 kernels: CompiledKernels | None, eta: float, tree: Tree | None
+                 ) -> tuple[RrtResult, Tree | None]:
+    """One search in map units (growing ``tree`` on, or a new tree where None), its result
+    in the user's units (its ``tree`` a copy in those), its path's execution checked; and
+    where that rejects the path at a known segment, the tree without the node that segment
+    reached and the nodes below it (``Tree.copy``), the tree a further search grows."""
     work, s = working_hill(hill)
     options = within_cells(hill, options, s)
-    reaim = options.constraint is Constraint.NONE
-    if s == 1.0:
-        return executed_check(hill, _search(
-            hill, start, goal, options, seed=rng, method=method, keep_tree=keep_tree,
-            kernels=kernels, goal_half_width=eta), options.time_limit, reaim)
-    res = _search(work, np.asarray(start, dtype=float) / s, np.asarray(goal, dtype=float) / s,
-                  options, seed=rng, method=method, keep_tree=keep_tree, kernels=kernels,
-                  goal_half_width=eta / s)
-    if res.tree is not None:
-        res.tree.pos[:] *= s
-    plan = None if res.plan is None else scale_plan(
-        res.plan, s, hill.spec(), {**res.plan.meta, "map_units": {"scale": s}})
-    return executed_check(hill, replace(res, plan=plan), options.time_limit, reaim)
+    res, best = _search(work, np.asarray(start, dtype=float) / s,
+                        np.asarray(goal, dtype=float) / s, options, seed=rng, method=method,
+                        kernels=kernels, goal_half_width=eta / s, tree=tree)
+    grown = res.tree
+    if grown is not None and s != 1.0:
+        user = grown.copy()
+        user.pos[:] *= s
+        res = replace(res, tree=user)
+    if res.plan is not None and s != 1.0:
+        res = replace(res, plan=scale_plan(res.plan, s, hill.spec(),
+                                           {**res.plan.meta, "map_units": {"scale": s}}))
+    res = executed_check(hill, res, options.time_limit, options.constraint is Constraint.NONE)
+    if res.rejected_plan is None or res.failed_segment is None or grown is None:
+        return res, None
+    path = grown.path_to(best)  # the root, then the node each segment ends at
+    return res, grown.copy(drop=int(path[min(res.failed_segment + 1, path.size - 1)]))
 
 
 def _search(
     hill: Hill, start: ArrayLike, goal: ArrayLike, options: RrtOptions | None = None, *,
-    seed: int | np.random.Generator = 0, method: str | None = None, keep_tree: bool = False,
+    seed: int | np.random.Generator = 0, method: str | None = None,
     kernels: CompiledKernels | None = None, goal_half_width: float = DEFAULT_GOAL_HALF_WIDTH,
-) -> RrtResult:
-    """``plan_rrt`` in the hill's own units."""
+    tree: Tree | None = None,
+) -> tuple[RrtResult, int]:
+    """``plan_rrt`` in the hill's own units, growing ``tree`` on (rooted at the start) or a
+    new tree, and the goal node the path ends at (-1 where none)."""
     options = options or RrtOptions()
     problem = PlanningProblem(hill, start, goal, goal_half_width)
-    rng = _rng(seed)
+    rng = as_rng(seed)
     scale = bias_scale(hill) if options.bias else 1.0  # the paper's b on any terrain
     given, options = options.bias, replace(options, bias=options.bias * scale)
     build = 0.0
@@ -185,7 +159,7 @@ def _search(
     q0, q1 = problem.start, problem.goal
     dom = hill.domain
     lo, hi = options.p_bounds
-    tree = Tree(q0)
+    tree = Tree(q0) if tree is None else tree
     if options.path_wise:
         t0 = time.perf_counter()
         cells = curvature_cells(hill)  # cached per hill; its building is build time
@@ -194,10 +168,9 @@ def _search(
         cert = certify(hill, q0, q1, problem.goal_half_width, (lo, hi), cells)
         if cert is not None:
             return RrtResult(found=False, plan=None, reason=cert.status_text, iterations=0,
-                             tree_size=1, solve_time_s=time.perf_counter() - t0,
+                             tree_size=tree.size, solve_time_s=time.perf_counter() - t0,
                              best_cost=math.inf, goal_nodes=0, first_found_iteration=None,
-                             tree=tree if keep_tree else None, build_time_s=build,
-                             certificate=cert)
+                             tree=tree, build_time_s=build, certificate=cert), -1
     code = kernel_code(options.constraint, options.path_wise)
     ceiling = max_slope(hill)
     # candidates and branches keep off flat ground and, on a DEM, off ground too steep,
@@ -212,11 +185,14 @@ def _search(
     extension_bias = (options.bias if not options.star
                       or options.star_extension is StarExtension.BIASED else 0.0)
     t0 = time.perf_counter()
-    draws = _Draws(rng, dom, options.candidates, lo, hi)
+    draws = Draws(rng, dom, options.candidates, lo, hi)
     box = (dom.x_min, dom.x_max, dom.y_min, dom.y_max)
-    goal_nodes: list[int] = []
+    # a tree grown on may hold goal nodes already (RRT*: those off the rejected path); the
+    # root is never one (a start in the goal square still gets a path)
+    goal_nodes = [int(j) + 1 for j in np.flatnonzero(np.all(
+        np.abs(tree.positions[1:] - q1) <= problem.goal_half_width, axis=1))]
     history: list[tuple[int, float]] = []
-    first: int | None = None
+    first: int | None = 0 if goal_nodes else None
     reason = "iteration budget exhausted"
     it = 0
     for it in range(1, options.max_iter + 1):
@@ -273,9 +249,8 @@ def _search(
         found=found, plan=plan, reason=reason,
         iterations=it, tree_size=tree.size, solve_time_s=elapsed,
         best_cost=float(tree.cost[best]) if found else math.inf, goal_nodes=len(goal_nodes),
-        first_found_iteration=first, cost_history=history, tree=tree if keep_tree else None,
-        build_time_s=build,
-    )
+        first_found_iteration=first, cost_history=history, tree=tree, build_time_s=build,
+    ), best
 
 
 def _neighbours(tree: Tree, options: RrtOptions, q: NDArray[np.float64],

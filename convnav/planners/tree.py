@@ -126,6 +126,27 @@ class Tree:
                 parts.append(start + np.asarray(found, dtype=int))
         return np.concatenate(parts) if len(parts) > 1 else parts[0]
 
+    def copy(self, drop: int | None = None) -> Tree:
+        """A copy of the tree, without node ``drop`` and its subtree when given (not the
+        root). Nodes keep their order, so indices shift down past each dropped one."""
+        gone = np.zeros(self.size, dtype=bool)
+        stack = [] if drop is None else [drop]
+        while stack:
+            j = stack.pop()
+            gone[j] = True
+            stack.extend(self.children[j])
+        if gone[0]:
+            raise ValueError("the root cannot be dropped")
+        keep = np.flatnonzero(~gone)
+        index = np.cumsum(~gone) - 1  # old index -> new index, for the kept nodes
+        out = Tree(self.pos[0], capacity=max(1024, keep.size))
+        for name in ("pos", "parent", "theta", "p", "alpha", "duration", "length", "cost"):
+            getattr(out, name)[: keep.size] = getattr(self, name)[keep]
+        out.parent[1: keep.size] = index[self.parent[keep[1:]]]
+        out.children = [[int(index[c]) for c in self.children[j] if not gone[c]] for j in keep]
+        out.size = int(keep.size)
+        return out
+
     def path_to(self, i: int) -> NDArray[np.int_]:
         """Node indices from the root to node i."""
         out = []
