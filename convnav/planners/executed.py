@@ -24,8 +24,9 @@ def executed_check(hill: Hill, res: RrtResult, time_limit: float,
     ground where the tree integrates it, from its parent node, but a path that amplifies
     the difference between that and the chained run can still reach it (measured on a
     Jacksboro crop, 2 of 50 B-RRT paths stopped at segments 15 and 86). The path is kept as
-    ``rejected_plan``, a guess for T-OPT, and ``plan_rrt`` searches again; the check's time
-    counts in the search's, and the check stops where the search's ``time_limit`` runs out
+    ``rejected_plan``, a guess for T-OPT, with ``failed_segment`` (where re-aiming could
+    not follow it, else where its robot stopped), and ``plan_rrt`` searches again; the
+    check's time counts in the search's, and the check stops where ``time_limit`` runs out
     (measured on the Jacksboro crop: 1.5-5.5 s for paths of 67-274 segments, 2 cores under
     load), so that the planner keeps its limit; the path is then kept but not found.
 

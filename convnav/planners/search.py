@@ -59,7 +59,8 @@ def plan_rrt(
     PlanningProblem(hill, start, goal, eta)  # checked in the user's units
     options = options or RrtOptions()
     rng = as_rng(seed)
-    res, grown = _search_once(hill, start, goal, options, rng, method, kernels, eta, None)
+    res, grown = _search_once(hill, start, goal, options, rng, method, keep_tree, kernels, eta,
+                              None)
     # A path whose executed robot fails is searched for again, with the same generator and
     # what is left of the budgets, until one passes or the budgets are spent: the tree
     # grows on without the segment the robot could not follow (``grown``), or, where that
@@ -72,12 +73,11 @@ def plan_rrt(
         left = replace(options, time_limit=options.time_limit - spent_s,
                        max_iter=options.max_iter - spent_it)
         restarts += 1
-        res, grown = _search_once(hill, start, goal, left, rng, method, kernels, eta, grown)
+        res, grown = _search_once(hill, start, goal, left, rng, method, keep_tree, kernels,
+                                  eta, grown)
         rejected = res.rejected_plan or rejected
         res = replace(res, solve_time_s=spent_s + res.solve_time_s,
                       iterations=spent_it + res.iterations)
-    if not keep_tree:
-        res = replace(res, tree=None)
     if rejected is None or res.found:
         return replace(res, restarts=restarts, rejected_plan=None)
     if res.rejected_plan is None:  # the last search found nothing: say why the path failed
@@ -111,23 +111,24 @@ def within_cells(hill: Hill, options: RrtOptions, scale: float) -> RrtOptions:
 
 
 def _search_once(hill: Hill, start: ArrayLike, goal: ArrayLike, options: RrtOptions,
-                 rng: np.random.Generator, method: str | None,
+                 rng: np.random.Generator, method: str | None, keep_tree: bool,
                  kernels: CompiledKernels | None, eta: float, tree: Tree | None
                  ) -> tuple[RrtResult, Tree | None]:
     """One search in map units (growing ``tree`` on, or a new tree where None), its result
-    in the user's units (its ``tree`` a copy in those), its path's execution checked; and
-    where that rejects the path at a known segment, the tree without the node that segment
-    reached and the nodes below it (``Tree.copy``), the tree a further search grows."""
+    in the user's units (with ``keep_tree``, its ``tree`` in those), its path's execution
+    checked; and where that rejects the path at a known segment, the tree without the node
+    that segment reached and the nodes below it (``Tree.copy``), the tree a further search
+    grows (the search's own tree is not changed after it is returned)."""
     work, s = working_hill(hill)
     options = within_cells(hill, options, s)
     res, best = _search(work, np.asarray(start, dtype=float) / s,
                         np.asarray(goal, dtype=float) / s, options, seed=rng, method=method,
                         kernels=kernels, goal_half_width=eta / s, tree=tree)
-    grown = res.tree
-    if grown is not None and s != 1.0:
-        user = grown.copy()
+    grown, user = res.tree, None
+    if keep_tree and grown is not None:
+        user = grown if s == 1.0 else grown.copy()
         user.pos[:] *= s
-        res = replace(res, tree=user)
+    res = replace(res, tree=user)
     if res.plan is not None and s != 1.0:
         res = replace(res, plan=scale_plan(res.plan, s, hill.spec(),
                                            {**res.plan.meta, "map_units": {"scale": s}}))
