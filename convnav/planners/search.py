@@ -126,8 +126,10 @@ def _search_once(hill: Hill, start: ArrayLike, goal: ArrayLike, options: RrtOpti
                         kernels=kernels, goal_half_width=eta / s, tree=tree)
     grown, user = res.tree, None
     if keep_tree and grown is not None:
-        user = grown if s == 1.0 else grown.copy()
-        user.pos[:] *= s
+        user = grown
+        if s != 1.0:
+            user = grown.copy()
+            user.pos[:] *= s
     res = replace(res, tree=user)
     if res.plan is not None and s != 1.0:
         res = replace(res, plan=scale_plan(res.plan, s, hill.spec(),

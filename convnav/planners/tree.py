@@ -73,12 +73,16 @@ class Tree:
         self.parent[i] = parent
         self.theta[i], self.p[i], self.alpha[i] = theta, p, alpha
         self.duration[i], self.length[i] = duration, length
-        delta = cost - self.cost[i]
-        stack = [i]
+        self.cost[self.subtree(i)] += cost - self.cost[i]
+
+    def subtree(self, i: int) -> list[int]:
+        """Node i and every node below it (depth first)."""
+        out, stack = [], [i]
         while stack:
             j = stack.pop()
-            self.cost[j] += delta
+            out.append(j)
             stack.extend(self.children[j])
+        return out
 
     @property
     def positions(self) -> NDArray[np.float64]:
@@ -130,11 +134,8 @@ class Tree:
         """A copy of the tree, without node ``drop`` and its subtree when given (not the
         root). Nodes keep their order, so indices shift down past each dropped one."""
         gone = np.zeros(self.size, dtype=bool)
-        stack = [] if drop is None else [drop]
-        while stack:
-            j = stack.pop()
-            gone[j] = True
-            stack.extend(self.children[j])
+        if drop is not None:
+            gone[self.subtree(drop)] = True
         if gone[0]:
             raise ValueError("the root cannot be dropped")
         keep = np.flatnonzero(~gone)
